@@ -1,0 +1,68 @@
+"""rovtune: a fast, honest testbed for tuning underwater-vehicle path-following controllers.
+
+The simulator core is Rust (``rovtune._core``); this package adds Gymnasium environments,
+a stable-baselines3 adapter, tuners, the evaluation harness and the ``rovtune`` CLI.
+Importing it registers ``rovtune/FuzzyPidTuning-v0`` with Gymnasium.
+"""
+
+from rovtune._core import (
+    END_REASONS,
+    GAIN_NAMES,
+    METRIC_NAMES,
+    NUM_GAINS,
+    OBS_NAMES,
+    PATH_KINDS,
+    SCENARIO_NAMES,
+    TRACE_NAMES,
+    ActionError,
+    ConfigError,
+    Engine,
+    RovtuneError,
+    StateError,
+    Suite,
+    Vehicle,
+    __version__,
+    builtin_suites,
+    builtin_vehicles,
+    paper_gains,
+    trace_episode,
+)
+
+__all__ = [
+    "END_REASONS",
+    "GAIN_NAMES",
+    "METRIC_NAMES",
+    "NUM_GAINS",
+    "OBS_NAMES",
+    "PATH_KINDS",
+    "SCENARIO_NAMES",
+    "TRACE_NAMES",
+    "ActionError",
+    "ConfigError",
+    "Engine",
+    "RovtuneError",
+    "StateError",
+    "Suite",
+    "Vehicle",
+    "__version__",
+    "builtin_suites",
+    "builtin_vehicles",
+    "paper_gains",
+    "trace_episode",
+]
+
+
+def _register() -> None:
+    import gymnasium
+
+    env_id = "rovtune/FuzzyPidTuning-v0"
+    if env_id in gymnasium.registry:
+        return
+    gymnasium.register(
+        id=env_id,
+        entry_point="rovtune.envs.tuning:FuzzyPidTuningEnv",
+        vector_entry_point="rovtune.envs.vector:FuzzyPidTuningVectorEnv",
+    )
+
+
+_register()
