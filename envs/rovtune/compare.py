@@ -1,0 +1,249 @@
+"""``rovtune compare``: every policy on the same episodes of a suite, side by side.
+
+Each policy is evaluated with the harness into ``OUT/<label>/`` (resumable, identical
+episodes for every policy), then compared with the reference policy (``paper`` unless
+``--reference`` says otherwise; it is added if missing) **paired per episode**: the
+mean of the per-episode differences with its 95 % t interval, also as % of the
+reference's mean. The table also gives the median and the success rate (with its Wilson
+interval), and the same comparison per current-speed bin.
+
+Writes ``comparison.md`` and ``comparison.csv`` (all bins, long format),
+``comparison.json``, ``comparison.png`` (paired % change with 95 % CIs) and
+``iae_by_current.png`` (box plots per current-speed bin, every policy).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+
+def slug(label: str) -> str:
+    s = re.sub(r"[^A-Za-z0-9._-]+", "_", label).strip("_.")
+    return s or "policy"
+
+
+def _f(v, spec=".3f") -> str:
+    return "n/a" if v is None or not math.isfinite(v) else format(v, spec)
+
+
+def _pm(v, spec="+.1f") -> str:
+    return "n/a" if v is None or not math.isfinite(v) else format(v, spec)
+
+
+def compare_results(results: dict[str, dict[str, np.ndarray]], *, reference: str,
+                    metric: str = "iae_cross_track") -> dict[str, Any]:
+    """Statistics of every policy against ``reference``; ``results`` maps labels to the
+    columns of their ``episodes.csv`` (same episodes in the same order)."""
+    from rovtune import stats
+    from rovtune.harness import bin_label, current_bins, current_key
+
+    ref = results[reference]
+    for lab, cols in results.items():
+        if not np.array_equal(cols["seed"], ref["seed"]):
+            raise ValueError(f"policy {lab!r} ran other episodes than {reference!r}")
+    ck = current_key(ref)
+    edges, idx = current_bins(ref[ck])
+    bins = [("all", np.ones(len(idx), dtype=bool))]
+    bins += [(bin_label(edges, b), idx == b) for b in range(len(edges) - 1)]
+    rows = []
+    for bname, sel in bins:
+        for lab, cols in results.items():
+            x = cols[metric][sel]
+            d = stats.describe(x)
+            p = stats.paired(ref[metric][sel], x)
+            n = int(sel.sum())
+            k = float(np.nansum(cols["success"][sel]))
+            slo, shi = stats.wilson(k, n)
+            rows.append({
+                "bin": bname, "policy": lab, "n": n, "mean": d["mean"], "median": d["median"],
+                "pct_vs_ref": p["pct"], "diff_mean": p["diff_mean"], "diff_lo": p["diff_lo"],
+                "diff_hi": p["diff_hi"], "pct_lo": p["pct_lo"], "pct_hi": p["pct_hi"],
+                "success_rate": k / n if n else math.nan, "success_lo": slo, "success_hi": shi,
+            })
+    return {"metric": metric, "reference": reference, "current_column": ck, "bins": [b for b, _ in bins],
+            "rows": rows}
+
+
+def markdown(cmp: dict[str, Any], suite_name: str, n: int) -> str:
+    m, ref = cmp["metric"], cmp["reference"]
+    out = [f"### {m} on `{suite_name}` ({n} episodes), paired against `{ref}`", "",
+           f"| policy | mean | vs {ref} | paired diff [95% CI] | median | success rate |",
+           "|---|---:|---:|---:|---:|---:|"]
+    for r in (r for r in cmp["rows"] if r["bin"] == "all"):
+        is_ref = r["policy"] == ref
+        out.append(
+            f"| {r['policy']} | {_f(r['mean'])} | {'-' if is_ref else _pm(r['pct_vs_ref']) + ' %'} | "
+            f"{'-' if is_ref else _pm(r['diff_mean'], '+.3f') + ' [' + _pm(r['diff_lo'], '+.3f') + ', ' + _pm(r['diff_hi'], '+.3f') + ']'} | "
+            f"{_f(r['median'])} | {_f(100 * r['success_rate'], '.1f')} % |")
+    binnames = [b for b in cmp["bins"] if b != "all"]
+    if len(binnames) > 1:
+        counts = {r["bin"]: r["n"] for r in cmp["rows"]}
+        out += ["", f"Per current-speed bin (`{cmp['current_column']}`, m/s): mean {m}, paired % vs `{ref}` "
+                "[95% CI], success rate", "",
+                "| policy | " + " | ".join(f"{b} (n={counts[b]})" for b in binnames) + " |",
+                "|---|" + "---:|" * len(binnames)]
+        pols = list(dict.fromkeys(r["policy"] for r in cmp["rows"]))
+        by = {(r["bin"], r["policy"]): r for r in cmp["rows"]}
+        for p in pols:
+            cells = []
+            for b in binnames:
+                r = by[(b, p)]
+                if p == ref:
+                    cells.append(f"{_f(r['mean'], '.2f')}, {_f(100 * r['success_rate'], '.0f')} %")
+                else:
+                    cells.append(f"{_f(r['mean'], '.2f')} ({_pm(r['pct_vs_ref'])} % [{_pm(r['pct_lo'])}, "
+                                 f"{_pm(r['pct_hi'])}]), {_f(100 * r['success_rate'], '.0f')} %")
+            out.append(f"| {p} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+def to_csv(cmp: dict[str, Any]) -> str:
+    keys = ["bin", "policy", "n", "mean", "median", "pct_vs_ref", "diff_mean", "diff_lo", "diff_hi",
+            "pct_lo", "pct_hi", "success_rate", "success_lo", "success_hi"]
+    lines = [",".join(keys)]
+    for r in cmp["rows"]:
+        cells = []
+        for k in keys:
+            v = r[k]
+            if isinstance(v, str):
+                cells.append('"' + v.replace('"', '""') + '"' if ("," in v or '"' in v) else v)
+            elif isinstance(v, int):
+                cells.append(str(v))
+            else:
+                cells.append("" if v is None or not math.isfinite(v) else repr(float(v)))
+        lines.append(",".join(cells))
+    return "\n".join(lines) + "\n"
+
+
+def compare(
+    suite,
+    policies: Sequence[tuple[str, Any]] | str,
+    out: str | os.PathLike,
+    *,
+    reference: str = "paper",
+    metric: str = "iae_cross_track",
+    batch_size: int = 256,
+    threads: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    ray_num_cpus: int | None = 2,
+    resume: bool = False,
+    progress: bool = True,
+    plots: bool = True,
+    log=None,
+) -> dict[str, Any]:
+    """Evaluate ``policies`` (``[(label, spec or Policy)]`` or ``"P1,P2,LABEL=SPEC"``) and
+    write the comparison; returns the comparison record (with ``markdown``)."""
+    import rovtune as rt
+
+    from rovtune import harness, plots as P
+    from rovtune.harness import HarnessError, load_suite, read_episodes, write_atomic, write_json
+    from rovtune.policies import make_policy, parse_policy_list
+
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    suite = load_suite(suite)
+    if metric not in rt.METRIC_NAMES:
+        raise HarnessError(f"unknown metric {metric!r}; metrics: {', '.join(rt.METRIC_NAMES)}")
+    pols = parse_policy_list(policies) if isinstance(policies, str) else list(policies)
+    labels = [lab for lab, _ in pols]
+    if reference not in labels:
+        if reference != "paper":
+            raise HarnessError(f"reference policy {reference!r} is not among --policies ({', '.join(labels)})")
+        log("compare: adding 'paper' as the reference of the paired comparison")
+        pols = [("paper", "paper")] + pols
+    built = [(lab, make_policy(spec)) for lab, spec in pols]  # fail on bad specs before running anything
+    slugs = [slug(lab) for lab, _ in built]
+    if len(set(slugs)) != len(slugs):
+        raise HarnessError(f"policy labels collide as folder names: {slugs}")
+    outdir = Path(out)
+    outdir.mkdir(parents=True, exist_ok=True)
+    results, timing = {}, {}
+    for (lab, pol), sl in zip(built, slugs):
+        t0 = time.perf_counter()
+        harness.evaluate(suite, pol, outdir / sl, batch_size=batch_size, threads=threads, backend=backend,
+                         ray_address=ray_address, ray_num_cpus=ray_num_cpus, resume=resume, progress=progress,
+                         plots=plots, label=lab,
+                         log=log)
+        timing[lab] = time.perf_counter() - t0
+        results[lab] = read_episodes(outdir / sl / "episodes.csv")
+    cmp = compare_results(results, reference=reference, metric=metric)
+    cmp["suite"] = suite.name
+    cmp["episodes"] = suite.episodes
+    cmp["policies"] = {lab: pol.describe() for lab, pol in built}
+    cmp["wall_time_s"] = timing
+    md = markdown(cmp, suite.name, suite.episodes)
+    write_atomic(outdir / "comparison.md", md)
+    write_atomic(outdir / "comparison.csv", to_csv(cmp))
+    write_json(outdir / "comparison.json", harness._jsonable(cmp))
+    if plots:
+        allrows = [r for r in cmp["rows"] if r["bin"] == "all" and r["policy"] != reference]
+        P.compare_bars([r["policy"] for r in allrows], [r["pct_vs_ref"] for r in allrows],
+                       [r["pct_lo"] for r in allrows], [r["pct_hi"] for r in allrows], outdir / "comparison.png",
+                       title=f"{metric} on {suite.name}: paired change vs {reference} (95 % CI)",
+                       xlabel=f"mean {metric} vs {reference} (%)")
+        ck = cmp["current_column"]
+        edges, idx = harness.current_bins(results[reference][ck])
+        groups = {lab: [cols[metric][idx == b] for b in range(len(edges) - 1)] for lab, cols in results.items()}
+        P.box_by_bin(groups, [harness.bin_label(edges, b) for b in range(len(edges) - 1)],
+                     outdir / "iae_by_current.png", xlabel="mean current speed bin (m/s)",
+                     ylabel=f"{metric}", title=f"{metric} per current-speed bin, {suite.name}")
+    cmp["markdown"] = md
+    return cmp
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "compare", help="evaluate several policies on the same episodes and compare them paired",
+        description=__doc__ + "\nPolicy specs: see `rovtune evaluate --help`.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--suite", required=True, help="built-in suite name (paper, train, test, stress) or TOML file")
+    p.add_argument("--policies", required=True, metavar="P1,P2,...",
+                   help="comma-separated policy specs, each optionally LABEL=SPEC, e.g. "
+                        "'paper,pid,tuned=optimized:results/tune/gains.json,oracle'")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--reference", default="paper", help="label of the reference policy (default paper)")
+    p.add_argument("--metric", default="iae_cross_track", help="metric of the table (default iae_cross_track)")
+    _common_eval_args(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def _common_eval_args(p) -> None:
+    from rovtune.harness import DEFAULT_BATCH, positive_int
+
+    p.add_argument("--episodes", type=positive_int, default=None, metavar="N", help="override the suite's episode count")
+    p.add_argument("--batch-size", type=positive_int, default=DEFAULT_BATCH,
+                   help=f"environments per engine batch (default {DEFAULT_BATCH}); results do not depend on it")
+    p.add_argument("--threads", type=positive_int, default=None,
+                   help="engine threads (default: all cores); results do not depend on it")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local (default) or ray (batches as Ray tasks; identical results)")
+    p.add_argument("--ray-address", default=None,
+                   help="Ray cluster address for --backend ray (default: start a local Ray with --ray-num-cpus)")
+    p.add_argument("--ray-num-cpus", type=positive_int, default=2, help="CPUs of a local Ray instance (default 2)")
+    p.add_argument("--resume", action="store_true", help="keep finished episodes of an interrupted run in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-plots", action="store_true", help="no figures")
+
+
+def run(args) -> int:
+    from rovtune.harness import load_suite
+
+    suite = load_suite(args.suite, args.episodes)
+    cmp = compare(suite, args.policies, args.out, reference=args.reference, metric=args.metric,
+                  batch_size=args.batch_size, threads=args.threads, backend=args.backend,
+                  ray_address=args.ray_address, ray_num_cpus=args.ray_num_cpus, resume=args.resume, progress=not args.no_progress,
+                  plots=not args.no_plots)
+    print(cmp["markdown"])
+    print(f"wrote {Path(args.out) / 'comparison.md'}, comparison.csv, comparison.png")
+    return 0

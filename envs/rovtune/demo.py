@@ -1,0 +1,189 @@
+"""``rovtune demo``: the main job behind ``make demo``.
+
+In order, everything under ``--out`` (default ``results``):
+
+1. ``reproduce/``: the paper scenario, PID vs hybrid fuzzy P+ID, metrics and figs 2-5;
+2. ``tune/cma``, ``tune/optuna``: fixed fuzzy gains optimised on the ``train`` suite by
+   CMA-ES and by Optuna TPE at the same simulation budget (``tune/convergence.png``);
+3. ``train/``: a short PPO run of the online gain tuner (``rovtune train``; skipped with
+   a message when stable-baselines3 is not installed);
+4. ``compare/``: ``paper``, ``pid``, ``optimized`` (the CMA-ES gains of step 2),
+   ``optimized-tpe``, ``schedule`` (the shipped optimised gain table), ``oracle``
+   (per-episode best constant) and the learned tuners (the shipped model(s) under
+   ``agents/models/`` and the one trained in step 3) on the held-out ``test`` suite,
+   paired per episode; the table is printed and saved with ``demo.md``.
+
+The defaults fit in 10 minutes on a 2-core machine; ``--quick`` shrinks everything to a
+smoke test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+#: Default budgets (measured to fit the 10-minute limit on 2 cores, see docs/harness.md).
+TUNE_BUDGET = 25600
+TUNE_EPISODES = 128
+TRAIN_TIMESTEPS = 300_000
+ORACLE_BUDGET = 100
+
+
+def _say(msg: str) -> None:
+    print(msg, flush=True)
+
+
+def find_models(root: Path = Path("agents/models")) -> list[Path]:
+    """Shipped trained models: folders under ``agents/models`` with ``model.zip``."""
+    if not root.is_dir():
+        return []
+    return sorted(p.parent for p in root.glob("*/model.zip"))
+
+
+def _train(out: Path, timesteps: int, threads) -> tuple[Path | None, str]:
+    """Run ``rovtune train`` in-process; returns (model folder or None, message)."""
+    try:
+        import rovtune.train as train
+    except ImportError as e:
+        return None, f"skipped: rovtune.train is not importable ({e}); install rovtune[agents]"
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        return None, "skipped: stable-baselines3 is not installed (pip install 'rovtune[agents]')"
+    parser = argparse.ArgumentParser(prog="rovtune")
+    sub = parser.add_subparsers(dest="command")
+    train.add_parser(sub)
+    argv = ["train", "--algo", "ppo", "--timesteps", str(timesteps), "--out", str(out), "--suite", "train",
+            "--eval-episodes", "0", "--no-tensorboard"]
+    if threads:
+        argv += ["--threads", str(threads)]
+    args = parser.parse_args(argv)
+    code = train.run(args)
+    if code != 0 or not (out / "model.zip").exists():
+        return None, f"rovtune train exited with {code}; no model"
+    return out, "trained"
+
+
+def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: int | None = None,
+         tune_budget: int | None = None, tune_episodes: int | None = None, train_timesteps: int | None = None,
+         oracle_budget: int | None = None, skip_train: bool = False, threads: int | None = None,
+         progress: bool = True) -> dict:
+    from rovtune import compare as C
+    from rovtune import plots, reproduce as R, tune as T
+    from rovtune.harness import load_suite, write_atomic, write_json
+
+    import numpy as np
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tune_budget = tune_budget or (800 if quick else TUNE_BUDGET)
+    tune_episodes = tune_episodes or (16 if quick else TUNE_EPISODES)
+    train_timesteps = train_timesteps or (2048 if quick else TRAIN_TIMESTEPS)
+    oracle_budget = oracle_budget or (9 if quick else ORACLE_BUDGET)
+    episodes = episodes or (24 if quick else None)
+    validate = 32 if quick else 256
+    timings: dict[str, float] = {}
+    t_all = time.perf_counter()
+
+    _say("== 1/4 reproduce: the paper scenario (SPEC section 7)")
+    t0 = time.perf_counter()
+    res = R.reproduce(out / "reproduce")
+    _say(R.table(res))
+    timings["reproduce"] = time.perf_counter() - t0
+
+    _say(f"\n== 2/4 tune: fixed fuzzy gains on `train`, CMA-ES and Optuna TPE, {tune_budget} simulations each")
+    t0 = time.perf_counter()
+    recs = {}
+    for method in ("cma", "optuna"):
+        recs[method] = T.tune(method=method, suite="train", budget=tune_budget, out=out / "tune" / method,
+                              episodes=tune_episodes, validate=validate, threads=threads, quiet=not progress)
+        _say(T.summary_text(recs[method]))
+    curves = {}
+    for method in recs:
+        rows = (out / "tune" / method / "evaluations.csv").read_text().splitlines()[1:]
+        sims = np.array([float(r.split(",")[1]) for r in rows])
+        fs = np.array([float(r.split(",")[2]) for r in rows])
+        curves["CMA-ES" if method == "cma" else "Optuna TPE"] = (sims, fs)
+    plots.convergence(curves, out / "tune" / "convergence.png", reference=recs["cma"]["paper_objective"],
+                      ylabel=f"mean cross-track IAE, {tune_episodes} train episodes (m s)",
+                      title="offline tuning of constant K, lambda, Ge, Gu: equal budget")
+    timings["tune"] = time.perf_counter() - t0
+
+    _say(f"\n== 3/4 train: a short PPO run ({train_timesteps} steps)")
+    t0 = time.perf_counter()
+    trained, msg = (None, "skipped (--skip-train)") if skip_train else _train(out / "train", train_timesteps, threads)
+    _say(f"train: {msg}")
+    timings["train"] = time.perf_counter() - t0
+
+    suite = load_suite("test", episodes)
+    pols = [("paper", "paper"), ("pid", "pid"),
+            ("optimized", f"optimized:{recs['cma']['file']}"),
+            ("optimized-tpe", f"optimized:{recs['optuna']['file']}"),
+            ("schedule", "schedule"),
+            ("oracle", "oracle" if oracle_budget == ORACLE_BUDGET else f"oracle:{oracle_budget}")]
+    shipped = find_models()
+    for m in shipped[:3]:
+        pols.append((f"learned:{m.name}", f"sb3:{m}"))
+    if not shipped:
+        _say("compare: no shipped model under agents/models/ (the learned tuner of issue 4)")
+    if trained is not None:
+        pols.append(("learned-demo", f"sb3:{trained}"))
+    _say(f"\n== 4/4 compare on `test` ({suite.episodes} episodes): " + ", ".join(lab for lab, _ in pols))
+    t0 = time.perf_counter()
+    cmp = C.compare(suite, pols, out / "compare", threads=threads, progress=progress,
+                    log=lambda m: _say(m))
+    timings["compare"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t_all
+    _say("")
+    _say(cmp["markdown"])
+    tt = ", ".join(f"{k} {v:.0f} s" for k, v in timings.items())
+    _say(f"demo wall time: {tt}")
+    md = ["# rovtune demo results", "",
+          f"Made by `rovtune demo --out {out}`{' --quick' if quick else ''}; wall time: {tt}.", "",
+          "## Paper scenario (`rovtune reproduce`)", "", R.table(res), "",
+          "## Offline tuning (`rovtune tune`, train suite)", ""]
+    for method, rec in recs.items():
+        md += ["```", T.summary_text(rec), "```"]
+    md += ["", f"## Training: {msg}", "", "## Comparison on the test suite (`rovtune compare`)", "",
+           cmp["markdown"], "",
+           "Oracle: per-episode best constant K, lambda, Ge, Gu (CMA-ES on the episode itself, "
+           f"{oracle_budget} simulations per episode): an upper bound for any constant tuning.", ""]
+    write_atomic(out / "demo.md", "\n".join(md))
+    write_json(out / "demo.json", {"timings_s": timings, "train": msg, "policies": dict(pols)})
+    return {"timings": timings, "compare": cmp}
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    from rovtune.harness import positive_int
+
+    p = sub.add_parser("demo", help="reproduce, tune, train and compare in under 10 minutes (make demo)",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="results", metavar="DIR", help="output folder (default results)")
+    p.add_argument("--quick", action="store_true", help="tiny budgets: a smoke test of the whole pipeline")
+    p.add_argument("--episodes", type=positive_int, default=None,
+                   help="test-suite episodes of the comparison (default: all 500)")
+    p.add_argument("--tune-budget", type=positive_int, default=None,
+                   help=f"simulations per tuning method (default {TUNE_BUDGET})")
+    p.add_argument("--tune-episodes", type=positive_int, default=None,
+                   help=f"train episodes of the tuning objective (default {TUNE_EPISODES})")
+    p.add_argument("--train-timesteps", type=positive_int, default=None,
+                   help=f"PPO steps of the short training run (default {TRAIN_TIMESTEPS})")
+    p.add_argument("--oracle-budget", type=positive_int, default=None,
+                   help=f"oracle simulations per episode (default {ORACLE_BUDGET})")
+    p.add_argument("--skip-train", action="store_true", help="no training run")
+    p.add_argument("--threads", type=positive_int, default=None, help="engine threads (default: all cores)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    demo(args.out, quick=args.quick, episodes=args.episodes, tune_budget=args.tune_budget,
+         tune_episodes=args.tune_episodes, train_timesteps=args.train_timesteps,
+         oracle_budget=args.oracle_budget, skip_train=args.skip_train, threads=args.threads,
+         progress=not args.no_progress)
+    return 0

@@ -1,0 +1,652 @@
+"""Batched evaluation harness: run every episode of a scenario suite with one policy on
+the Rust engine, resumably and exactly.
+
+Episode ``i`` of a suite is episode 0 of the stream seeded ``base_seed + i``. Episodes
+run in batches of ``batch_size`` environments of one :class:`rovtune.Engine` with
+autoreset disabled: constant-gain policies on the fast path (:meth:`Engine.run_gains`),
+online policies in a decision loop (:meth:`Engine.step_gains` / :meth:`Engine.step`).
+
+Output folder (``evaluate(..., out=DIR)``):
+
+* ``run.json``: what ran (suite file hash, policy, columns) and timing;
+* ``episodes.part.csv``: finished batches, appended and fsync'ed as they finish (the
+  resume point; removed at the end);
+* ``episodes.csv``: one row per episode, sorted by episode, floats as Python ``repr``
+  (shortest round-trip), NaN as empty: byte-identical for any thread count, batch size
+  and backend;
+* ``summary.json``: per metric mean, median, std, 95 % t interval; success rate with a
+  Wilson interval; the same per current-speed bin;
+* ``iae_by_current.png``, ``trajectories.png``.
+
+Every final file is written to a temporary name, fsync'ed and renamed, so a run killed
+at any point leaves either the old file or the new one. ``resume=True`` keeps the
+finished episodes of the part file (dropping a torn last line) and runs only the rest.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+
+FORMAT_VERSION = 1
+DEFAULT_BATCH = 256
+#: Width of the current-speed bins of the summaries and box plots (m/s).
+CURRENT_BIN_WIDTH = 0.1
+#: Test aid: seconds to sleep after each finished batch (used by the kill-and-resume test).
+DELAY_ENV = "ROVTUNE_HARNESS_BATCH_DELAY"
+
+
+class HarnessError(ValueError):
+    """Bad harness input (suite, output folder, resume mismatch); the message says what."""
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+# --------------------------------------------------------------------------- suites
+
+
+def load_suite(spec, episodes: int | None = None):
+    """A :class:`Suite` from a built-in name (``paper``, ``train``, ``test``, ``stress``) or
+    a TOML path; ``episodes`` overrides its episode count."""
+    import rovtune as rt
+
+    if isinstance(spec, rt.Suite):
+        suite = spec
+    else:
+        spec = str(spec)
+        if spec in rt.builtin_suites():
+            suite = rt.Suite.builtin(spec)
+        elif os.path.exists(spec):
+            suite = rt.Suite.load(spec)  # ConfigError names field and file
+        else:
+            raise HarnessError(
+                f"unknown suite {spec!r}: not a built-in ({', '.join(rt.builtin_suites())}) "
+                "and no such file"
+            )
+    if episodes is not None:
+        if episodes < 1:
+            raise HarnessError(f"--episodes must be >= 1, got {episodes}")
+        suite = suite.with_overrides({"episodes": int(episodes)})
+    return suite
+
+
+def suite_hash(suite) -> str:
+    return hashlib.sha256(suite.to_toml().encode()).hexdigest()
+
+
+# --------------------------------------------------------------------------- rows
+
+
+def gain_columns() -> list[str]:
+    import rovtune as rt
+
+    return [f"gain_{n}" for n in rt.GAIN_NAMES]
+
+
+def columns() -> list[str]:
+    """Columns of ``episodes.csv``: ``episode, seed, path``, the scenario parameters
+    (``SCENARIO_NAMES``), the metrics (``METRIC_NAMES``) and the gains used
+    (``gain_<name>``: the constant gains, or for online policies their mean over the
+    episode's decisions)."""
+    import rovtune as rt
+
+    return ["episode", "seed", "path", *rt.SCENARIO_NAMES, *rt.METRIC_NAMES, *gain_columns()]
+
+
+def fmt(v) -> str:
+    """Fixed float formatting: shortest round-trip ``repr``, NaN as empty."""
+    v = float(v)
+    if math.isnan(v):
+        return ""
+    return repr(v)
+
+
+def _path_name(kind: float) -> str:
+    import rovtune as rt
+
+    k = int(round(float(kind))) if math.isfinite(kind) else -1
+    return rt.PATH_KINDS[k] if 0 <= k < len(rt.PATH_KINDS) else "?"
+
+
+def seeds_of(suite, episodes: Sequence[int]) -> np.ndarray:
+    return np.asarray([suite.base_seed + int(i) for i in episodes], dtype=np.uint64)
+
+
+def engine_kwargs(policy) -> dict[str, Any]:
+    kw = dict(policy.engine_kwargs())
+    kw["controller"] = policy.controller
+    return kw
+
+
+def run_batch(suite, policy, episodes: Sequence[int], threads: int | None = None) -> list[str]:
+    """Simulate ``episodes`` (indices into the suite) with ``policy`` in one engine and
+    return their CSV lines (each ending in a newline)."""
+    import rovtune as rt
+
+    episodes = [int(i) for i in episodes]
+    n = len(episodes)
+    seeds = seeds_of(suite, episodes)
+    gains = policy.episode_gains(suite, seeds, threads=threads)
+    eng = rt.Engine(suite, n, threads=threads, autoreset="disabled", **engine_kwargs(policy))
+    try:
+        obs = eng.reset(seeds)
+        scen = eng.scenarios()
+        if gains is not None:
+            used = np.ascontiguousarray(gains, dtype=np.float64)
+            eng.run_gains(used)
+        else:
+            used = _decision_loop(eng, policy, obs)
+        if not eng.done().all():
+            raise RuntimeError(f"episodes {episodes[0]}..{episodes[-1]} did not end (engine bug?)")
+        mets = eng.episode_metrics()
+    finally:
+        eng.close()
+    lines = []
+    for j, ep in enumerate(episodes):
+        cells = [str(ep), str(int(seeds[j])), _path_name(scen["path_kind"][j])]
+        cells += [fmt(scen[k][j]) for k in rt.SCENARIO_NAMES]
+        cells += [fmt(mets[k][j]) for k in rt.METRIC_NAMES]
+        cells += [fmt(v) for v in used[j]]
+        lines.append(",".join(cells) + "\n")
+    return lines
+
+
+def _decision_loop(eng, policy, obs) -> np.ndarray:
+    """Run an online policy to the end of every episode; mean gains per env."""
+    n = eng.num_envs
+    policy.start(eng, obs)
+    gsum = np.zeros((n, eng.gains().shape[1]))
+    cnt = np.zeros(n)
+    for _ in range(eng.max_decisions + 1):
+        active = ~eng.done()
+        if not active.any():
+            break
+        out = policy.act(eng, obs)
+        if policy.output == "gains":
+            obs = eng.step_gains(np.ascontiguousarray(out, dtype=np.float64))[0]
+        else:
+            obs = eng.step(np.ascontiguousarray(out, dtype=np.float32))[0]
+        gsum += eng.gains() * active[:, None]
+        cnt += active
+    return gsum / np.maximum(cnt, 1)[:, None]
+
+
+def _ray_task(suite_toml: str, policy, episodes, threads):
+    import rovtune as rt
+
+    return episodes, run_batch(rt.Suite.from_toml(suite_toml, "<ray task>"), policy, episodes, threads)
+
+
+# --------------------------------------------------------------------------- files
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(str(path), os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file, fsync, rename."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data.encode() if isinstance(data, str) else data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    _fsync_dir(path.parent)
+
+
+def write_json(path, obj) -> None:
+    write_atomic(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
+
+
+def _read_part(path: Path, header: str) -> dict[int, str]:
+    """Finished rows of a part file (``episode -> line``); a torn last line is dropped and
+    the file truncated to its last complete line."""
+    if not path.exists():
+        return {}
+    data = path.read_bytes()
+    end = data.rfind(b"\n") + 1
+    if end < len(data):
+        with open(path, "r+b") as f:
+            f.truncate(end)
+            f.flush()
+            os.fsync(f.fileno())
+        data = data[:end]
+    lines = data.decode().splitlines(keepends=True)
+    if not lines:
+        return {}
+    if lines[0] != header:
+        raise HarnessError(f"{path}: columns differ from this version's; remove it or drop --resume")
+    rows: dict[int, str] = {}
+    ncol = header.count(",")
+    for line in lines[1:]:
+        if line.count(",") != ncol:
+            continue  # cannot happen with whole-line appends; be safe
+        ep = int(line.split(",", 1)[0])
+        if ep in rows and rows[ep] != line:
+            raise HarnessError(f"{path}: episode {ep} appears twice with different results")
+        rows[ep] = line
+    return rows
+
+
+def read_episodes(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Columns of an ``episodes.csv`` (numbers as float64, NaN for empty; ``path`` as str)."""
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader)
+        rows = list(reader)
+    out: dict[str, np.ndarray] = {}
+    for k, name in enumerate(header):
+        vals = [r[k] for r in rows]
+        if name == "path":
+            out[name] = np.asarray(vals, dtype=object)
+        else:
+            out[name] = np.asarray([float(v) if v != "" else math.nan for v in vals], dtype=np.float64)
+    return out
+
+
+# --------------------------------------------------------------------------- summaries
+
+
+def current_key(names: Iterable[str]) -> str:
+    """The scenario column with the episode's (mean) current speed."""
+    names = list(names)
+    if "current_speed" in names:
+        return "current_speed"
+    for n in names:
+        if "current" in n and ("speed" in n or "mean" in n):
+            return n
+    raise HarnessError(f"no current-speed scenario parameter among {names}")
+
+
+def current_bins(values, width: float = CURRENT_BIN_WIDTH):
+    """Bin edges (multiples of ``width``) covering ``values`` and the bin index of each."""
+    v = np.asarray(values, dtype=np.float64)
+    lo = math.floor(np.nanmin(v) / width + 1e-9) * width
+    hi = math.ceil(np.nanmax(v) / width - 1e-9) * width
+    nb = max(1, int(round((hi - lo) / width)))
+    edges = lo + width * np.arange(nb + 1)
+    idx = np.clip(np.floor((v - lo) / width + 1e-9).astype(int), 0, nb - 1)
+    return edges, idx
+
+
+def bin_label(edges, k: int) -> str:
+    last = k == len(edges) - 2
+    return f"[{edges[k]:.1f}, {edges[k + 1]:.1f}{']' if last else ')'}"
+
+
+def summarize(cols: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Per-metric statistics, success rate and per-current-bin statistics."""
+    import rovtune as rt
+
+    from rovtune import stats
+
+    n = len(cols["episode"])
+    succ = cols["success"]
+    k = float(np.nansum(succ))
+    lo, hi = stats.wilson(k, n)
+    out: dict[str, Any] = {
+        "episodes": n,
+        "success_rate": {"mean": k / n if n else None, "ci95": [lo, hi], "successes": int(k)},
+        "metrics": {m: stats.describe(cols[m]) for m in rt.METRIC_NAMES},
+    }
+    ck = current_key(cols)
+    edges, idx = current_bins(cols[ck])
+    bins = []
+    for b in range(len(edges) - 1):
+        sel = idx == b
+        nb = int(sel.sum())
+        kb = float(np.nansum(succ[sel]))
+        bins.append({
+            "bin": bin_label(edges, b), "low": float(edges[b]), "high": float(edges[b + 1]), "n": nb,
+            "iae_cross_track": stats.describe(cols["iae_cross_track"][sel]),
+            "success_rate": kb / nb if nb else None,
+        })
+    out["by_current_speed"] = {"column": ck, "bins": bins}
+    return out
+
+
+# --------------------------------------------------------------------------- evaluate
+
+
+def _progress(total: int, initial: int, desc: str, enabled: bool):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, desc=desc, unit="ep", disable=not enabled,
+                dynamic_ncols=True, file=sys.stderr)
+
+
+def plan_batches(pending: Sequence[int], batch_size: int) -> list[list[int]]:
+    return [list(pending[i:i + batch_size]) for i in range(0, len(pending), batch_size)]
+
+
+def evaluate(
+    suite,
+    policy,
+    out: str | os.PathLike,
+    *,
+    batch_size: int = DEFAULT_BATCH,
+    threads: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    ray_num_cpus: int | None = 2,
+    resume: bool = False,
+    progress: bool = True,
+    plots: bool = True,
+    trajectories: int = 4,
+    label: str | None = None,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Evaluate ``policy`` (a :class:`rovtune.policies.Policy` or spec string) on every
+    episode of ``suite`` (a :class:`Suite`, built-in name or TOML path); write the output
+    folder described in the module docstring and return the summary."""
+    from rovtune.policies import make_policy
+
+    suite = load_suite(suite)
+    policy = make_policy(policy)
+    if batch_size < 1:
+        raise HarnessError(f"batch size must be >= 1, got {batch_size}")
+    if backend not in ("local", "ray"):
+        raise HarnessError(f"backend must be 'local' or 'ray', got {backend!r}")
+    if threads is not None and threads < 1:
+        raise HarnessError(f"threads must be >= 1, got {threads}")
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    outdir = Path(out)
+    outdir.mkdir(parents=True, exist_ok=True)
+    cols = columns()
+    header = ",".join(cols) + "\n"
+    n = suite.episodes
+    meta = {
+        "format": FORMAT_VERSION,
+        "suite": suite.name,
+        "suite_sha256": suite_hash(suite),
+        "episodes": n,
+        "base_seed": suite.base_seed,
+        "policy": policy.describe(),
+        "columns": cols,
+    }
+    run_path, part_path = outdir / "run.json", outdir / "episodes.part.csv"
+    final_path = outdir / "episodes.csv"
+    done: dict[int, str] = {}
+    if resume and run_path.exists():
+        try:
+            old = json.loads(run_path.read_text())
+        except json.JSONDecodeError:
+            old = {}
+        mismatch = [k for k in ("format", "suite_sha256", "episodes", "policy", "columns") if old.get(k) != meta[k]]
+        if mismatch:
+            raise HarnessError(
+                f"{outdir} holds results of a different run (differs in: {', '.join(mismatch)}); "
+                "use another --out or drop --resume"
+            )
+        if final_path.exists() and not part_path.exists():
+            done = {int(line.split(",", 1)[0]): line for line in final_path.read_text().splitlines(True)[1:]}
+        else:
+            done = _read_part(part_path, header)
+        done = {k: v for k, v in done.items() if 0 <= k < n}
+    else:
+        for p in (part_path, final_path, outdir / "summary.json"):
+            if p.exists():
+                p.unlink()
+    meta_run = dict(meta, started=time.strftime("%Y-%m-%dT%H:%M:%S"))
+    write_json(run_path, meta_run)
+    if not part_path.exists():
+        with open(part_path, "wb") as f:
+            f.write(header.encode())
+            for ep in sorted(done):
+                f.write(done[ep].encode())
+            f.flush()
+            os.fsync(f.fileno())
+        _fsync_dir(outdir)
+
+    pending = [i for i in range(n) if i not in done]
+    batches = plan_batches(pending, batch_size)
+    delay = float(os.environ.get(DELAY_ENV, "0") or 0)
+    name = label or policy.spec
+    if resume and done:
+        log(f"resume: {len(done)} of {n} episodes already done, {len(pending)} to go")
+
+    def on_done(eps: list[int], lines: list[str]) -> None:
+        with open(part_path, "ab") as f:
+            f.write("".join(lines).encode())
+            f.flush()
+            os.fsync(f.fileno())
+        for ep, line in zip(eps, lines):
+            done[ep] = line
+        bar.update(len(eps))
+        if delay:
+            time.sleep(delay)
+
+    t0 = time.perf_counter()
+    bar = _progress(n, n - len(pending), f"{name} on {suite.name}", progress)
+    try:
+        if backend == "local":
+            for eps in batches:
+                on_done(eps, run_batch(suite, policy, eps, threads))
+        else:
+            _run_ray(suite, policy, batches, threads, ray_address, ray_num_cpus, on_done)
+    except KeyboardInterrupt:
+        bar.close()
+        log(f"interrupted: {len(done)} of {n} episodes are saved in {part_path}; rerun with --resume")
+        raise
+    bar.close()
+    wall = time.perf_counter() - t0
+
+    missing = [i for i in range(n) if i not in done]
+    if missing:
+        raise RuntimeError(f"episodes missing after the run: {missing[:10]}")
+    body = header + "".join(done[i] for i in range(n))
+    write_atomic(final_path, body)
+    part_path.unlink()
+    _fsync_dir(outdir)
+
+    cols_data = read_episodes(final_path)
+    summary = summarize(cols_data)
+    summary = {"suite": suite.name, "policy": policy.describe(), **summary}
+    write_json(outdir / "summary.json", _jsonable(summary))
+    meta_run.update(finished=time.strftime("%Y-%m-%dT%H:%M:%S"), wall_time_s=wall,
+                    episodes_run=len(pending), backend=backend, batch_size=batch_size,
+                    threads=threads, episodes_per_s=(len(pending) / wall if wall > 0 else None))
+    write_json(run_path, _jsonable(meta_run))
+    if plots:
+        make_plots(suite, policy, cols_data, outdir, trajectories=trajectories, threads=threads, label=name)
+    summary["wall_time_s"] = wall
+    summary["episodes_run"] = len(pending)
+    return summary
+
+
+def _run_ray(suite, policy, batches, threads, address, num_cpus, on_done) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise HarnessError("--backend ray needs ray (pip install 'rovtune[ray]')") from None
+    started = False
+    if not ray.is_initialized():
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+        started = True
+    try:
+        task = ray.remote(num_cpus=1)(_ray_task)
+        toml = suite.to_toml()
+        pol_ref = ray.put(policy)
+        pending = [task.remote(toml, pol_ref, eps, threads or 1) for eps in batches]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            for ref in ready:
+                eps, lines = ray.get(ref)
+                on_done(eps, lines)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    return obj
+
+
+# --------------------------------------------------------------------------- plots
+
+
+def record_trajectories(suite, policy, episodes: Sequence[int], threads=None) -> list[dict]:
+    """Trajectories of a few episodes: full-rate :func:`trace_episode` for constant-gain
+    policies, one point per decision for online policies; with each episode's path."""
+    import rovtune as rt
+
+    episodes = list(episodes)
+    if not episodes:
+        return []
+    seeds = seeds_of(suite, episodes)
+    n = len(episodes)
+    eng = rt.Engine(suite, n, threads=threads, autoreset="disabled", **engine_kwargs(policy))
+    out = []
+    try:
+        obs = eng.reset(seeds)
+        paths = [eng.path_points(j, 512) for j in range(n)]
+        gains = policy.episode_gains(suite, seeds, threads=threads)
+        if gains is not None:
+            for j, ep in enumerate(episodes):
+                tr = rt.trace_episode(suite, int(seeds[j]), np.ascontiguousarray(gains[j]),
+                                      controller=policy.controller)
+                out.append({"episode": ep, "x": np.asarray(tr["x"]), "y": np.asarray(tr["y"]), "path": paths[j],
+                            "iae": tr["metrics"]["iae_cross_track"]})
+        else:
+            st = eng.state()
+            xs, ys = [st["x"].copy()], [st["y"].copy()]
+            policy.start(eng, obs)
+            for _ in range(eng.max_decisions + 1):
+                if eng.done().all():
+                    break
+                act = policy.act(eng, obs)
+                obs = (eng.step_gains(act) if policy.output == "gains" else eng.step(act))[0]
+                st = eng.state()
+                xs.append(st["x"].copy())
+                ys.append(st["y"].copy())
+            mets = eng.episode_metrics()
+            X, Y = np.array(xs), np.array(ys)
+            for j, ep in enumerate(episodes):
+                keep = np.r_[True, np.any(np.diff(np.c_[X[:, j], Y[:, j]], axis=0) != 0, axis=1)]
+                out.append({"episode": ep, "x": X[keep, j], "y": Y[keep, j], "path": paths[j],
+                            "iae": float(mets["iae_cross_track"][j])})
+    finally:
+        eng.close()
+    return out
+
+
+def make_plots(suite, policy, cols, outdir: Path, *, trajectories: int = 4, threads=None, label=None) -> None:
+    from rovtune import plots
+
+    ck = current_key(cols)
+    edges, idx = current_bins(cols[ck])
+    groups = [cols["iae_cross_track"][idx == b] for b in range(len(edges) - 1)]
+    plots.box_by_bin(
+        {label or policy.spec: groups}, [bin_label(edges, b) for b in range(len(edges) - 1)],
+        outdir / "iae_by_current.png", xlabel="mean current speed bin (m/s)",
+        ylabel="cross-track IAE (m s)", title=f"{label or policy.spec} on {suite.name}",
+    )
+    k = min(trajectories, suite.episodes)
+    if k > 0:
+        trajs = record_trajectories(suite, policy, range(k), threads=threads)
+        plots.trajectories(trajs, outdir / "trajectories.png", title=f"{label or policy.spec} on {suite.name}")
+
+
+# --------------------------------------------------------------------------- CLI
+
+_EVAL_DOC = """Evaluate one policy on every episode of a suite (episode i: seed base_seed + i).
+
+Writes OUT/episodes.csv (one row per episode: seed, scenario parameters, every metric,
+the gains used), OUT/summary.json (per metric mean, median, 95 % CI; success rate), and
+OUT/iae_by_current.png, OUT/trajectories.png. Results are appended batch by batch; a
+killed run continues with --resume, and episodes.csv is byte-identical for any
+--threads, --batch-size and --backend.
+
+Policy specs:
+  paper                        the paper's fixed fuzzy P+ID settings
+  pid                          conventional PID (eq. 8)
+  optimized[:GAINS.json]       fixed gains from `rovtune tune` (default: shipped CMA-ES gains)
+  schedule[:TABLE.json|.toml]  gain table over (u_cmd, current speed), bilinear interpolation
+  schedule:module:function     a Python gain schedule f(u_cmd, current_speed) -> gains
+  oracle[:BUDGET]              per-episode best constant gains (CMA-ES, BUDGET sims/episode)
+  oracle-ext[:BUDGET]          the same, also searching k_N and psi_l
+  sb3:MODEL_DIR                a trained stable-baselines3 model folder
+"""
+
+
+def add_parser(sub):
+    import argparse
+
+    from rovtune.compare import _common_eval_args
+
+    p = sub.add_parser("evaluate", help="evaluate one policy on a suite (episodes.csv, summary.json, plots)",
+                       description=_EVAL_DOC, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--suite", required=True, help="built-in suite name (paper, train, test, stress) or TOML file")
+    p.add_argument("--policy", required=True, metavar="SPEC", help="policy spec (see above)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--trajectories", type=int, choices=range(0, 17), default=4, metavar="K",
+                   help="episodes drawn in trajectories.png (default 4; 0: none)")
+    _common_eval_args(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    suite = load_suite(args.suite, args.episodes)
+    s = evaluate(suite, args.policy, args.out, batch_size=args.batch_size, threads=args.threads,
+                 backend=args.backend, ray_address=args.ray_address, ray_num_cpus=args.ray_num_cpus,
+                 resume=args.resume, progress=not args.no_progress, plots=not args.no_plots,
+                 trajectories=args.trajectories)
+    m = s["metrics"]
+    sr = s["success_rate"]
+    print(f"{args.policy} on {suite.name}: {s['episodes']} episodes ({s['episodes_run']} run now, "
+          f"{s['wall_time_s']:.1f} s)")
+    for k in ("iae_cross_track", "rms_cross_track", "rms_heading_error", "rudder_variation", "converge_time"):
+        d = m[k]
+        if d["mean"] is None:
+            continue
+        print(f"  {k:20s} mean {d['mean']:.4g} [{d['ci95'][0]:.4g}, {d['ci95'][1]:.4g}]  median {d['median']:.4g}"
+              + (f"  ({d['n_missing']} never)" if k == "converge_time" and d["n_missing"] else ""))
+    print(f"  success rate         {100 * sr['mean']:.1f} % [{100 * sr['ci95'][0]:.1f}, {100 * sr['ci95'][1]:.1f}]")
+    print(f"wrote {Path(args.out) / 'episodes.csv'} and summary.json")
+    return 0

@@ -1,0 +1,628 @@
+"""``rovtune train``: train a stable-baselines3 agent that retunes the fuzzy P+ID gains online.
+
+Usage (also ``python -m rovtune.train``)::
+
+    rovtune train --algo ppo --timesteps 500000 --num-envs 32 --seed 0 --out runs/ppo
+
+Hyperparameters come from rl-zoo3-style YAML keyed by the environment id
+(``rovtune/FuzzyPidTuning-v0``): ``--hyperparams FILE``, else ``agents/hyperparams/{algo}.yml``
+relative to the working directory when it exists, else the built-in defaults of this module
+(:data:`DEFAULT_HYPERPARAMS`; the package never imports from ``agents/``). The section's
+``env_kwargs`` give the environment defaults that ``--suite``, ``--action-mode`` and
+``--decision-periods`` override.
+
+The output folder receives ``config.yaml`` (everything needed to rebuild the environment and
+the agent: algorithm, hyperparameters, engine keyword arguments, the suite's full TOML),
+``command.txt``, ``checkpoints/`` (periodic model and ``VecNormalize`` snapshots), ``tb/``
+(TensorBoard, when ``tensorboard`` is importable), ``model.zip``, ``vecnormalize.pkl`` and
+``train_log.json`` (wall time, fraction of it spent inside the engine, final evaluation on
+held-out episodes of ``--eval-suite`` paired against the paper's fixed settings).
+
+:func:`load_policy` loads such a folder for the evaluation harness. stable-baselines3 and
+torch are imported only when training or loading (extra ``rovtune[agents]``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import importlib.util
+import json
+import math
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+import rovtune
+from rovtune.envs.options import resolve_suite, suite_label
+
+#: Gymnasium id the hyperparameter files are keyed by (rl-zoo3 layout).
+ENV_ID = "rovtune/FuzzyPidTuning-v0"
+#: Algorithms ``rovtune train`` knows.
+ALGOS = ("ppo", "sac", "td3")
+#: Engine keyword arguments recorded in ``config.yaml`` and accepted in ``env_kwargs``.
+ENV_KWARGS = (
+    "suite",
+    "decision_periods",
+    "action_mode",
+    "gain_ranges",
+    "residual_scale",
+    "controller",
+    "reward_weights",
+    "project_certified",
+)
+#: Keys of a hyperparameter section that are not arguments of the algorithm.
+_NON_ALGO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "noise_type", "noise_std")
+#: rl-zoo3 keys ``rovtune train`` does not support (it raises rather than ignore them).
+_UNSUPPORTED_KEYS = ("env_wrapper", "vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs")
+
+_ENV_DEFAULTS: dict[str, Any] = {
+    "suite": "train",
+    "decision_periods": 10,
+    "action_mode": "absolute",
+    "gain_ranges": None,
+    "residual_scale": 0.5,
+    "controller": "fuzzy",
+    "reward_weights": None,
+    "project_certified": False,
+}
+
+#: Built-in hyperparameters (the same content as ``agents/hyperparams/{algo}.yml``).
+DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
+    "ppo": {
+        "n_envs": 64,
+        "n_timesteps": 600000,
+        "policy": "MlpPolicy",
+        "normalize": "dict(norm_obs=True, norm_reward=True)",
+        "n_steps": 100,
+        "batch_size": 800,
+        "n_epochs": 5,
+        "gamma": 0.98,
+        "gae_lambda": 0.92,
+        "learning_rate": "lin_5e-4",
+        "clip_range": 0.2,
+        "ent_coef": 0.0,
+        "vf_coef": 0.5,
+        "max_grad_norm": 0.5,
+        "policy_kwargs": "dict(log_std_init=-1.0, ortho_init=True, net_arch=dict(pi=[64, 64], vf=[64, 64]))",
+        "env_kwargs": {"suite": "train", "action_mode": "residual", "decision_periods": 10},
+    },
+    "sac": {
+        "n_envs": 16,
+        "n_timesteps": 200000,
+        "policy": "MlpPolicy",
+        "normalize": "dict(norm_obs=True, norm_reward=False)",
+        "learning_rate": 0.0003,
+        "buffer_size": 200000,
+        "batch_size": 256,
+        "learning_starts": 2000,
+        "gamma": 0.98,
+        "tau": 0.02,
+        "train_freq": 1,
+        "gradient_steps": 4,
+        "ent_coef": "auto",
+        "policy_kwargs": "dict(net_arch=[64, 64], log_std_init=-1.0)",
+        "env_kwargs": {"suite": "train", "action_mode": "residual", "decision_periods": 10},
+    },
+    "td3": {
+        "n_envs": 16,
+        "n_timesteps": 200000,
+        "policy": "MlpPolicy",
+        "normalize": "dict(norm_obs=True, norm_reward=False)",
+        "learning_rate": 0.001,
+        "buffer_size": 200000,
+        "batch_size": 256,
+        "learning_starts": 2000,
+        "gamma": 0.98,
+        "train_freq": 1,
+        "gradient_steps": 4,
+        "noise_type": "normal",
+        "noise_std": 0.1,
+        "policy_kwargs": "dict(net_arch=[64, 64])",
+        "env_kwargs": {"suite": "train", "action_mode": "residual", "decision_periods": 10},
+    },
+}
+
+
+class LinearSchedule:
+    """``progress_remaining * initial`` (rl-zoo3's ``lin_<value>`` strings); picklable."""
+
+    def __init__(self, initial: float) -> None:
+        self.initial = float(initial)
+
+    def __call__(self, progress_remaining: float) -> float:
+        return progress_remaining * self.initial
+
+    def __repr__(self) -> str:
+        return f"LinearSchedule({self.initial!r})"
+
+
+# ---------------------------------------------------------------------------- hyperparameters
+def hyperparams_path(algo: str, path: str | os.PathLike[str] | None) -> Path | None:
+    """The YAML file to read: ``path``, else ``agents/hyperparams/{algo}.yml`` if it exists."""
+    if path is not None:
+        return Path(path)
+    candidate = Path("agents") / "hyperparams" / f"{algo}.yml"
+    return candidate if candidate.is_file() else None
+
+
+def load_hyperparams(algo: str, path: str | os.PathLike[str] | None = None) -> tuple[dict[str, Any], str]:
+    """The hyperparameter section for :data:`ENV_ID` and where it came from.
+
+    rl-zoo3 layout: the file maps environment ids (or ``default``) to sections.
+    """
+    if algo not in ALGOS:
+        raise rovtune.ConfigError(f"algo: {algo!r} is not one of {list(ALGOS)}")
+    file = hyperparams_path(algo, path)
+    if file is None:
+        return copy.deepcopy(DEFAULT_HYPERPARAMS[algo]), "builtin"
+    if not file.is_file():
+        raise rovtune.ConfigError(f"hyperparams: file {str(file)!r} does not exist")
+    with open(file) as f:
+        data = yaml.safe_load(f) or {}
+    if not isinstance(data, dict):
+        raise rovtune.ConfigError(f"hyperparams: {file}: expected a mapping of env ids")
+    section = data.get(ENV_ID, data.get("default"))
+    if not isinstance(section, dict):
+        raise rovtune.ConfigError(f"hyperparams: {file}: no section {ENV_ID!r} (or 'default')")
+    return copy.deepcopy(section), str(file)
+
+
+def _eval_python(text: str, field: str) -> Any:
+    """Evaluate rl-zoo3's ``dict(...)`` strings with nothing but ``dict``, ``nn`` and ``th``."""
+    import torch
+
+    namespace = {"__builtins__": {}, "dict": dict, "list": list, "tuple": tuple,
+                 "nn": torch.nn, "th": torch, "True": True, "False": False, "None": None}
+    try:
+        return eval(text, namespace)  # noqa: S307 - restricted namespace, config files only
+    except Exception as exc:  # pragma: no cover - message path
+        raise rovtune.ConfigError(f"hyperparams: {field}: cannot evaluate {text!r}: {exc}") from exc
+
+
+def prepare_hyperparams(
+    algo: str, section: dict[str, Any], act_dim: int
+) -> tuple[str, dict[str, Any], dict[str, Any] | None]:
+    """Split a section into ``(policy, algorithm kwargs, VecNormalize kwargs or None)``."""
+    hp = copy.deepcopy(section)
+    for key in _UNSUPPORTED_KEYS:
+        if key in hp:
+            raise rovtune.ConfigError(f"hyperparams: {key!r} is not supported by rovtune train")
+    policy = hp.pop("policy", "MlpPolicy")
+    normalize = hp.pop("normalize", False)
+    noise_type = hp.pop("noise_type", None)
+    noise_std = hp.pop("noise_std", 0.1)
+    for key in ("n_envs", "n_timesteps", "env_kwargs"):
+        hp.pop(key, None)
+    norm_kwargs: dict[str, Any] | None = None
+    if isinstance(normalize, str):
+        normalize = _eval_python(normalize, "normalize")
+    if isinstance(normalize, dict):
+        norm_kwargs = dict(normalize)
+    elif normalize:
+        norm_kwargs = {}
+    if norm_kwargs is not None and "gamma" in hp:
+        norm_kwargs["gamma"] = hp["gamma"]
+    for key in ("learning_rate", "clip_range", "clip_range_vf"):
+        value = hp.get(key)
+        if isinstance(value, str):
+            kind, _, number = value.partition("_")
+            if kind != "lin":
+                raise rovtune.ConfigError(f"hyperparams: {key}: unknown schedule {value!r}")
+            hp[key] = LinearSchedule(float(number))
+    for key in ("policy_kwargs", "replay_buffer_kwargs"):
+        if isinstance(hp.get(key), str):
+            hp[key] = _eval_python(hp[key], key)
+    if isinstance(hp.get("train_freq"), list):
+        hp["train_freq"] = tuple(hp["train_freq"])
+    if noise_type is not None:
+        from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+        cls = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}.get(
+            str(noise_type).strip()
+        )
+        if cls is None:
+            raise rovtune.ConfigError(f"hyperparams: noise_type: unknown {noise_type!r}")
+        hp["action_noise"] = cls(mean=np.zeros(act_dim), sigma=float(noise_std) * np.ones(act_dim))
+    return policy, hp, norm_kwargs
+
+
+def _algo_class(algo: str) -> Any:
+    import stable_baselines3
+
+    return {"ppo": stable_baselines3.PPO, "sac": stable_baselines3.SAC, "td3": stable_baselines3.TD3}[algo]
+
+
+# ---------------------------------------------------------------------------- CLI
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``train`` subcommand to an ``argparse`` subparsers object."""
+    parser = subparsers.add_parser(
+        "train",
+        help="train an SB3 agent (PPO, SAC, TD3) that retunes the fuzzy gains online",
+        description=__doc__.split("\n\n")[0] if __doc__ else None,
+    )
+    _add_arguments(parser)
+    return parser
+
+
+def _add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--algo", choices=ALGOS, default="ppo", help="algorithm (default: ppo)")
+    parser.add_argument("--hyperparams", default=None, metavar="YAML",
+                        help="rl-zoo3-style hyperparameter file (default: agents/hyperparams/{algo}.yml "
+                        "if it exists, else built-in defaults)")
+    parser.add_argument("--timesteps", type=int, default=None,
+                        help="environment steps to train (default: n_timesteps of the YAML; "
+                        "with --resume: steps to add)")
+    parser.add_argument("--num-envs", type=int, default=None, help="parallel environments (default: n_envs)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed of agent and training episodes")
+    parser.add_argument("--suite", default=None, help="training suite: builtin name or TOML path (default: train)")
+    parser.add_argument("--eval-suite", default="test", help="held-out evaluation suite (default: test)")
+    parser.add_argument("--eval-episodes", type=int, default=None,
+                        help="episodes of the final evaluation (default: all of the eval suite; 0: skip)")
+    parser.add_argument("--action-mode", choices=("absolute", "residual", "extended"), default=None,
+                        help="action mapping (default: env_kwargs of the YAML)")
+    parser.add_argument("--decision-periods", type=int, default=None,
+                        help="control periods per decision step (default: env_kwargs of the YAML)")
+    parser.add_argument("--out", default=None, help="output folder (default: logs/{algo}_s{seed})")
+    parser.add_argument("--resume", default=None, metavar="CHECKPOINT",
+                        help="continue training from a model .zip (a checkpoint or a run's model.zip)")
+    parser.add_argument("--threads", type=int, default=None, help="engine worker threads (default: all cores)")
+    parser.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (default: 1)")
+    parser.add_argument("--checkpoint-every", type=int, default=100000,
+                        help="environment steps between checkpoints (default: 100000)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
+    parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (default: 0)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The stand-alone parser of ``python -m rovtune.train``."""
+    parser = argparse.ArgumentParser(prog="rovtune train", description=__doc__.split("\n\n")[0])
+    _add_arguments(parser)
+    return parser
+
+
+def _command_line(args: argparse.Namespace) -> str:
+    """A ``rovtune train`` command reproducing ``args``."""
+    words = ["rovtune", "train"]
+    for action in build_parser()._actions:
+        if not action.option_strings or action.dest == "help":
+            continue
+        value = getattr(args, action.dest, None)
+        flag = action.option_strings[0]
+        if isinstance(action, argparse._StoreTrueAction):
+            if value:
+                words.append(flag)
+        elif value is not None and value != action.default:
+            words += [flag, str(value)]
+    return shlex.join(words)
+
+
+# ---------------------------------------------------------------------------- training
+def run(args: argparse.Namespace) -> int:
+    """Execute ``rovtune train`` with parsed ``args``; returns the exit code."""
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from rovtune.sb3 import RovtuneVecEnv
+
+    torch.set_num_threads(max(1, int(args.torch_threads)))
+    section, source = load_hyperparams(args.algo, args.hyperparams)
+    env_kwargs = {**_ENV_DEFAULTS, **(section.get("env_kwargs") or {})}
+    unknown = sorted(set(env_kwargs) - set(ENV_KWARGS))
+    if unknown:
+        raise rovtune.ConfigError(f"hyperparams: env_kwargs: unknown key(s) {unknown}")
+    if args.suite is not None:
+        env_kwargs["suite"] = args.suite
+    if args.action_mode is not None:
+        env_kwargs["action_mode"] = args.action_mode
+    if args.decision_periods is not None:
+        env_kwargs["decision_periods"] = args.decision_periods
+    num_envs = int(args.num_envs if args.num_envs is not None else section.get("n_envs", 16))
+    timesteps = int(float(args.timesteps if args.timesteps is not None else section.get("n_timesteps", 100000)))
+    section["n_envs"], section["n_timesteps"] = num_envs, timesteps
+    section["env_kwargs"] = {k: env_kwargs[k] for k in ENV_KWARGS}
+    out = Path(args.out or f"logs/{args.algo}_s{args.seed}")
+    out.mkdir(parents=True, exist_ok=True)
+
+    suite = resolve_suite(env_kwargs["suite"])
+    engine_args = {k: env_kwargs[k] for k in ENV_KWARGS if k != "suite"}
+    venv = RovtuneVecEnv(suite, num_envs, threads=args.threads, **engine_args)
+    policy, algo_kwargs, norm_kwargs = prepare_hyperparams(args.algo, section, venv.engine.act_dim)
+    config = {
+        "algo": args.algo,
+        "env_id": ENV_ID,
+        "rovtune_version": rovtune.__version__,
+        "seed": args.seed,
+        "num_envs": num_envs,
+        "timesteps": timesteps,
+        "hyperparams_source": source,
+        "hyperparams": section,
+        "normalize": norm_kwargs,
+        "env": {"suite": suite_label(env_kwargs["suite"]), **engine_args},
+        "suite_toml": suite.to_toml(),
+        "eval_suite": args.eval_suite,
+        "resume": args.resume,
+        "command": _command_line(args),
+    }
+    with open(out / "config.yaml", "w") as f:
+        yaml.safe_dump(config, f, sort_keys=False)
+    (out / "command.txt").write_text(config["command"] + "\n")
+
+    env: Any = venv
+    algo_cls = _algo_class(args.algo)
+    tb_dir = None
+    if not args.no_tensorboard and importlib.util.find_spec("tensorboard") is not None:
+        tb_dir = str(out / "tb")
+    if args.resume:
+        checkpoint = Path(args.resume)
+        if not checkpoint.is_file():
+            raise rovtune.ConfigError(f"resume: checkpoint {str(checkpoint)!r} does not exist")
+        stats = _vecnormalize_for(checkpoint)
+        if norm_kwargs is not None:
+            if stats is None:
+                raise rovtune.ConfigError(
+                    f"resume: no VecNormalize statistics found next to {str(checkpoint)!r}"
+                )
+            env = VecNormalize.load(str(stats), venv)
+            env.training = True
+        model = algo_cls.load(str(checkpoint), env=env, device="cpu", tensorboard_log=tb_dir)
+        model.set_random_seed(args.seed + model.num_timesteps)
+    else:
+        if norm_kwargs is not None:
+            env = VecNormalize(venv, **norm_kwargs)
+        model = algo_cls(policy, env, seed=args.seed, verbose=args.verbose, device="cpu",
+                         tensorboard_log=tb_dir, **algo_kwargs)
+    # Training episodes: streams suite.base_seed + seed * num_envs + i (disjoint from the
+    # held-out suites' seeds); a resumed run moves on to fresh streams.
+    offset = model.num_timesteps if args.resume else 0
+    env.seed(int(suite.base_seed) + int(args.seed) * num_envs + int(offset))
+
+    start_steps = model.num_timesteps
+    callbacks = [
+        CheckpointCallback(
+            save_freq=max(int(args.checkpoint_every) // num_envs, 1),
+            save_path=str(out / "checkpoints"),
+            name_prefix="model",
+            save_vecnormalize=True,
+        ),
+        EpisodeMetricsCallback(),
+    ]
+    progress = not args.no_progress and _progress_bar_available()
+    t0 = time.perf_counter()
+    model.learn(
+        total_timesteps=timesteps,
+        callback=CallbackList(callbacks),
+        progress_bar=progress,
+        reset_num_timesteps=not args.resume,
+        tb_log_name=args.algo,
+    )
+    train_time = time.perf_counter() - t0
+    model.save(str(out / "model.zip"))
+    if isinstance(env, VecNormalize):
+        env.save(str(out / "vecnormalize.pkl"))
+    log: dict[str, Any] = {
+        "algo": args.algo,
+        "wall_time_s": train_time,
+        "env_time_s": venv.engine_time,
+        "env_time_fraction": venv.engine_time / train_time if train_time > 0 else float("nan"),
+        "env_steps": int(model.num_timesteps - start_steps),
+        "num_timesteps": int(model.num_timesteps),
+        "steps_per_s": (model.num_timesteps - start_steps) / train_time if train_time > 0 else None,
+        "num_envs": num_envs,
+        "torch_threads": int(args.torch_threads),
+        "engine_threads": venv.engine.threads,
+    }
+    venv.close()
+    episodes = args.eval_episodes
+    if episodes is None or episodes > 0:
+        t1 = time.perf_counter()
+        norm = env if isinstance(env, VecNormalize) else None
+        if norm is not None:
+            norm.training = False
+        result = evaluate_on_suite(model, norm, config, args.eval_suite, episodes, threads=args.threads)
+        log["final_eval"] = summarize_paired(result["learned"], result["paper"])
+        log["final_eval"].update({"suite": suite_label(args.eval_suite), "episodes": result["episodes"],
+                                  "time_s": time.perf_counter() - t1})
+        _print_eval(log["final_eval"])
+    with open(out / "train_log.json", "w") as f:
+        json.dump(_jsonable(log), f, indent=2)
+    print(f"rovtune train: {log['num_timesteps']} steps in {train_time:.1f} s "
+          f"(engine {100 * log['env_time_fraction']:.1f}% of it); output in {out}")
+    return 0
+
+
+def _progress_bar_available() -> bool:
+    return importlib.util.find_spec("tqdm") is not None and importlib.util.find_spec("rich") is not None
+
+
+def _vecnormalize_for(checkpoint: Path) -> Path | None:
+    """The ``VecNormalize`` statistics saved with a checkpoint or a run's ``model.zip``."""
+    stem = checkpoint.stem  # model_12000_steps
+    parts = stem.rsplit("_", 2)
+    candidates = []
+    if len(parts) == 3 and parts[2] == "steps":
+        candidates.append(checkpoint.with_name(f"{parts[0]}_vecnormalize_{parts[1]}_steps.pkl"))
+    candidates += [checkpoint.with_name("vecnormalize.pkl"), checkpoint.parent.parent / "vecnormalize.pkl"]
+    return next((c for c in candidates if c.is_file()), None)
+
+
+def EpisodeMetricsCallback() -> Any:  # noqa: N802 - factory named like the class it builds
+    """An SB3 callback logging the mean SPEC metrics of finished episodes (``rollout/*``)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _EpisodeMetrics(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self._iae: list[float] = []
+            self._success: list[float] = []
+
+        def _on_step(self) -> bool:
+            dones = self.locals.get("dones")
+            infos = self.locals.get("infos")
+            if dones is None or infos is None:
+                return True
+            for i in np.flatnonzero(dones):
+                metrics = infos[i].get("metrics")
+                if metrics:
+                    self._iae.append(metrics.get("iae_cross_track", float("nan")))
+                    self._success.append(metrics.get("success", float("nan")))
+            return True
+
+        def _on_rollout_end(self) -> None:
+            if self._iae:
+                self.logger.record("rollout/iae_cross_track", float(np.nanmean(self._iae)))
+                self.logger.record("rollout/success_rate", float(np.nanmean(self._success)))
+                self._iae.clear()
+                self._success.clear()
+
+    return _EpisodeMetrics()
+
+
+# ---------------------------------------------------------------------------- evaluation
+def evaluate_on_suite(
+    model: Any,
+    vecnormalize: Any,
+    config: dict[str, Any],
+    suite: str | os.PathLike[str] | rovtune.Suite,
+    episodes: int | None = None,
+    *,
+    threads: int | None = None,
+    deterministic: bool = True,
+) -> dict[str, Any]:
+    """Run the policy and the paper's fixed settings on the same suite episodes (paired).
+
+    Episode ``i`` uses seed ``suite.base_seed + i`` (the suite convention), ``episodes``
+    defaults to ``suite.episodes``. Returns ``{"learned": metrics, "paper": metrics,
+    "episodes": n}`` with metric arrays (``rovtune.METRIC_NAMES``).
+    """
+    suite_obj = resolve_suite(suite)
+    n = int(episodes or suite_obj.episodes)
+    engine_args = {k: v for k, v in config["env"].items() if k != "suite"}
+    engine = rovtune.Engine(suite_obj, n, threads=threads, autoreset="disabled", **engine_args)
+    try:
+        seeds = np.arange(n, dtype=np.uint64) + np.uint64(suite_obj.base_seed)
+        obs = engine.reset(seeds=seeds)
+        for _ in range(engine.max_decisions + 1):
+            if engine.done().all():
+                break
+            inputs = vecnormalize.normalize_obs(obs) if vecnormalize is not None else obs
+            actions, _ = model.predict(inputs, deterministic=deterministic)
+            obs, _, _, _ = engine.step(np.ascontiguousarray(actions, dtype=np.float32))
+        learned = engine.episode_metrics()
+        engine.reset(seeds=seeds)
+        engine.run_gains(np.tile(rovtune.paper_gains(), (n, 1)))
+        paper = engine.episode_metrics()
+    finally:
+        engine.close()
+    return {"learned": learned, "paper": paper, "episodes": n}
+
+
+def summarize_paired(
+    learned: dict[str, np.ndarray], baseline: dict[str, np.ndarray], metric: str = "iae_cross_track"
+) -> dict[str, Any]:
+    """Mean, median and success rate of both, and the paired per-episode difference with a
+    95% confidence interval (normal approximation; negative = learned is better)."""
+    a = np.asarray(learned[metric], dtype=np.float64)
+    b = np.asarray(baseline[metric], dtype=np.float64)
+    diff = a - b
+    n = int(np.isfinite(diff).sum())
+    sd = float(np.nanstd(diff, ddof=1)) if n > 1 else float("nan")
+    half = 1.959963984540054 * sd / math.sqrt(n) if n > 1 else float("nan")
+    mean_b = float(np.nanmean(b))
+    return {
+        "metric": metric,
+        "learned": {"mean": float(np.nanmean(a)), "median": float(np.nanmedian(a)),
+                    "success_rate": float(np.nanmean(learned["success"]))},
+        "paper": {"mean": mean_b, "median": float(np.nanmedian(b)),
+                  "success_rate": float(np.nanmean(baseline["success"]))},
+        "paired_diff_mean": float(np.nanmean(diff)),
+        "paired_diff_ci95": [float(np.nanmean(diff) - half), float(np.nanmean(diff) + half)],
+        "paired_diff_median": float(np.nanmedian(diff)),
+        "relative_change_pct": 100.0 * float(np.nanmean(diff)) / mean_b if mean_b else float("nan"),
+        "wins": int((diff < 0).sum()),
+        "n": n,
+    }
+
+
+def _print_eval(summary: dict[str, Any]) -> None:
+    lo, hi = summary["paired_diff_ci95"]
+    print(
+        f"final evaluation on {summary.get('suite')} ({summary['n']} episodes), {summary['metric']}: "
+        f"learned mean {summary['learned']['mean']:.3f} / median {summary['learned']['median']:.3f} / "
+        f"success {summary['learned']['success_rate']:.3f}; paper mean {summary['paper']['mean']:.3f} / "
+        f"median {summary['paper']['median']:.3f} / success {summary['paper']['success_rate']:.3f}; "
+        f"paired diff {summary['paired_diff_mean']:+.3f} [{lo:+.3f}, {hi:+.3f}] "
+        f"({summary['relative_change_pct']:+.1f}%)"
+    )
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return None if not math.isfinite(float(value)) else float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+# ---------------------------------------------------------------------------- loading
+def load_policy(path: str | os.PathLike[str]) -> tuple[Any, Any, dict[str, Any]]:
+    """Load a trained agent: ``(model, vecnormalize_or_None, config)``.
+
+    ``path`` is a ``rovtune train`` output folder or a model ``.zip`` inside it (a checkpoint
+    under ``checkpoints/`` works too). The ``VecNormalize`` object comes back with
+    ``training=False`` and ``norm_reward=False`` and without a wrapped env: use
+    ``vecnormalize.normalize_obs(obs)`` before ``model.predict``. ``config`` is the run's
+    ``config.yaml``; ``config["env"]`` holds the engine keyword arguments (``suite`` label
+    included) and ``config["suite_toml"]`` the exact training suite.
+    """
+    import pickle
+
+    target = Path(path)
+    if target.is_dir():
+        folder, model_file = target, target / "model.zip"
+    else:
+        folder, model_file = target.parent, target
+        if not (folder / "config.yaml").is_file() and (folder.parent / "config.yaml").is_file():
+            folder = folder.parent
+    if not model_file.is_file():
+        raise rovtune.ConfigError(f"load_policy: no model file {str(model_file)!r}")
+    config_file = folder / "config.yaml"
+    if not config_file.is_file():
+        raise rovtune.ConfigError(f"load_policy: no config.yaml in {str(folder)!r}")
+    with open(config_file) as f:
+        config = yaml.safe_load(f)
+    model = _algo_class(config["algo"]).load(str(model_file), device="cpu")
+    stats = _vecnormalize_for(model_file)
+    vecnormalize = None
+    if stats is not None and config.get("normalize") is not None:
+        with open(stats, "rb") as f:
+            vecnormalize = pickle.load(f)
+        vecnormalize.training = False
+        vecnormalize.norm_reward = False
+    return model, vecnormalize, config
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m rovtune.train``."""
+    args = build_parser().parse_args(argv)
+    try:
+        return run(args)
+    except rovtune.ConfigError as exc:
+        print(f"rovtune train: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,269 @@
+//! Gains of the heading controller and the action mapping of the tuning problem (SPEC 9).
+//!
+//! A gain vector has [`NUM_GAINS`] entries in [`GAIN_NAMES`] order. An action in `[-1, 1]`
+//! maps to a gain through its range: log-scaled ranges as `lo (hi / lo)^((a + 1) / 2)`,
+//! linear ones as `lo + (hi - lo) (a + 1) / 2`. The mapping uses the deterministic
+//! [`crate::math::exp`] and [`crate::math::ln`].
+
+use crate::error::{Error, Result};
+use crate::math;
+use crate::Real;
+
+/// Number of gains in a gain vector.
+pub const NUM_GAINS: usize = 9;
+/// Gain names, in gain-vector order.
+pub const GAIN_NAMES: [&str; NUM_GAINS] = ["K", "lambda", "Ge", "Gu", "Kp", "KI", "KD", "k_N", "psi_l"];
+/// Index of fuzzy `K`.
+pub const G_K: usize = 0;
+/// Index of `lambda`.
+pub const G_LAM: usize = 1;
+/// Index of `Ge` (rad).
+pub const G_GE: usize = 2;
+/// Index of `Gu`.
+pub const G_GU: usize = 3;
+/// Index of `Kp`.
+pub const G_KP: usize = 4;
+/// Index of `KI`.
+pub const G_KI: usize = 5;
+/// Index of `KD`.
+pub const G_KD: usize = 6;
+/// Index of guidance `k_N` (1/m).
+pub const G_KN: usize = 7;
+/// Index of guidance `psi_l` (rad).
+pub const G_PSIL: usize = 8;
+
+/// The paper's settings (SPEC section 7).
+pub const PAPER_GAINS: [Real; NUM_GAINS] =
+    [5.0, 0.9, 10.0 * math::PI / 180.0, 0.35, 2.0, 1.0, 2.2, 0.3, math::PI / 2.0];
+
+/// Heading controller kind.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Controller {
+    /// Hybrid fuzzy P+ID (eq. 9).
+    Fuzzy,
+    /// Conventional PID (eq. 8): the fuzzy P+ID with a linear P term.
+    Pid,
+}
+
+/// How actions map to gains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActionMode {
+    /// 4 actions onto the ranges of K, lambda, Ge, Gu; the rest at the paper's values.
+    Absolute,
+    /// 4 actions move the normalised K, lambda, Ge, Gu around the paper's values.
+    Residual,
+    /// 9 actions onto the ranges of all gains.
+    Extended,
+}
+
+impl ActionMode {
+    /// Number of actions.
+    pub fn dim(self) -> usize {
+        match self {
+            ActionMode::Absolute | ActionMode::Residual => 4,
+            ActionMode::Extended => NUM_GAINS,
+        }
+    }
+}
+
+/// Range of one gain.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GainRange {
+    /// Lower end.
+    pub lo: Real,
+    /// Upper end.
+    pub hi: Real,
+    /// Log-scaled.
+    pub log: bool,
+}
+
+/// Default ranges: SPEC section 9 for the fuzzy gains; for the extended mode
+/// `Kp` [0.5, 8] log, `KI` [0.05, 4] log, `KD` [0.5, 8] log, `k_N` [0.05, 1.5] log,
+/// `psi_l` [0.2, pi/2] linear.
+pub const DEFAULT_RANGES: [GainRange; NUM_GAINS] = [
+    GainRange { lo: 1.0, hi: 12.0, log: true },
+    GainRange { lo: 0.0, hi: 1.0, log: false },
+    GainRange { lo: math::PI / 180.0, hi: 45.0 * math::PI / 180.0, log: true },
+    GainRange { lo: 0.05, hi: 1.5, log: true },
+    GainRange { lo: 0.5, hi: 8.0, log: true },
+    GainRange { lo: 0.05, hi: 4.0, log: true },
+    GainRange { lo: 0.5, hi: 8.0, log: true },
+    GainRange { lo: 0.05, hi: 1.5, log: true },
+    GainRange { lo: 0.2, hi: math::PI / 2.0, log: false },
+];
+
+impl GainRange {
+    /// Gain for a normalised coordinate `z` in [-1, 1].
+    #[inline]
+    pub fn from_unit(&self, z: Real) -> Real {
+        let f = 0.5 * (z.clamp(-1.0, 1.0) + 1.0);
+        if self.log {
+            self.lo * math::exp(f * math::ln(self.hi / self.lo))
+        } else {
+            self.lo + (self.hi - self.lo) * f
+        }
+    }
+    /// Normalised coordinate of a gain (clipped to [-1, 1]).
+    #[inline]
+    pub fn to_unit(&self, g: Real) -> Real {
+        let f = if self.log {
+            if self.hi > self.lo {
+                math::ln(g.max(Real::MIN_POSITIVE) / self.lo) / math::ln(self.hi / self.lo)
+            } else {
+                0.5
+            }
+        } else if self.hi > self.lo {
+            (g - self.lo) / (self.hi - self.lo)
+        } else {
+            0.5
+        };
+        (2.0 * f - 1.0).clamp(-1.0, 1.0)
+    }
+}
+
+/// Validate a range (names the gain in errors).
+pub fn check_range(name: &str, r: &GainRange) -> Result<()> {
+    let ok = r.lo.is_finite() && r.hi.is_finite() && r.lo <= r.hi && (!r.log || r.lo > 0.0);
+    if !ok {
+        return Err(Error::config("<engine>", &format!("gain_ranges.{name}"), format!("invalid range [{}, {}] (low <= high, finite, positive for log-scaled gains)", r.lo, r.hi)));
+    }
+    if name == "lambda" && (r.lo < 0.0 || r.hi > 1.0) {
+        return Err(Error::config("<engine>", "gain_ranges.lambda", "lambda must stay within [0, 1]"));
+    }
+    Ok(())
+}
+
+/// Check an absolute gain vector; the message names the gain and the environment.
+pub fn check_gains(g: &[Real], env: usize) -> Result<()> {
+    for (i, name) in GAIN_NAMES.iter().enumerate() {
+        if !g[i].is_finite() {
+            return Err(Error::action("gains", format!("env {env}: {name} = {} is not finite", g[i])));
+        }
+    }
+    let bad = |name: &str, cond: &str| Err(Error::action("gains", format!("env {env}: {name} = {} must be {cond}", g[GAIN_NAMES.iter().position(|n| *n == name).unwrap()])));
+    if g[G_K] <= 0.0 {
+        return bad("K", "> 0");
+    }
+    if !(0.0..=1.0).contains(&g[G_LAM]) {
+        return bad("lambda", "in [0, 1]");
+    }
+    if g[G_GE] <= 0.0 {
+        return bad("Ge", "> 0");
+    }
+    if g[G_GU] <= 0.0 {
+        return bad("Gu", "> 0");
+    }
+    for (idx, name) in [(G_KP, "Kp"), (G_KI, "KI"), (G_KD, "KD"), (G_KN, "k_N")] {
+        if g[idx] < 0.0 {
+            return bad(name, ">= 0");
+        }
+    }
+    if !(0.0..=math::PI).contains(&g[G_PSIL]) {
+        return bad("psi_l", "in [0, pi]");
+    }
+    Ok(())
+}
+
+/// The action mapping of an engine.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActionMap {
+    /// Mode.
+    pub mode: ActionMode,
+    /// Ranges of all gains.
+    pub ranges: [GainRange; NUM_GAINS],
+    /// Residual mode: largest move of a normalised gain.
+    pub residual_scale: Real,
+    /// Normalised coordinates of the paper gains.
+    pub paper_unit: [Real; NUM_GAINS],
+}
+
+impl ActionMap {
+    /// A mapping; validates ranges and scale.
+    pub fn new(mode: ActionMode, ranges: [GainRange; NUM_GAINS], residual_scale: Real) -> Result<Self> {
+        for (name, r) in GAIN_NAMES.iter().zip(ranges.iter()) {
+            check_range(name, r)?;
+        }
+        if !(residual_scale > 0.0 && residual_scale <= 2.0) {
+            return Err(Error::config("<engine>", "residual_scale", format!("must be in (0, 2], got {residual_scale}")));
+        }
+        let mut paper_unit = [0.0; NUM_GAINS];
+        for i in 0..NUM_GAINS {
+            paper_unit[i] = ranges[i].to_unit(PAPER_GAINS[i]);
+        }
+        Ok(ActionMap { mode, ranges, residual_scale, paper_unit })
+    }
+
+    /// Map one env's (already validated, finite) actions to gains.
+    #[inline]
+    pub fn map(&self, a: &[Real], out: &mut [Real; NUM_GAINS]) {
+        *out = PAPER_GAINS;
+        match self.mode {
+            ActionMode::Absolute => {
+                for i in 0..4 {
+                    out[i] = self.ranges[i].from_unit(a[i]);
+                }
+            }
+            ActionMode::Residual => {
+                for i in 0..4 {
+                    let z = (self.paper_unit[i] + self.residual_scale * a[i].clamp(-1.0, 1.0)).clamp(-1.0, 1.0);
+                    out[i] = self.ranges[i].from_unit(z);
+                }
+            }
+            ActionMode::Extended => {
+                for i in 0..NUM_GAINS {
+                    out[i] = self.ranges[i].from_unit(a[i]);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mapping_hits_range_ends_and_inverts() {
+        let m = ActionMap::new(ActionMode::Extended, DEFAULT_RANGES, 0.5).unwrap();
+        let mut g = [0.0; NUM_GAINS];
+        m.map(&[-1.0; NUM_GAINS], &mut g);
+        for i in 0..NUM_GAINS {
+            assert!((g[i] - DEFAULT_RANGES[i].lo).abs() < 1e-12 * DEFAULT_RANGES[i].lo.max(1.0), "{i}");
+        }
+        m.map(&[1.0; NUM_GAINS], &mut g);
+        for i in 0..NUM_GAINS {
+            assert!((g[i] - DEFAULT_RANGES[i].hi).abs() < 1e-12 * DEFAULT_RANGES[i].hi, "{i}");
+        }
+        let a = [0.3, -0.2, 0.9, -0.7, 0.1, 0.0, 0.5, -0.5, 0.25];
+        m.map(&a, &mut g);
+        for i in 0..NUM_GAINS {
+            assert!((DEFAULT_RANGES[i].to_unit(g[i]) - a[i]).abs() < 1e-12);
+        }
+        // log scale: the midpoint is the geometric mean
+        m.map(&[0.0; NUM_GAINS], &mut g);
+        assert!((g[G_K] - 12f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn residual_zero_is_paper() {
+        let m = ActionMap::new(ActionMode::Residual, DEFAULT_RANGES, 0.5).unwrap();
+        let mut g = [0.0; NUM_GAINS];
+        m.map(&[0.0; 4], &mut g);
+        for i in 0..NUM_GAINS {
+            assert!((g[i] - PAPER_GAINS[i]).abs() < 1e-12, "{i}: {} vs {}", g[i], PAPER_GAINS[i]);
+        }
+    }
+
+    #[test]
+    fn bad_gains_and_ranges_are_named() {
+        let mut g = PAPER_GAINS;
+        g[G_GE] = 0.0;
+        assert!(check_gains(&g, 3).unwrap_err().to_string().contains("env 3: Ge"));
+        g = PAPER_GAINS;
+        g[G_KI] = Real::NAN;
+        assert!(check_gains(&g, 0).unwrap_err().to_string().contains("KI"));
+        let mut r = DEFAULT_RANGES;
+        r[G_GU] = GainRange { lo: 2.0, hi: 1.0, log: true };
+        assert!(ActionMap::new(ActionMode::Absolute, r, 0.5).unwrap_err().to_string().contains("gain_ranges.Gu"));
+    }
+}

@@ -1,0 +1,773 @@
+//! The batch engine: N environments in blocks of [`W`] lanes, stepped together.
+//!
+//! Work is split into chunks of [`CHUNK_BLOCKS`] blocks (64 environments, a few tens of kB:
+//! cache-sized) that run on an owned rayon pool, or serially with `threads = 1`; both paths
+//! call the same chunk function, and no chunk reads another's state, so results are identical
+//! for any thread count. The batch is padded to a multiple of [`W`] with idle lanes (never
+//! reported) so every lane runs the same vector code. Nothing is allocated per step: outputs
+//! go into caller-provided buffers, inputs come from caller slices.
+//!
+//! Decision steps ([`Engine::step`]) apply actions or gains, run `decision_periods` control
+//! periods, and compute rewards and observations; [`Engine::run_gains`] is the fast path for
+//! fixed-gain evaluation (each block runs to the end of its episodes in one go).
+
+use rayon::prelude::*;
+
+use crate::control::*;
+use crate::error::{Error, Result};
+use crate::kernel::{self, Block, Coeffs, Ctx, Sample, W};
+use crate::math;
+use crate::suite::{Scenario, Suite};
+use crate::vehicle::Vehicle;
+use crate::Real;
+
+/// Blocks per parallel task.
+pub const CHUNK_BLOCKS: usize = 8;
+
+/// Observation entries (names; see the environment docs for scales).
+pub const OBS_NAMES: [&str; 28] = [
+    "cross_track",
+    "along_track",
+    "heading_error",
+    "course_error",
+    "yaw_rate",
+    "surge_error",
+    "u_cmd",
+    "sway_speed",
+    "ground_speed",
+    "curvature",
+    "curvature_10m",
+    "curvature_25m",
+    "current_along",
+    "current_across",
+    "interval_cross_track",
+    "interval_saturation",
+    "integral_term",
+    "progress",
+    "gain_K",
+    "gain_lambda",
+    "gain_Ge",
+    "gain_Gu",
+    "gain_Kp",
+    "gain_KI",
+    "gain_KD",
+    "gain_k_N",
+    "gain_psi_l",
+    "certified",
+];
+/// Observation size.
+pub const OBS_DIM: usize = OBS_NAMES.len();
+
+/// Autoreset semantics (Gymnasium's names).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Autoreset {
+    /// An env that ended is reset by the next step (its action ignored, reward 0).
+    NextStep,
+    /// An env that ends is reset in the same step; its last observation goes to `final_obs`.
+    SameStep,
+    /// Ended envs stay ended until reset with a mask.
+    Disabled,
+}
+
+/// Reward weights: `reward = -(w_ct sum|l_n| T + w_h sum e^2 T + w_d sum d^2 T) / (P T)` over
+/// the `P` control periods of a decision step, minus `w_div corridor (remaining time) / (P T)`
+/// when the episode ends by divergence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RewardWeights {
+    /// Weight of the cross-track error (1/m).
+    pub cross_track: Real,
+    /// Weight of the squared heading error (1/rad^2).
+    pub heading: Real,
+    /// Weight of the squared rudder angle (1/rad^2).
+    pub rudder: Real,
+    /// Weight of the divergence penalty.
+    pub divergence: Real,
+}
+
+impl Default for RewardWeights {
+    fn default() -> Self {
+        RewardWeights { cross_track: 1.0, heading: 0.1, rudder: 0.01, divergence: 1.0 }
+    }
+}
+
+/// Engine configuration (validated by [`Engine::new`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EngineConfig {
+    /// Worker threads (`None`: all cores; 1: serial).
+    pub threads: Option<usize>,
+    /// Control periods per decision step.
+    pub decision_periods: u32,
+    /// Action mapping.
+    pub action_mode: ActionMode,
+    /// Gain ranges.
+    pub ranges: [GainRange; NUM_GAINS],
+    /// Residual mode scale.
+    pub residual_scale: Real,
+    /// Heading controller.
+    pub controller: Controller,
+    /// Autoreset semantics.
+    pub autoreset: Autoreset,
+    /// Reward weights.
+    pub reward: RewardWeights,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        EngineConfig {
+            threads: None,
+            decision_periods: 10,
+            action_mode: ActionMode::Absolute,
+            ranges: DEFAULT_RANGES,
+            residual_scale: 0.5,
+            controller: Controller::Fuzzy,
+            autoreset: Autoreset::NextStep,
+            reward: RewardWeights::default(),
+        }
+    }
+}
+
+/// What a decision step applies.
+#[derive(Debug, Clone, Copy)]
+pub enum Input<'a> {
+    /// Actions, `num_envs * act_dim`, row-major.
+    Actions(&'a [Real]),
+    /// Absolute gains, `num_envs * NUM_GAINS`, row-major.
+    Gains(&'a [Real]),
+}
+
+/// Output buffers of a step or reset (each of `num_envs` rows).
+pub struct Outputs<'a> {
+    /// Observations, `num_envs * OBS_DIM`.
+    pub obs: &'a mut [f32],
+    /// Rewards.
+    pub reward: &'a mut [f32],
+    /// Terminated flags.
+    pub terminated: &'a mut [bool],
+    /// Truncated flags.
+    pub truncated: &'a mut [bool],
+    /// Last observation of envs reset in this step (same-step mode), `num_envs * OBS_DIM`.
+    pub final_obs: &'a mut [f32],
+}
+
+struct Shared<'a> {
+    suite: &'a Suite,
+    vehicles: &'a [Vehicle],
+    suite_vehicle: u16,
+    map: &'a ActionMap,
+    cfg: &'a EngineConfig,
+    ctx: Ctx,
+    n: usize,
+}
+
+/// N environments of one suite.
+pub struct Engine {
+    cfg: EngineConfig,
+    map: ActionMap,
+    suite: Suite,
+    vehicles: Vec<Vehicle>,
+    suite_vehicle: u16,
+    n: usize,
+    blocks: Vec<Block>,
+    scen: Vec<Scenario>,
+    pool: Option<rayon::ThreadPool>,
+    pool_pid: u32,
+    threads: usize,
+    ctx: Ctx,
+    seeded: bool,
+    closed: bool,
+}
+
+/// Whether the process forked since the pool was built (rayon's threads do not survive fork).
+fn forked(pid: u32) -> bool {
+    std::process::id() != pid
+}
+
+impl Engine {
+    /// A new engine of `n` environments (not reset yet).
+    pub fn new(suite: Suite, n: usize, cfg: EngineConfig) -> Result<Engine> {
+        if n == 0 || n > 1 << 26 {
+            return Err(Error::config("<engine>", "num_envs", format!("must be in [1, 2^26], got {n}")));
+        }
+        if cfg.decision_periods == 0 || cfg.decision_periods > 100_000 {
+            return Err(Error::config("<engine>", "decision_periods", format!("must be in [1, 100000], got {}", cfg.decision_periods)));
+        }
+        if let Some(t) = cfg.threads {
+            if t == 0 || t > 1024 {
+                return Err(Error::config("<engine>", "threads", format!("must be in [1, 1024], got {t}")));
+            }
+        }
+        let rw = cfg.reward;
+        for (name, v) in [("cross_track", rw.cross_track), ("heading", rw.heading), ("rudder", rw.rudder), ("divergence", rw.divergence)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::config("<engine>", &format!("reward_weights.{name}"), format!("must be finite and >= 0, got {v}")));
+            }
+        }
+        let map = ActionMap::new(cfg.action_mode, cfg.ranges, cfg.residual_scale)?;
+        let threads = cfg.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+        let pool = if threads > 1 {
+            Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .thread_name(|i| format!("rovtune-{i}"))
+                    .build()
+                    .map_err(|e| Error::State(format!("cannot start the thread pool: {e}")))?,
+            )
+        } else {
+            None
+        };
+        let nb = n.div_ceil(W);
+        let ctx = Ctx { t: suite.control_period, n_sub: suite.substeps, controller: cfg.controller };
+        let vehicles = vec![suite.vehicle.clone()];
+        let mut blocks = vec![Block::default(); nb];
+        for b in blocks.iter_mut() {
+            for i in 0..NUM_GAINS {
+                b.gains_unit[i] = [map.paper_unit[i]; W];
+            }
+        }
+        Ok(Engine {
+            cfg,
+            map,
+            suite,
+            vehicles,
+            suite_vehicle: 0,
+            n,
+            blocks,
+            scen: vec![Scenario::default(); nb * W],
+            pool,
+            pool_pid: std::process::id(),
+            threads,
+            ctx,
+            seeded: false,
+            closed: false,
+        })
+    }
+
+    /// Number of environments.
+    pub fn num_envs(&self) -> usize {
+        self.n
+    }
+    /// Actions per environment.
+    pub fn act_dim(&self) -> usize {
+        self.cfg.action_mode.dim()
+    }
+    /// Worker threads in use.
+    pub fn threads(&self) -> usize {
+        if self.pool.is_some() && !forked(self.pool_pid) {
+            self.threads
+        } else {
+            1
+        }
+    }
+    /// Whether the process forked after the pool was built (then the engine runs serially).
+    pub fn is_forked(&self) -> bool {
+        self.pool.is_some() && forked(self.pool_pid)
+    }
+    /// The configuration.
+    pub fn config(&self) -> &EngineConfig {
+        &self.cfg
+    }
+    /// The action mapping.
+    pub fn action_map(&self) -> &ActionMap {
+        &self.map
+    }
+    /// The suite new episodes are drawn from.
+    pub fn suite(&self) -> &Suite {
+        &self.suite
+    }
+    /// Decision steps of a full episode.
+    pub fn max_decisions(&self) -> u32 {
+        self.suite.samples().div_ceil(self.cfg.decision_periods)
+    }
+    /// Bytes of simulation state per environment (the block, without the path).
+    pub fn state_bytes_per_env() -> usize {
+        std::mem::size_of::<Block>() / W
+    }
+    /// Use `suite` for episodes started from now on. The control period and substeps must
+    /// match the engine's.
+    pub fn set_suite(&mut self, suite: Suite) -> Result<()> {
+        self.check_open()?;
+        if suite.control_period != self.suite.control_period || suite.substeps != self.suite.substeps {
+            return Err(Error::config(
+                "<overrides>",
+                "control_period",
+                "control_period and substeps cannot change within an engine (create a new one)",
+            ));
+        }
+        match self.vehicles.iter().position(|v| *v == suite.vehicle) {
+            Some(i) => self.suite_vehicle = i as u16,
+            None => {
+                if self.vehicles.len() >= u16::MAX as usize {
+                    return Err(Error::State("too many distinct vehicles in one engine".into()));
+                }
+                self.vehicles.push(suite.vehicle.clone());
+                self.suite_vehicle = (self.vehicles.len() - 1) as u16;
+            }
+        }
+        self.suite = suite;
+        Ok(())
+    }
+    /// Release the thread pool; later calls fail with [`Error::State`].
+    pub fn close(&mut self) {
+        self.pool = None;
+        self.closed = true;
+    }
+    fn check_open(&self) -> Result<()> {
+        if self.closed {
+            Err(Error::State("the engine is closed".into()))
+        } else {
+            Ok(())
+        }
+    }
+    fn check_out(&self, out: &Outputs) -> Result<()> {
+        let n = self.n;
+        if out.obs.len() != n * OBS_DIM
+            || out.final_obs.len() != n * OBS_DIM
+            || out.reward.len() != n
+            || out.terminated.len() != n
+            || out.truncated.len() != n
+        {
+            return Err(Error::action("outputs", "buffer sizes do not match num_envs"));
+        }
+        Ok(())
+    }
+
+    /// The shared read-only context, the pool and the mutable state, borrowed apart.
+    fn parts(&mut self) -> (Shared<'_>, Option<&rayon::ThreadPool>, &mut [Block], &mut [Scenario]) {
+        let pool = if forked(self.pool_pid) { None } else { self.pool.as_ref() };
+        let sh = Shared {
+            suite: &self.suite,
+            vehicles: &self.vehicles,
+            suite_vehicle: self.suite_vehicle,
+            map: &self.map,
+            cfg: &self.cfg,
+            ctx: self.ctx,
+            n: self.n,
+        };
+        (sh, pool, &mut self.blocks, &mut self.scen)
+    }
+
+    fn shared(&self) -> Shared<'_> {
+        Shared {
+            suite: &self.suite,
+            vehicles: &self.vehicles,
+            suite_vehicle: self.suite_vehicle,
+            map: &self.map,
+            cfg: &self.cfg,
+            ctx: self.ctx,
+            n: self.n,
+        }
+    }
+
+    /// Start new episodes in the envs selected by `mask` (all if `None`). With `seeds`, env i
+    /// restarts its stream at episode 0 with `seeds[i]`; without, it goes on to its next episode.
+    pub fn reset(&mut self, seeds: Option<&[u64]>, mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()> {
+        self.check_open()?;
+        let n = self.n;
+        if let Some(s) = seeds {
+            if s.len() != n {
+                return Err(Error::action("seeds", format!("expected {n} seeds, got {}", s.len())));
+            }
+        }
+        if let Some(m) = mask {
+            if m.len() != n {
+                return Err(Error::action("mask", format!("expected {n} entries, got {}", m.len())));
+            }
+        }
+        if obs.len() != n * OBS_DIM {
+            return Err(Error::action("obs", "buffer size does not match num_envs"));
+        }
+        let first = !self.seeded;
+        self.seeded = true;
+        let obs_ptr = SyncPtr(obs.as_mut_ptr());
+        let (sh, pool, blocks, scen) = self.parts();
+        for_chunks(pool, blocks, scen, |ci, blocks, scen| {
+            let obs = obs_ptr;
+            for (bi, b) in blocks.iter_mut().enumerate() {
+                let base = (ci * CHUNK_BLOCKS + bi) * W;
+                for l in 0..W {
+                    let i = base + l;
+                    if i >= sh.n || !mask.is_none_or(|m| m[i]) {
+                        continue;
+                    }
+                    let (seed, episode) = match seeds {
+                        Some(s) => (s[i], 0),
+                        None if first => (i as u64, 0),
+                        None => (b.seed[l], b.episode[l] + 1),
+                    };
+                    reset_one(b, l, &mut scen[bi * W + l], &sh, seed, episode);
+                }
+                let rows = observe_block(b, &scen[bi * W..bi * W + W], &sh);
+                for l in 0..W {
+                    let i = base + l;
+                    if i < sh.n && mask.is_none_or(|m| m[i]) {
+                        // Safety: each env index i is written by exactly one chunk.
+                        unsafe { std::ptr::copy_nonoverlapping(rows[l].as_ptr(), obs.0.add(i * OBS_DIM), OBS_DIM) };
+                    }
+                }
+            }
+        });
+        Ok(())
+    }
+
+    fn validate_input(&self, input: Input) -> Result<()> {
+        let n = self.n;
+        match input {
+            Input::Actions(a) => {
+                let d = self.act_dim();
+                if a.len() != n * d {
+                    return Err(Error::action("actions", format!("expected shape ({n}, {d}), got {} values", a.len())));
+                }
+                if let Some(i) = a.iter().position(|v| !v.is_finite()) {
+                    return Err(Error::action("actions", format!("env {} action {} is {} (actions must be finite)", i / d, i % d, a[i])));
+                }
+            }
+            Input::Gains(g) => {
+                if g.len() != n * NUM_GAINS {
+                    return Err(Error::action("gains", format!("expected shape ({n}, {NUM_GAINS}), got {} values", g.len())));
+                }
+                for (i, row) in g.chunks(NUM_GAINS).enumerate() {
+                    check_gains(row, i)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// One decision step: apply `input`, simulate `decision_periods` control periods, write
+    /// observations, rewards and end flags. Invalid input changes nothing.
+    pub fn step(&mut self, input: Input, out: Outputs) -> Result<()> {
+        self.check_open()?;
+        if !self.seeded {
+            return Err(Error::State("step() before reset()".into()));
+        }
+        self.check_out(&out)?;
+        self.validate_input(input)?;
+        let ptrs = OutPtrs {
+            obs: SyncPtr(out.obs.as_mut_ptr()),
+            reward: SyncPtr(out.reward.as_mut_ptr()),
+            term: SyncPtr(out.terminated.as_mut_ptr()),
+            trunc: SyncPtr(out.truncated.as_mut_ptr()),
+            final_obs: SyncPtr(out.final_obs.as_mut_ptr()),
+        };
+        let act_dim = self.act_dim();
+        let (sh, pool, blocks, scen) = self.parts();
+        for_chunks(pool, blocks, scen, |ci, blocks, scen| {
+            let p = &ptrs;
+            for (bi, b) in blocks.iter_mut().enumerate() {
+                let base = (ci * CHUNK_BLOCKS + bi) * W;
+                let sc = &mut scen[bi * W..bi * W + W];
+                let res = step_block(b, sc, &sh, base, input, act_dim);
+                for l in 0..W {
+                    let i = base + l;
+                    if i >= sh.n {
+                        continue;
+                    }
+                    // Safety: env i belongs to this chunk only.
+                    unsafe {
+                        std::ptr::copy_nonoverlapping(res.obs[l].as_ptr(), p.obs.0.add(i * OBS_DIM), OBS_DIM);
+                        *p.reward.0.add(i) = res.reward[l];
+                        *p.term.0.add(i) = res.term[l];
+                        *p.trunc.0.add(i) = res.trunc[l];
+                        if res.reset_now[l] {
+                            std::ptr::copy_nonoverlapping(res.final_obs[l].as_ptr(), p.final_obs.0.add(i * OBS_DIM), OBS_DIM);
+                        }
+                    }
+                }
+            }
+        });
+        Ok(())
+    }
+
+    /// Hold `gains` (`num_envs * NUM_GAINS`) fixed and run every running env to the end of its
+    /// episode (no autoreset). Invalid gains change nothing.
+    pub fn run_gains(&mut self, gains: &[Real]) -> Result<()> {
+        self.check_open()?;
+        if !self.seeded {
+            return Err(Error::State("run_gains() before reset()".into()));
+        }
+        self.validate_input(Input::Gains(gains))?;
+        let (sh, pool, blocks, scen) = self.parts();
+        for_chunks(pool, blocks, scen, |ci, blocks, scen| {
+            for (bi, b) in blocks.iter_mut().enumerate() {
+                let base = (ci * CHUNK_BLOCKS + bi) * W;
+                let sc = &scen[bi * W..bi * W + W];
+                let mut running = [false; W];
+                for l in 0..W {
+                    let i = base + l;
+                    if i < sh.n && !b.done[l] {
+                        set_gains(b, l, &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], sh.map);
+                        running[l] = true;
+                    }
+                }
+                let c = Coeffs::gather(sh.vehicles, &b.vehicle);
+                let mut smp = Sample::default();
+                while running.iter().any(|r| *r) {
+                    kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
+                    for l in 0..W {
+                        running[l] = running[l] && !b.done[l];
+                    }
+                }
+            }
+        });
+        Ok(())
+    }
+
+    /// Per-env view of the blocks: `f(env, block, lane, scenario)`.
+    pub fn visit<T>(&self, mut f: impl FnMut(usize, &Block, usize, &Scenario) -> T) -> Vec<T> {
+        (0..self.n).map(|i| f(i, &self.blocks[i / W], i % W, &self.scen[i])).collect()
+    }
+
+    /// Mutable access to one env's lane (tests and traces).
+    pub fn lane_mut(&mut self, env: usize) -> (&mut Block, usize, &Scenario) {
+        (&mut self.blocks[env / W], env % W, &self.scen[env])
+    }
+
+    /// Observations of every env at its current state.
+    pub fn observe(&mut self, obs: &mut [f32]) -> Result<()> {
+        if obs.len() != self.n * OBS_DIM {
+            return Err(Error::action("obs", "buffer size does not match num_envs"));
+        }
+        let sh = self.shared();
+        for (bi, b) in self.blocks.iter().enumerate() {
+            let mut bb = b.clone();
+            let rows = observe_block(&mut bb, &self.scen[bi * W..bi * W + W], &sh);
+            for l in 0..W {
+                let i = bi * W + l;
+                if i < self.n {
+                    obs[i * OBS_DIM..(i + 1) * OBS_DIM].copy_from_slice(&rows[l]);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// One sample of env 0's episode recorded per control period until it ends, with fixed
+    /// gains: `(block state before the period, sample values)` for each period.
+    pub fn trace(&mut self, env: usize, gains: &[Real]) -> Result<Vec<(Block, Sample, Real)>> {
+        check_gains(gains, env)?;
+        let (bi, l) = (env / W, env % W);
+        let (sh, _, blocks, scen) = self.parts();
+        let b = &mut blocks[bi];
+        set_gains(b, l, gains, sh.map);
+        let sc = &scen[bi * W..bi * W + W];
+        let c = Coeffs::gather(sh.vehicles, &b.vehicle);
+        let mut running = [false; W];
+        running[l] = !b.done[l];
+        let mut smp = Sample::default();
+        let mut rows = Vec::with_capacity(b.n_total[l] as usize);
+        while running[l] {
+            let before = b.clone();
+            kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
+            // the integrator sum the controller used for this sample
+            rows.push((before, smp, b.integ[l]));
+            running[l] = !b.done[l];
+        }
+        Ok(rows)
+    }
+}
+
+/// Run `f(chunk index, blocks, scenarios)` on every chunk, on the pool when there is one,
+/// serially otherwise: one code path for both.
+fn for_chunks<F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [Scenario], f: F)
+where
+    F: Fn(usize, &mut [Block], &mut [Scenario]) + Sync + Send,
+{
+    match pool {
+        Some(p) => p.install(|| {
+            blocks.par_chunks_mut(CHUNK_BLOCKS).zip(scen.par_chunks_mut(CHUNK_BLOCKS * W)).enumerate().for_each(|(i, (b, s))| f(i, b, s))
+        }),
+        None => blocks.chunks_mut(CHUNK_BLOCKS).zip(scen.chunks_mut(CHUNK_BLOCKS * W)).enumerate().for_each(|(i, (b, s))| f(i, b, s)),
+    }
+}
+
+#[derive(Clone, Copy)]
+struct SyncPtr<T>(*mut T);
+unsafe impl<T> Send for SyncPtr<T> {}
+unsafe impl<T> Sync for SyncPtr<T> {}
+
+struct OutPtrs {
+    obs: SyncPtr<f32>,
+    reward: SyncPtr<f32>,
+    term: SyncPtr<bool>,
+    trunc: SyncPtr<bool>,
+    final_obs: SyncPtr<f32>,
+}
+
+struct BlockResult {
+    obs: [[f32; OBS_DIM]; W],
+    final_obs: [[f32; OBS_DIM]; W],
+    reward: [f32; W],
+    term: [bool; W],
+    trunc: [bool; W],
+    reset_now: [bool; W],
+}
+
+fn set_gains(b: &mut Block, l: usize, g: &[Real], map: &ActionMap) {
+    for i in 0..NUM_GAINS {
+        b.gains[i][l] = g[i];
+        b.gains_unit[i][l] = map.ranges[i].to_unit(g[i]);
+    }
+}
+
+fn reset_one(b: &mut Block, l: usize, sc: &mut Scenario, sh: &Shared, seed: u64, episode: u64) {
+    let mut rng = crate::suite::episode_rng(seed, episode);
+    sh.suite.sample_into(&mut rng, sc);
+    kernel::reset_lane(b, l, sc, sh.suite, sh.suite_vehicle, rng);
+    b.seed[l] = seed;
+    b.episode[l] = episode;
+    set_gains(b, l, &PAPER_GAINS, sh.map);
+}
+
+fn step_block(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize, input: Input, act_dim: usize) -> BlockResult {
+    let mut res = BlockResult {
+        obs: [[0.0; OBS_DIM]; W],
+        final_obs: [[0.0; OBS_DIM]; W],
+        reward: [0.0; W],
+        term: [false; W],
+        trunc: [false; W],
+        reset_now: [false; W],
+    };
+    let mut running = [false; W];
+    let mut skipped = [false; W];
+    for l in 0..W {
+        let i = base + l;
+        if i >= sh.n {
+            continue;
+        }
+        if b.done[l] {
+            match sh.cfg.autoreset {
+                Autoreset::NextStep => {
+                    reset_one(b, l, &mut sc[l], sh, b.seed[l], b.episode[l] + 1);
+                    skipped[l] = true;
+                }
+                _ => {
+                    res.term[l] = matches!(b.end_reason[l], kernel::END_CORRIDOR | kernel::END_NON_FINITE);
+                    res.trunc[l] = b.end_reason[l] == kernel::END_TIME;
+                }
+            }
+            continue;
+        }
+        let mut g = [0.0; NUM_GAINS];
+        match input {
+            Input::Actions(a) => sh.map.map(&a[i * act_dim..(i + 1) * act_dim], &mut g),
+            Input::Gains(gs) => g.copy_from_slice(&gs[i * NUM_GAINS..(i + 1) * NUM_GAINS]),
+        }
+        set_gains(b, l, &g, sh.map);
+        b.i_ct[l] = 0.0;
+        b.i_e2[l] = 0.0;
+        b.i_d2[l] = 0.0;
+        b.i_sat[l] = 0.0;
+        b.i_n[l] = 0.0;
+        running[l] = true;
+    }
+    let stepped = running;
+    if running.iter().any(|r| *r) {
+        let c = Coeffs::gather(sh.vehicles, &b.vehicle);
+        let mut smp = Sample::default();
+        for _ in 0..sh.cfg.decision_periods {
+            kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
+            for l in 0..W {
+                running[l] = running[l] && !b.done[l];
+            }
+            if !running.iter().any(|r| *r) {
+                break;
+            }
+        }
+    }
+    let t = sh.ctx.t;
+    let denom = sh.cfg.decision_periods as Real * t;
+    let w = sh.cfg.reward;
+    for l in 0..W {
+        if !stepped[l] {
+            continue;
+        }
+        b.decision[l] += 1;
+        let mut r = -(w.cross_track * b.i_ct[l] + w.heading * b.i_e2[l] + w.rudder * b.i_d2[l]) / denom;
+        if b.done[l] {
+            let diverged = matches!(b.end_reason[l], kernel::END_CORRIDOR | kernel::END_NON_FINITE);
+            if diverged {
+                let remaining = b.n_total[l].saturating_sub(b.k[l]) as Real * t;
+                r -= w.divergence * b.corridor[l] * remaining / denom;
+            }
+            res.term[l] = diverged;
+            res.trunc[l] = !diverged;
+        }
+        res.reward[l] = r as f32;
+    }
+    let _ = skipped;
+    res.obs = observe_block(b, sc, sh);
+    if sh.cfg.autoreset == Autoreset::SameStep {
+        let mut any = false;
+        for l in 0..W {
+            if stepped[l] && b.done[l] {
+                res.final_obs[l] = res.obs[l];
+                res.reset_now[l] = true;
+                reset_one(b, l, &mut sc[l], sh, b.seed[l], b.episode[l] + 1);
+                any = true;
+            }
+        }
+        if any {
+            let fresh = observe_block(b, sc, sh);
+            for l in 0..W {
+                if res.reset_now[l] {
+                    res.obs[l] = fresh[l];
+                }
+            }
+        }
+    }
+    res
+}
+
+/// Observations of the lanes of a block at their current state (see [`OBS_NAMES`]).
+fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared) -> [[f32; OBS_DIM]; W] {
+    let c = Coeffs::gather(sh.vehicles, &b.vehicle);
+    let mut smp = Sample::default();
+    let all = [true; W];
+    kernel::path_pass(b, sc, &all, &mut smp);
+    let mut integ = [0.0; W];
+    let mut sat = [false; W];
+    kernel::guidance_pass(b, &c, &sh.ctx, &mut smp, &mut integ, &mut sat);
+    let t = sh.ctx.t;
+    let mut rows = [[0.0f32; OBS_DIM]; W];
+    for l in 0..W {
+        let path = &sc[l].path;
+        let (ss, cs) = (smp.sin_sf[l], smp.cos_sf[l]);
+        let n_i = b.i_n[l];
+        let vals: [Real; OBS_DIM] = [
+            smp.l_n[l] / 10.0,
+            smp.l_t[l] / 10.0,
+            smp.e[l] / math::PI,
+            smp.psi_ws[l] / math::PI,
+            b.r[l] / 0.5,
+            smp.u_cmd[l] - b.u[l],
+            smp.u_cmd[l] / 2.0,
+            b.v[l] / 0.5,
+            smp.vt[l] / 2.0,
+            10.0 * smp.kappa[l],
+            10.0 * path.kappa_at(b.s[l] + 10.0),
+            10.0 * path.kappa_at(b.s[l] + 25.0),
+            (smp.vcx[l] * cs + smp.vcy[l] * ss) / 0.5,
+            (-smp.vcx[l] * ss + smp.vcy[l] * cs) / 0.5,
+            if n_i > 0.0 { b.i_ct[l] / (n_i * t) / 10.0 } else { 0.0 },
+            if n_i > 0.0 { b.i_sat[l] / n_i } else { 0.0 },
+            b.gains[G_KI][l] * b.integ[l] / c.dmax[l],
+            b.k[l] as Real / b.n_total[l].max(1) as Real,
+            b.gains_unit[0][l],
+            b.gains_unit[1][l],
+            b.gains_unit[2][l],
+            b.gains_unit[3][l],
+            b.gains_unit[4][l],
+            b.gains_unit[5][l],
+            b.gains_unit[6][l],
+            b.gains_unit[7][l],
+            b.gains_unit[8][l],
+            if b.certified[l] { 1.0 } else { 0.0 },
+        ];
+        for (j, v) in vals.iter().enumerate() {
+            // observations are finite and of order one whatever the state
+            let v = if v.is_finite() { v.clamp(-10.0, 10.0) } else { 0.0 };
+            rows[l][j] = v as f32;
+        }
+    }
+    rows
+}

@@ -1,0 +1,35 @@
+//! rovtune-core: a batch simulator of underwater vehicles following paths with the hybrid
+//! fuzzy P+ID heading controller, in pure Rust (no Python).
+//!
+//! The pieces are separate and swappable, and [`engine::Engine`] composes them:
+//! - [`vehicle`]: vehicle parameter files (TOML), validated; the 3-DOF model of SPEC section 2.
+//! - [`path`]: paths as constant-curvature pieces (circle, line, lawnmower, sinusoid, spline).
+//! - [`suite`]: scenario suites (ranges, seeds) and the per-episode scenario sampler.
+//! - [`kernel`]: one control period of a block of [`kernel::W`] vehicles: guidance, controller,
+//!   disturbances, RK4, virtual target, metrics (SPEC sections 3-6, 8).
+//! - [`control`]: gains, gain ranges and the action mapping of the tuning problem (SPEC 9).
+//! - [`engine`]: N environments in blocks, stepped with rayon, with resets, rewards and
+//!   observations.
+//! - [`math`]: deterministic branch-free `sincos`, `exp`, `atan2`, `ln`, `wrap`.
+//!
+//! Determinism: an environment's trajectory depends only on its suite, seed, episode index and
+//! gains, never on the batch size, its position in the batch, the thread count or the SIMD
+//! width of the machine.
+#![deny(missing_docs)]
+
+/// The floating-point type of all internal arithmetic.
+pub type Real = f64;
+
+pub mod control;
+pub mod engine;
+pub mod error;
+pub mod kernel;
+pub mod math;
+pub mod path;
+pub mod suite;
+pub mod vehicle;
+
+pub use engine::{Engine, EngineConfig};
+pub use error::{Error, Result};
+pub use suite::Suite;
+pub use vehicle::Vehicle;

@@ -1,0 +1,281 @@
+//! Deterministic, branch-free elementary functions.
+//!
+//! The simulator must give bit-identical results on every machine, for every batch size,
+//! thread count and SIMD width. Platform `libm` implementations differ in their last bits, so
+//! the hot path uses these functions instead: they are built only from `+ - * /`, `sqrt`,
+//! comparisons and bit operations (all exactly rounded IEEE-754 operations), contain no
+//! data-dependent branches (conditions become selects, so the compiler can vectorise the
+//! lane loops that call them) and are never contracted into fused multiply-adds (Rust does not
+//! contract floating-point expressions). Accuracy is about one unit in the last place over the
+//! argument ranges the simulator uses (|x| < 1e5 for `sincos`); the unit tests check it
+//! against the standard library.
+
+use crate::Real;
+
+/// pi.
+pub const PI: Real = std::f64::consts::PI;
+/// 2 pi.
+pub const TAU: Real = std::f64::consts::TAU;
+const FRAC_PI_2: Real = std::f64::consts::FRAC_PI_2;
+const FRAC_PI_4: Real = std::f64::consts::FRAC_PI_4;
+const INV_TAU: Real = 1.0 / TAU;
+/// 1.5 * 2^52: adding and subtracting it rounds to the nearest integer (ties to even) for
+/// |x| < 2^51.
+const ROUND_MAGIC: Real = 6_755_399_441_055_744.0;
+
+/// Round to the nearest integer, ties to even; valid for |x| < 2^51.
+#[inline(always)]
+pub fn round_int(x: Real) -> Real {
+    (x + ROUND_MAGIC) - ROUND_MAGIC
+}
+
+/// Sine and cosine of `x` (|x| < 1e5 for full accuracy), as `(sin, cos)`.
+#[inline(always)]
+pub fn sincos(x: Real) -> (Real, Real) {
+    // Cody-Waite reduction by pi/2 in three parts (fdlibm's constants).
+    const PIO2_1: Real = 1.570_796_326_734_125_614_17e+00;
+    const PIO2_2: Real = 6.077_100_506_303_965_976_60e-11;
+    const PIO2_2T: Real = 2.022_266_248_795_950_631_54e-21;
+    const S1: Real = -1.666_666_666_666_663_243_48e-01;
+    const S2: Real = 8.333_333_333_322_489_461_24e-03;
+    const S3: Real = -1.984_126_982_985_794_931_34e-04;
+    const S4: Real = 2.755_731_370_707_006_767_89e-06;
+    const S5: Real = -2.505_076_025_340_686_341_95e-08;
+    const S6: Real = 1.589_690_995_211_550_102_21e-10;
+    const C1: Real = 4.166_666_666_666_660_190_37e-02;
+    const C2: Real = -1.388_888_888_887_410_957_49e-03;
+    const C3: Real = 2.480_158_728_947_672_941_78e-05;
+    const C4: Real = -2.755_731_435_139_066_330_35e-07;
+    const C5: Real = 2.087_572_321_298_174_827_90e-09;
+    const C6: Real = -1.135_964_755_778_819_482_65e-11;
+    let k = round_int(x * std::f64::consts::FRAC_2_PI);
+    let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_2T;
+    let z = r * r;
+    let s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
+    let c = 1.0 - 0.5 * z + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6)))));
+    // quadrant q = k mod 4, computed exactly in floating point
+    let q = k - 4.0 * (round_int(k * 0.25 - 0.375));
+    let swap = q == 1.0 || q == 3.0;
+    let (mut sx, mut cx) = if swap { (c, s) } else { (s, c) };
+    if q >= 2.0 {
+        sx = -sx;
+    }
+    if q == 1.0 || q == 2.0 {
+        cx = -cx;
+    }
+    (sx, cx)
+}
+
+/// `e^x`, for x clamped to [-700, 700].
+#[inline(always)]
+pub fn exp(x: Real) -> Real {
+    const LN2_HI: Real = 6.931_471_803_691_238_164_90e-01;
+    const LN2_LO: Real = 1.908_214_929_270_587_700_02e-10;
+    let x = x.clamp(-700.0, 700.0);
+    let m = x * std::f64::consts::LOG2_E + ROUND_MAGIC;
+    let k = m - ROUND_MAGIC;
+    let r = (x - k * LN2_HI) - k * LN2_LO;
+    // Taylor polynomial of degree 13 on |r| <= ln2/2: truncation error < 5e-18 relative.
+    let p = 1.0
+        + r * (1.0
+            + r * (1.0 / 2.0
+                + r * (1.0 / 6.0
+                    + r * (1.0 / 24.0
+                        + r * (1.0 / 120.0
+                            + r * (1.0 / 720.0
+                                + r * (1.0 / 5040.0
+                                    + r * (1.0 / 40320.0
+                                        + r * (1.0 / 362880.0
+                                            + r * (1.0 / 3628800.0
+                                                + r * (1.0 / 39916800.0
+                                                    + r * (1.0 / 479001600.0
+                                                        + r * (1.0 / 6227020800.0)))))))))))));
+    // 2^k from the low bits of m (they hold 2^51 + k).
+    let scale = Real::from_bits(m.to_bits().wrapping_add(1023) << 52);
+    p * scale
+}
+
+/// `2 / (1 + e^(-z)) - 1` (= tanh(z / 2)), the sigmoid of the paper's eq. 4 and 6.
+#[inline(always)]
+pub fn sigmoid_pm(z: Real) -> Real {
+    2.0 / (1.0 + exp(-z)) - 1.0
+}
+
+/// Four-quadrant arc tangent of `y / x` in (-pi, pi]; `atan2(0, 0) = 0`.
+#[inline(always)]
+pub fn atan2(y: Real, x: Real) -> Real {
+    // Cephes atan: rational approximation on [0, 0.66], one reduction step above.
+    const P0: Real = -8.750_608_600_031_904_122_785e-1;
+    const P1: Real = -1.615_753_718_733_365_076_637e1;
+    const P2: Real = -7.500_855_792_314_704_667_340e1;
+    const P3: Real = -1.228_866_684_490_136_173_410e2;
+    const P4: Real = -6.485_021_904_942_025_371_773e1;
+    const Q0: Real = 2.485_846_490_142_306_297_962e1;
+    const Q1: Real = 1.650_270_098_316_988_542_046e2;
+    const Q2: Real = 4.328_810_604_912_902_668_951e2;
+    const Q3: Real = 4.853_903_996_359_136_964_868e2;
+    const Q4: Real = 1.945_506_571_482_613_964_425e2;
+    const MOREBITS: Real = 6.123_233_995_736_765_886_130e-17;
+    let ax = x.abs();
+    let ay = y.abs();
+    let mx = ax.max(ay);
+    let mn = ax.min(ay);
+    let a = if mx > 0.0 { mn / mx } else { 0.0 };
+    let big = a > 0.66;
+    let t = if big { (a - 1.0) / (a + 1.0) } else { a };
+    let z = t * t;
+    let pz = (((P0 * z + P1) * z + P2) * z + P3) * z + P4;
+    let qz = ((((z + Q0) * z + Q1) * z + Q2) * z + Q3) * z + Q4;
+    let at = t * (z * pz / qz) + t;
+    let mut th = if big { FRAC_PI_4 + (at + 0.5 * MOREBITS) } else { at };
+    if ay > ax {
+        th = FRAC_PI_2 - th;
+    }
+    if x < 0.0 {
+        th = PI - th;
+    }
+    if y < 0.0 {
+        th = -th;
+    }
+    th
+}
+
+/// Wrap an angle to (-pi, pi].
+#[inline(always)]
+pub fn wrap(a: Real) -> Real {
+    let r = a - round_int(a * INV_TAU) * TAU;
+    if r <= -PI {
+        r + TAU
+    } else if r > PI {
+        r - TAU
+    } else {
+        r
+    }
+}
+
+/// Largest integer not greater than `x` (|x| < 2^51), branch-free.
+#[inline(always)]
+pub fn floor(x: Real) -> Real {
+    let r = round_int(x);
+    if r > x {
+        r - 1.0
+    } else {
+        r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(lo: f64, hi: f64, n: usize) -> impl Iterator<Item = f64> {
+        (0..=n).map(move |i| lo + (hi - lo) * i as f64 / n as f64)
+    }
+
+    #[test]
+    fn sincos_matches_std() {
+        let mut worst: f64 = 0.0;
+        for x in grid(-2000.0, 2000.0, 400_003).chain([0.0, -0.0, PI, -PI, FRAC_PI_2, 1e-300]) {
+            let (s, c) = sincos(x);
+            worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
+        }
+        assert!(worst < 4e-16, "worst sincos error {worst:e}");
+    }
+
+    #[test]
+    fn exp_matches_std() {
+        for x in grid(-700.0, 700.0, 200_001).chain(grid(-1.0, 1.0, 10_001)) {
+            let rel = (exp(x) - x.exp()).abs() / x.exp();
+            assert!(rel < 5e-16, "exp({x}) rel error {rel:e}");
+        }
+        assert_eq!(exp(0.0), 1.0);
+        assert!(exp(-1e6) > 0.0 && exp(1e6).is_finite());
+    }
+
+    #[test]
+    fn atan2_matches_std() {
+        let mut worst: f64 = 0.0;
+        for y in grid(-3.0, 3.0, 601) {
+            for x in grid(-3.0, 3.0, 599) {
+                worst = worst.max((atan2(y, x) - y.atan2(x)).abs());
+            }
+        }
+        assert!(worst < 5e-16, "worst atan2 error {worst:e}");
+        assert_eq!(atan2(0.0, 0.0), 0.0);
+        assert_eq!(atan2(0.0, -1.0), PI);
+        assert_eq!(atan2(-0.0, -1.0), PI);
+        assert_eq!(atan2(1.0, 0.0), FRAC_PI_2);
+    }
+
+    #[test]
+    fn wrap_range_and_identity() {
+        for a in grid(-50.0, 50.0, 100_001).chain([PI, -PI, TAU, -TAU, 3.0 * PI]) {
+            let w = wrap(a);
+            assert!(w > -PI && w <= PI, "wrap({a}) = {w}");
+            let k = ((a - w) / TAU).round();
+            assert!((a - w - k * TAU).abs() < 1e-13);
+        }
+        assert_eq!(wrap(-PI), PI);
+        assert_eq!(wrap(PI), PI);
+    }
+
+    #[test]
+    fn floor_matches_std() {
+        for x in grid(-1000.0, 1000.0, 100_003).chain([-0.5, 0.5, -1.0, 2.0, -0.0]) {
+            assert_eq!(floor(x), x.floor(), "floor({x})");
+        }
+    }
+
+    #[test]
+    fn sigmoid_limits() {
+        assert_eq!(sigmoid_pm(0.0), 0.0);
+        assert!((sigmoid_pm(1e3) - 1.0).abs() < 1e-15);
+        assert!((sigmoid_pm(-1e3) + 1.0).abs() < 1e-15);
+        for z in grid(-20.0, 20.0, 4001) {
+            assert!((sigmoid_pm(z) - (z / 2.0).tanh()).abs() < 1e-15);
+        }
+    }
+}
+
+/// Natural logarithm of a positive finite `x` (deterministic; NaN for `x <= 0`).
+#[inline(always)]
+pub fn ln(x: Real) -> Real {
+    const LN2: Real = std::f64::consts::LN_2;
+    const SQRT2: Real = std::f64::consts::SQRT_2;
+    let bits = x.to_bits();
+    let mut k = ((bits >> 52) & 0x7ff) as i64 - 1023;
+    let mut m = Real::from_bits((bits & 0x000f_ffff_ffff_ffff) | (1023u64 << 52));
+    if m > SQRT2 {
+        m *= 0.5;
+        k += 1;
+    }
+    // ln(m) = 2 atanh(t), t = (m - 1) / (m + 1), |t| <= 0.1716
+    let t = (m - 1.0) / (m + 1.0);
+    let z = t * t;
+    let series = 1.0
+        + z * (1.0 / 3.0
+            + z * (1.0 / 5.0
+                + z * (1.0 / 7.0
+                    + z * (1.0 / 9.0
+                        + z * (1.0 / 11.0 + z * (1.0 / 13.0 + z * (1.0 / 15.0 + z * (1.0 / 17.0 + z * (1.0 / 19.0 + z / 21.0)))))))));
+    let r = k as Real * LN2 + 2.0 * t * series;
+    if x > 0.0 && x.is_finite() && x >= Real::MIN_POSITIVE {
+        r
+    } else {
+        Real::NAN
+    }
+}
+
+#[cfg(test)]
+mod ln_tests {
+    #[test]
+    fn ln_matches_std() {
+        for i in 1..200_000 {
+            let x = (i as f64) * 1e-3;
+            let e = (super::ln(x) - x.ln()).abs();
+            assert!(e <= 4e-16 * x.ln().abs().max(1.0), "ln({x}): {e:e}");
+        }
+        assert!(super::ln(0.0).is_nan() && super::ln(-1.0).is_nan());
+        assert_eq!(super::ln(1.0), 0.0);
+    }
+}

@@ -1,0 +1,265 @@
+"""Tests of the stable-baselines3 adapter ``rovtune.sb3.RovtuneVecEnv`` and ``rovtune train``.
+
+* step-by-step equivalence with the Gymnasium vector env (same-step vs next-step autoreset:
+  the SB3 env skips the Gymnasium env's autoreset steps, and its done step returns the reset
+  observation, the real last one being ``terminal_observation``);
+* ``VecNormalize``, ``VecMonitor`` and ``evaluate_policy`` on top of it;
+* ``get_attr``/``set_attr``/``env_method``/``env_is_wrapped``, ``seed``/``set_options``;
+* a short PPO run through ``rovtune train`` that trains, saves, reloads with identical
+  deterministic actions, and resumes with the step counter continuing;
+* the ``python -m rl_zoo3.train`` smoke run of issue 4 with ``agents/hyperparams/ppo.yml``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import rovtune  # noqa: E402
+from rovtune.envs import FuzzyPidTuningVectorEnv  # noqa: E402
+from rovtune.sb3 import RovtuneVecEnv  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+N = 3
+
+
+def _gym_sequences(env: FuzzyPidTuningVectorEnv, seed: int, table: np.ndarray, steps: int, options=None):
+    """Per-env event lists of the next-step Gymnasium env; env i's k-th real step uses table[i, k]."""
+    obs, _ = env.reset(seed=seed, options=options)
+    seqs = [[("reset", obs[i].copy())] for i in range(N)]
+    k = np.zeros(N, int)
+    prev = np.zeros(N, bool)
+    for _ in range(steps):
+        obs, rew, term, trunc, _ = env.step(table[np.arange(N), k])
+        for i in range(N):
+            if prev[i]:  # autoreset step: action ignored, the new episode's first observation
+                seqs[i].append(("reset", obs[i].copy()))
+            else:
+                seqs[i].append(("step", obs[i].copy(), float(rew[i]), bool(term[i]),
+                                bool(trunc[i]) and not bool(term[i])))
+        k += ~prev
+        prev = term | trunc
+    return seqs
+
+
+def _sb3_sequences(env: RovtuneVecEnv, table: np.ndarray, steps: int):
+    """The same event lists from the same-step SB3 env (terminal_observation, then the reset)."""
+    obs = env.reset()
+    seqs = [[("reset", obs[i].copy())] for i in range(N)]
+    for t in range(steps):
+        obs, rew, done, infos = env.step(table[:, t])
+        for i in range(N):
+            if done[i]:
+                info = infos[i]
+                truncated = info["TimeLimit.truncated"]
+                seqs[i].append(("step", info["terminal_observation"].copy(), float(rew[i]),
+                                not truncated, truncated))
+                seqs[i].append(("reset", obs[i].copy()))
+                assert set(info["metrics"]) == set(rovtune.METRIC_NAMES)
+                assert info["end_reason"] in rovtune.END_REASONS
+                assert info["episode"]["l"] >= 1
+            else:
+                seqs[i].append(("step", obs[i].copy(), float(rew[i]), False, False))
+                assert infos[i] == {}
+    return seqs
+
+
+def _same_event(a, b) -> bool:
+    return a[0] == b[0] and np.array_equal(a[1], b[1]) and a[2:] == b[2:]
+
+
+@pytest.mark.parametrize("overrides", [None, {"corridor": 4.0}], ids=["time_limit", "corridor"])
+def test_equivalent_to_gymnasium_vector_env(overrides):
+    """Per environment, the SB3 transitions equal the Gymnasium ones minus its autoreset steps."""
+    seed, steps = 50, 230
+    sb3_env = RovtuneVecEnv("train", N, seed=seed)
+    gym_env = FuzzyPidTuningVectorEnv(num_envs=N)
+    if overrides is not None:
+        sb3_env.set_options({"scenario": overrides})
+    d = gym_env.single_action_space.shape[0]
+    table = np.random.default_rng(0).uniform(-1, 1, (N, steps + 1, d)).astype(np.float32)
+    options = None if overrides is None else {"scenario": overrides}
+    gym_seqs = _gym_sequences(gym_env, seed, table, steps, options)
+    sb3_seqs = _sb3_sequences(sb3_env, table, steps)
+    ends = 0
+    for i in range(N):
+        g, s = gym_seqs[i], sb3_seqs[i]
+        common = min(len(g), len(s))
+        assert common >= steps
+        for j in range(common):
+            assert _same_event(g[j], s[j]), (i, j, g[j][0], s[j][0])
+        ends += sum(1 for e in s[:common] if e[0] == "reset") - 1
+    assert ends >= N  # every env went through at least one episode end and autoreset
+    sb3_env.close()
+    gym_env.close()
+
+
+def _run_sb3(env: RovtuneVecEnv, actions: np.ndarray):
+    out = [env.reset().copy()]
+    for a in actions:
+        obs, rew, done, infos = env.step(a)
+        out.append((obs.copy(), rew.copy(), done.copy()))
+    return out
+
+
+def test_seed_and_set_options_apply_at_next_reset():
+    a = RovtuneVecEnv("train", 2)
+    b = RovtuneVecEnv("train", 2)
+    acts = np.zeros((5, 2, a.action_space.shape[0]), np.float32)
+    assert a.seed(5) == [5, 6]
+    b.seed(5)
+    ra, rb = _run_sb3(a, acts), _run_sb3(b, acts)
+    assert np.array_equal(ra[0], rb[0]) and all(np.array_equal(x[0], y[0]) for x, y in zip(ra[1:], rb[1:]))
+    b.seed(6)
+    assert not np.array_equal(b.reset(), ra[0])
+    a.set_options({"scenario": {"no.such.field": 1.0}})
+    with pytest.raises(rovtune.ConfigError):
+        a.reset()
+    a.set_options([{"scenario": {"corridor": 5.0}}, {}])
+    with pytest.raises(rovtune.ConfigError):
+        a.reset()
+    a.close()
+    b.close()
+
+
+def test_attr_methods_and_wrapping():
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    env = RovtuneVecEnv("train", 3, seed=0)
+    assert env.get_attr("render_mode") == [None, None, None]
+    assert env.get_attr("num_envs", indices=[0]) == [3]
+    env.reset()
+    gains = env.env_method("gains", indices=[1, 2])
+    assert len(gains) == 2 and gains[0].shape == (rovtune.NUM_GAINS,)
+    assert set(env.env_method("scenario", indices=0)[0]) >= set(rovtune.SCENARIO_NAMES)
+    env.set_attr("custom_flag", 3)
+    assert env.get_attr("custom_flag") == [3, 3, 3]
+    with pytest.raises(rovtune.ConfigError):
+        env.set_attr("custom_flag", 4, indices=[0])
+    assert env.env_is_wrapped(Monitor) == [True] * 3
+    assert env.env_is_wrapped(VecEnvWrapper) == [False] * 3
+    assert RovtuneVecEnv("train", 2, monitor=False).env_is_wrapped(Monitor) == [False, False]
+    with pytest.raises(AttributeError):
+        env.get_attr("no_such_attribute")
+    env.close()
+    env.close()
+
+
+def test_vecnormalize_vecmonitor_evaluate_policy():
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    class ZeroPolicy:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.zeros((len(obs), 4), np.float32), None
+
+    base = RovtuneVecEnv("train", 2, seed=1, monitor=False)
+    env = VecNormalize(VecMonitor(base), norm_reward=True)
+    env.reset()
+    episodes = []
+    for _ in range(110):
+        _, _, dones, infos = env.step(np.zeros((2, 4), np.float32))
+        episodes += [infos[i]["episode"] for i in np.flatnonzero(dones)]
+        for i in np.flatnonzero(dones):
+            assert infos[i]["terminal_observation"].shape == (base.engine.obs_dim,)
+    assert len(episodes) >= 2 and all(e["l"] > 0 for e in episodes)
+    assert np.isfinite(env.obs_rms.mean).all()
+
+    # built-in monitor: returns equal the sum of rewards; evaluate_policy uses it (no warning)
+    plain = RovtuneVecEnv("train", 2, seed=1)
+    mean, std = evaluate_policy(ZeroPolicy(), plain, n_eval_episodes=4)
+    assert np.isfinite(mean)
+    plain.seed(1)
+    plain.reset()
+    total, lengths = np.zeros(2), np.zeros(2, int)
+    for _ in range(110):
+        _, rew, dones, infos = plain.step(np.zeros((2, 4), np.float32))
+        total += rew
+        lengths += 1
+        for i in np.flatnonzero(dones):
+            assert infos[i]["episode"]["r"] == pytest.approx(total[i], rel=1e-5, abs=1e-5)
+            assert infos[i]["episode"]["l"] == lengths[i]
+            total[i], lengths[i] = 0.0, 0
+    with pytest.warns(UserWarning, match="already wrapped with a `Monitor`"):
+        VecMonitor(plain)
+    plain.close()
+    env.close()
+
+
+def test_bad_input_and_step_before_reset():
+    env = RovtuneVecEnv("train", 2)
+    with pytest.raises(rovtune.StateError):
+        env.step(np.zeros((2, 4), np.float32))
+    env.reset()
+    with pytest.raises(rovtune.ActionError):
+        env.step(np.full((2, 4), np.nan, np.float32))
+    with pytest.raises(rovtune.ActionError):
+        env.step(np.zeros((3, 4), np.float32))
+    env.step(np.zeros((2, 4), np.float32))
+    env.close()
+
+
+def _train_args(out: Path, timesteps: int, resume: str | None = None):
+    from rovtune import train
+
+    argv = ["--algo", "ppo", "--timesteps", str(timesteps), "--num-envs", "4", "--seed", "3",
+            "--out", str(out), "--eval-episodes", "8", "--no-progress", "--no-tensorboard",
+            "--checkpoint-every", "800", "--threads", "1",
+            "--hyperparams", str(REPO / "agents" / "hyperparams" / "ppo.yml")]
+    if resume:
+        argv += ["--resume", resume]
+    return train.build_parser().parse_args(argv)
+
+
+def test_ppo_train_save_reload_resume(tmp_path):
+    from rovtune import train
+
+    out = tmp_path / "run"
+    assert train.run(_train_args(out, 2000)) == 0
+    for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "command.txt", "train_log.json"):
+        assert (out / name).is_file(), name
+    log = json.loads((out / "train_log.json").read_text())
+    assert 0 < log["env_time_fraction"] < 1 and log["num_timesteps"] >= 2000
+    assert log["final_eval"]["n"] == 8
+    assert (out / "command.txt").read_text().startswith("rovtune train")
+
+    model, norm, config = train.load_policy(out)
+    assert config["env"]["action_mode"] in ("absolute", "residual", "extended")
+    obs = RovtuneVecEnv("test", 8, seed=9).reset()
+    a1, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
+    model2, norm2, _ = train.load_policy(out / "model.zip")
+    a2, _ = model2.predict(norm2.normalize_obs(obs), deterministic=True)
+    assert np.array_equal(a1, a2)
+
+    checkpoints = sorted((out / "checkpoints").glob("model_*_steps.zip"))
+    assert checkpoints and list((out / "checkpoints").glob("model_vecnormalize_*_steps.pkl"))
+    before = model.num_timesteps
+    out2 = tmp_path / "resumed"
+    assert train.run(_train_args(out2, 800, resume=str(out / "model.zip"))) == 0
+    resumed, _, _ = train.load_policy(out2)
+    assert resumed.num_timesteps >= before + 800
+
+
+@pytest.mark.skipif(not (REPO / "agents" / "hyperparams" / "ppo.yml").is_file(), reason="no zoo file")
+def test_rl_zoo3_smoke(tmp_path):
+    """``python -m rl_zoo3.train --gym-packages rovtune --env rovtune/FuzzyPidTuning-v0 --algo ppo``."""
+    pytest.importorskip("rl_zoo3")
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--gym-packages", "rovtune",
+           "--env", "rovtune/FuzzyPidTuning-v0", "--algo", "ppo", "-n", "400",
+           "-conf", str(REPO / "agents" / "hyperparams" / "ppo.yml"),
+           "--n-eval-envs", "1", "--eval-freq", "-1", "--log-folder", str(tmp_path / "zoo"),
+           "--hyperparams", "n_envs:2", "n_steps:100", "batch_size:50", "--vec-env", "dummy",
+           "--seed", "0", "--device", "cpu"]
+    env = {**os.environ, "PYTHONWARNINGS": "ignore", "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240, env=env, cwd=REPO)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert list((tmp_path / "zoo").rglob("*.zip"))
