@@ -55,7 +55,7 @@ def _sb3_sequences(env: RovtuneVecEnv, table: np.ndarray, steps: int):
     obs = env.reset()
     seqs = [[("reset", obs[i].copy())] for i in range(N)]
     for t in range(steps):
-        obs, rew, done, infos = env.step(table[:, t])
+        obs, rew, done, infos = env.step(np.ascontiguousarray(table[:, t]))
         for i in range(N):
             if done[i]:
                 info = infos[i]
@@ -64,7 +64,7 @@ def _sb3_sequences(env: RovtuneVecEnv, table: np.ndarray, steps: int):
                                 not truncated, truncated))
                 seqs[i].append(("reset", obs[i].copy()))
                 assert set(info["metrics"]) == set(rovtune.METRIC_NAMES)
-                assert info["end_reason"] in rovtune.END_REASONS
+                assert info["end_reason"] in (*rovtune.END_REASONS, "diverged")
                 assert info["episode"]["l"] >= 1
             else:
                 seqs[i].append(("step", obs[i].copy(), float(rew[i]), False, False))
@@ -208,13 +208,27 @@ def test_bad_input_and_step_before_reset():
     env.close()
 
 
-def _train_args(out: Path, timesteps: int, resume: str | None = None):
+SMALL_PPO = """
+rovtune/FuzzyPidTuning-v0:
+  n_envs: 4
+  n_timesteps: 2000
+  policy: MlpPolicy
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  n_steps: 100
+  batch_size: 100
+  n_epochs: 2
+  learning_rate: lin_3e-4
+  policy_kwargs: "dict(net_arch=dict(pi=[16], vf=[16]))"
+  env_kwargs: {suite: train, action_mode: residual}
+"""
+
+
+def _train_args(out: Path, hyperparams: Path, timesteps: int, resume: str | None = None):
     from rovtune import train
 
     argv = ["--algo", "ppo", "--timesteps", str(timesteps), "--num-envs", "4", "--seed", "3",
             "--out", str(out), "--eval-episodes", "8", "--no-progress", "--no-tensorboard",
-            "--checkpoint-every", "800", "--threads", "1",
-            "--hyperparams", str(REPO / "agents" / "hyperparams" / "ppo.yml")]
+            "--checkpoint-every", "800", "--threads", "1", "--hyperparams", str(hyperparams)]
     if resume:
         argv += ["--resume", resume]
     return train.build_parser().parse_args(argv)
@@ -223,8 +237,10 @@ def _train_args(out: Path, timesteps: int, resume: str | None = None):
 def test_ppo_train_save_reload_resume(tmp_path):
     from rovtune import train
 
+    hyperparams = tmp_path / "ppo.yml"
+    hyperparams.write_text(SMALL_PPO)
     out = tmp_path / "run"
-    assert train.run(_train_args(out, 2000)) == 0
+    assert train.run(_train_args(out, hyperparams, 2000)) == 0
     for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "command.txt", "train_log.json"):
         assert (out / name).is_file(), name
     log = json.loads((out / "train_log.json").read_text())
@@ -233,7 +249,8 @@ def test_ppo_train_save_reload_resume(tmp_path):
     assert (out / "command.txt").read_text().startswith("rovtune train")
 
     model, norm, config = train.load_policy(out)
-    assert config["env"]["action_mode"] in ("absolute", "residual", "extended")
+    assert config["env"]["action_mode"] == "residual" and config["algo"] == "ppo"
+    assert config["hyperparams"]["n_envs"] == 4
     obs = RovtuneVecEnv("test", 8, seed=9).reset()
     a1, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
     model2, norm2, _ = train.load_policy(out / "model.zip")
@@ -244,7 +261,7 @@ def test_ppo_train_save_reload_resume(tmp_path):
     assert checkpoints and list((out / "checkpoints").glob("model_vecnormalize_*_steps.pkl"))
     before = model.num_timesteps
     out2 = tmp_path / "resumed"
-    assert train.run(_train_args(out2, 800, resume=str(out / "model.zip"))) == 0
+    assert train.run(_train_args(out2, hyperparams, 800, resume=str(out / "model.zip"))) == 0
     resumed, _, _ = train.load_policy(out2)
     assert resumed.num_timesteps >= before + 800
 

@@ -137,7 +137,6 @@ class Engine:
     * ``autoreset``: ``"next_step"``, ``"same_step"`` or ``"disabled"`` (Gymnasium semantics).
     * ``reward_weights``: ``{"cross_track": 1.0, "heading": 0.1, "rudder": 0.01,
       "divergence": 1.0}`` overrides.
-    * ``project_certified``: project actions into the certified stability region.
     """
 
     def __init__(
@@ -153,7 +152,6 @@ class Engine:
         controller: Literal["fuzzy", "pid"] = "fuzzy",
         autoreset: Literal["next_step", "same_step", "disabled"] = "next_step",
         reward_weights: Mapping[str, float] | None = None,
-        project_certified: bool = False,
     ) -> None: ...
     @property
     def num_envs(self) -> int: ...

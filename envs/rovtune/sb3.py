@@ -53,7 +53,9 @@ class RovtuneVecEnv(VecEnv):
     ``VecMonitor`` works but SB3 warns that the statistics are overwritten; pass
     ``monitor=False`` to leave the bookkeeping to ``VecMonitor``.
     ``infos[i]["metrics"]`` (SPEC section 8 metrics of the episode), ``["end_reason"]`` and
-    ``["is_success"]`` are always added at the end of an episode.
+    ``["is_success"]`` are always added at the end of an episode. ``end_reason`` is a name of
+    :data:`rovtune.END_REASONS`, or ``"diverged"`` (corridor or non-finite state) when the
+    engine no longer reports which after its same-step reset.
 
     Buffers: the ``infos`` list and its dicts are reused from step to step (the dicts of the
     environments that ended in the previous step are cleared); observations, rewards and dones
@@ -260,7 +262,11 @@ class RovtuneVecEnv(VecEnv):
         metrics = self.engine.episode_metrics()
         names = list(metrics)
         columns = np.stack([metrics[k][idx] for k in names], axis=1).tolist()
-        reasons = end_reason_names(self.engine.info()["end_reason"][idx])
+        codes = self.engine.info()["end_reason"][idx]
+        reasons = end_reason_names(codes)
+        for j, i in enumerate(idx.tolist()):
+            if codes[j] == 0:  # the same-step reset already cleared the reason of the ended episode
+                reasons[j] = "time_limit" if truncated[i] and not terminated[i] else "diverged"
         success = metrics.get("success")
         now = round(time.time() - self._t_start, 6)
         infos = self._infos

@@ -74,16 +74,21 @@ def engine_kwargs(
     reward_weights: Mapping[str, float] | None,
     project_certified: bool,
 ) -> dict[str, Any]:
-    """The keyword arguments the environments pass on to :class:`rovtune.Engine`."""
-    return {
+    """The keyword arguments the environments pass on to :class:`rovtune.Engine`.
+
+    ``project_certified`` is passed only when it is on (the engine's default is off).
+    """
+    kwargs: dict[str, Any] = {
         "decision_periods": decision_periods,
         "action_mode": action_mode,
         "gain_ranges": None if gain_ranges is None else {k: tuple(v) for k, v in gain_ranges.items()},
         "residual_scale": residual_scale,
         "controller": controller,
         "reward_weights": None if reward_weights is None else dict(reward_weights),
-        "project_certified": project_certified,
     }
+    if project_certified:
+        kwargs["project_certified"] = True
+    return kwargs
 
 
 def end_reason_names(codes: np.ndarray) -> list[str]:

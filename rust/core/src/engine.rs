@@ -541,6 +541,44 @@ impl Engine {
         Ok(())
     }
 
+    /// Guidance values at the current state of every env: `(l_t, l_n, heading error, u_cmd,
+    /// current_x, current_y)`.
+    pub fn current_samples(&self) -> Vec<[Real; 6]> {
+        let sh = self.shared();
+        let mut out = Vec::with_capacity(self.n);
+        for (bi, b) in self.blocks.iter().enumerate() {
+            let mut bb = b.clone();
+            let c = Coeffs::gather(sh.vehicles, &bb.vehicle);
+            let mut smp = Sample::default();
+            kernel::path_pass(&mut bb, &self.scen[bi * W..bi * W + W], &[true; W], &mut smp);
+            let mut integ = [0.0; W];
+            let mut sat = [false; W];
+            kernel::guidance_pass(&bb, &c, &sh.ctx, &mut smp, &mut integ, &mut sat);
+            for l in 0..W {
+                if bi * W + l < self.n {
+                    out.push([smp.l_t[l], smp.l_n[l], smp.e[l], smp.u_cmd[l], smp.vcx[l], smp.vcy[l]]);
+                }
+            }
+        }
+        out
+    }
+
+    /// Path of env `env` sampled at `n` points.
+    pub fn path_points(&self, env: usize, n: usize) -> Result<Vec<[Real; 2]>> {
+        if env >= self.n {
+            return Err(Error::action("env", format!("must be < num_envs = {}, got {env}", self.n)));
+        }
+        if !(2..=1_000_000).contains(&n) {
+            return Err(Error::action("n", format!("must be in [2, 1e6], got {n}")));
+        }
+        Ok(self.scen[env].path.points(n))
+    }
+
+    /// The control period T (s).
+    pub fn control_period(&self) -> Real {
+        self.ctx.t
+    }
+
     /// One sample of env 0's episode recorded per control period until it ends, with fixed
     /// gains: `(block state before the period, sample values)` for each period.
     pub fn trace(&mut self, env: usize, gains: &[Real]) -> Result<Vec<(Block, Sample, Real)>> {
@@ -577,6 +615,55 @@ where
             blocks.par_chunks_mut(CHUNK_BLOCKS).zip(scen.par_chunks_mut(CHUNK_BLOCKS * W)).enumerate().for_each(|(i, (b, s))| f(i, b, s))
         }),
         None => blocks.chunks_mut(CHUNK_BLOCKS).zip(scen.chunks_mut(CHUNK_BLOCKS * W)).enumerate().for_each(|(i, (b, s))| f(i, b, s)),
+    }
+}
+
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Snapshot {
+    suite_toml: String,
+    suite_source: String,
+    base_dir: Option<String>,
+    vehicles: Vec<Vehicle>,
+    suite_vehicle: u16,
+    n: usize,
+    blocks: Vec<Block>,
+    scen: Vec<Scenario>,
+    seeded: bool,
+}
+
+impl Engine {
+    /// The full simulation state as bytes (the configuration is not included: restore into
+    /// an engine built with the same configuration).
+    pub fn snapshot(&self) -> Result<Vec<u8>> {
+        let snap = Snapshot {
+            suite_toml: self.suite.to_toml(),
+            suite_source: "<snapshot>".into(),
+            base_dir: self.suite.base_dir.as_ref().map(|p| p.to_string_lossy().into_owned()),
+            vehicles: self.vehicles.clone(),
+            suite_vehicle: self.suite_vehicle,
+            n: self.n,
+            blocks: self.blocks.clone(),
+            scen: self.scen.clone(),
+            seeded: self.seeded,
+        };
+        bincode::serde::encode_to_vec(&snap, bincode::config::standard()).map_err(|e| Error::State(format!("cannot serialise the engine: {e}")))
+    }
+
+    /// Restore a [`Engine::snapshot`].
+    pub fn restore(&mut self, bytes: &[u8]) -> Result<()> {
+        let (snap, _): (Snapshot, usize) = bincode::serde::decode_from_slice(bytes, bincode::config::standard())
+            .map_err(|e| Error::State(format!("corrupt engine state: {e}")))?;
+        if snap.n != self.n || snap.blocks.len() != self.blocks.len() || snap.scen.len() != self.scen.len() {
+            return Err(Error::State("engine state is for a different num_envs".into()));
+        }
+        let suite = Suite::from_toml(&snap.suite_toml, &snap.suite_source, snap.base_dir.map(std::path::PathBuf::from))?;
+        self.suite = suite;
+        self.vehicles = snap.vehicles;
+        self.suite_vehicle = snap.suite_vehicle;
+        self.blocks = snap.blocks;
+        self.scen = snap.scen;
+        self.seeded = snap.seeded;
+        Ok(())
     }
 }
 

@@ -158,7 +158,7 @@ impl Coeffs {
 }
 
 /// The state of [`W`] environments.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[allow(missing_docs)]
 pub struct Block {
     // vehicle state
@@ -290,7 +290,7 @@ impl Default for Block {
             i_n: z,
             done: [true; W],
             end_reason: [END_RUNNING; W],
-            certified: [true; W],
+            certified: [false; W],
             decision: [0; W],
             seed: [0; W],
             episode: [0; W],

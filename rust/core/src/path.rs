@@ -12,7 +12,7 @@ use crate::math::{self, sincos, wrap, PI, TAU};
 use crate::Real;
 
 /// One constant-curvature piece.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Piece {
     /// Arc length at the start of the piece (m).
     pub s0: Real,
@@ -63,7 +63,7 @@ impl PathKind {
 }
 
 /// A path: pieces sorted by `s0`, total length, closed or open.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Path {
     /// The pieces; `pieces[0].s0 == 0`.
     pub pieces: Vec<Piece>,

@@ -244,7 +244,7 @@ pub struct Suite {
 }
 
 /// One episode's scenario.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct Scenario {
     /// Path kind code.
     pub path_kind: usize,

@@ -107,7 +107,7 @@ struct VehicleFile {
 
 /// A validated vehicle: coefficients (SPEC section 2 names) plus the derived inverse mass
 /// matrix used by the integrator.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[allow(non_snake_case, missing_docs)]
 pub struct Vehicle {
     /// Vehicle name.

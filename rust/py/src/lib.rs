@@ -1,1 +1,155 @@
-//! placeholder
+//! `rovtune._core`: the thin PyO3 binding of `rovtune-core`.
+//!
+//! It only converts Python values to owned Rust values and back, maps core errors onto the
+//! Python exception classes of [`errors`], and releases the interpreter lock around every
+//! batch step. Nothing here panics across the boundary: every fallible call returns `PyResult`.
+
+mod engine;
+mod errors;
+mod objects;
+
+use numpy::PyArray1;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use rovtune_core::control::{GAIN_NAMES, NUM_GAINS, PAPER_GAINS};
+use rovtune_core::engine::OBS_NAMES;
+use rovtune_core::kernel::{END_REASONS, METRIC_NAMES, W};
+use rovtune_core::math::wrap;
+use rovtune_core::path::PATH_KIND_NAMES;
+use rovtune_core::suite::SCENARIO_NAMES;
+use rovtune_core::{Engine, EngineConfig};
+
+use errors::{action_err, config_err, IntoPy};
+use objects::PySuite;
+
+/// Keys of the per-sample trace of `trace_episode`.
+const TRACE_NAMES: [&str; 25] = [
+    "t", "x", "y", "psi", "u", "v", "r", "s", "l_t", "l_n", "psi_sf", "kappa", "beta", "psi_ws", "psi_a", "heading_error", "e_dot",
+    "integral", "o", "rudder", "tau_x", "V_t", "current_x", "current_y", "u_cmd",
+];
+
+#[pyfunction]
+fn builtin_vehicles() -> Vec<&'static str> {
+    rovtune_core::vehicle::BUILTIN_VEHICLES.iter().map(|(n, _)| *n).collect()
+}
+
+#[pyfunction]
+fn builtin_suites() -> Vec<&'static str> {
+    rovtune_core::suite::BUILTIN_SUITES.iter().map(|(n, _)| *n).collect()
+}
+
+#[pyfunction]
+fn paper_gains(py: Python<'_>) -> Bound<'_, PyArray1<f64>> {
+    PyArray1::from_vec(py, PAPER_GAINS.to_vec())
+}
+
+/// Simulate one episode with fixed gains and return its per-sample trace and metrics.
+#[pyfunction]
+#[pyo3(signature = (suite, seed, gains = None, *, controller = "fuzzy", episode = 0))]
+fn trace_episode<'py>(
+    py: Python<'py>,
+    suite: &Bound<'py, PySuite>,
+    seed: u64,
+    gains: Option<Bound<'py, PyAny>>,
+    controller: &str,
+    episode: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let g: Vec<f64> = match gains {
+        None => PAPER_GAINS.to_vec(),
+        Some(a) if a.is_none() => PAPER_GAINS.to_vec(),
+        Some(a) => a.extract().map_err(|_| action_err(format!("argument `gains`: expected {NUM_GAINS} numbers")))?,
+    };
+    if g.len() != NUM_GAINS {
+        return Err(action_err(format!("argument `gains`: expected {NUM_GAINS} values, got {}", g.len())));
+    }
+    let ctrl = match controller {
+        "fuzzy" => rovtune_core::control::Controller::Fuzzy,
+        "pid" => rovtune_core::control::Controller::Pid,
+        o => return Err(config_err(format!("argument `controller`: must be fuzzy or pid, got `{o}`"))),
+    };
+    let cfg = EngineConfig { threads: Some(1), controller: ctrl, autoreset: rovtune_core::engine::Autoreset::Disabled, ..Default::default() };
+    let mut eng = Engine::new(suite.get().inner.clone(), 1, cfg).py_err()?;
+    let mut obs = vec![0f32; rovtune_core::engine::OBS_DIM];
+    eng.reset(Some(&[seed]), None, &mut obs).py_err()?;
+    for _ in 0..episode {
+        eng.reset(None, None, &mut obs).py_err()?;
+    }
+    let t = eng.control_period();
+    let rows = py.detach(|| eng.trace(0, &g)).py_err()?;
+    let l = 0 % W;
+    let mut cols: Vec<Vec<f64>> = vec![Vec::with_capacity(rows.len()); TRACE_NAMES.len()];
+    for (b, s, integ) in &rows {
+        let vals = [
+            b.k[l] as f64 * t,
+            b.x[l],
+            b.y[l],
+            b.psi[l],
+            b.u[l],
+            b.v[l],
+            b.r[l],
+            b.s[l],
+            s.l_t[l],
+            s.l_n[l],
+            s.psi_sf[l],
+            s.kappa[l],
+            wrap(s.psi_ws[l] + s.psi_sf[l] - b.psi[l]),
+            s.psi_ws[l],
+            s.psi_a[l],
+            s.e[l],
+            s.e_dot[l],
+            *integ,
+            s.o[l],
+            s.d[l],
+            s.tau_x[l],
+            s.vt[l],
+            s.vcx[l],
+            s.vcy[l],
+            s.u_cmd[l],
+        ];
+        for (c, v) in cols.iter_mut().zip(vals) {
+            c.push(v);
+        }
+    }
+    let d = PyDict::new(py);
+    for (name, c) in TRACE_NAMES.iter().zip(cols) {
+        d.set_item(*name, PyArray1::from_vec(py, c))?;
+    }
+    let m = PyDict::new(py);
+    let metrics = eng.visit(|_, b, lane, _| b.last_metrics.iter().map(|r| r[lane]).collect::<Vec<f64>>());
+    for (name, v) in METRIC_NAMES.iter().zip(&metrics[0]) {
+        m.set_item(*name, *v)?;
+    }
+    d.set_item("metrics", m)?;
+    Ok(d)
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    errors::register(m)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("GAIN_NAMES", GAIN_NAMES.to_vec())?;
+    m.add("NUM_GAINS", NUM_GAINS)?;
+    m.add("METRIC_NAMES", METRIC_NAMES.to_vec())?;
+    m.add("SCENARIO_NAMES", SCENARIO_NAMES.to_vec())?;
+    m.add("PATH_KINDS", PATH_KIND_NAMES.to_vec())?;
+    m.add("OBS_NAMES", OBS_NAMES.to_vec())?;
+    m.add("TRACE_NAMES", TRACE_NAMES.to_vec())?;
+    m.add("END_REASONS", END_REASONS.to_vec())?;
+    m.add_class::<objects::PyVehicle>()?;
+    m.add_class::<objects::PySuite>()?;
+    m.add_class::<engine::PyEngine>()?;
+    m.add_function(wrap_pyfunction!(builtin_vehicles, m)?)?;
+    m.add_function(wrap_pyfunction!(builtin_suites, m)?)?;
+    m.add_function(wrap_pyfunction!(paper_gains, m)?)?;
+    m.add_function(wrap_pyfunction!(trace_episode, m)?)?;
+    m.add_function(wrap_pyfunction!(objects::_vehicle_from_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(objects::_suite_from_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(engine::_engine_from_state, m)?)?;
+    // tuples, as the stub documents
+    for name in ["GAIN_NAMES", "METRIC_NAMES", "SCENARIO_NAMES", "PATH_KINDS", "OBS_NAMES", "TRACE_NAMES", "END_REASONS"] {
+        let l = m.getattr(name)?;
+        let t = m.py().import("builtins")?.getattr("tuple")?.call1((l,))?;
+        m.add(name, t)?;
+    }
+    Ok(())
+}

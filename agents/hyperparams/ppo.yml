@@ -1,0 +1,24 @@
+# PPO hyperparameters for rovtune (rl-zoo3 layout: keyed by Gymnasium env id).
+# Used by `rovtune train --algo ppo` (looked up here relative to the working directory) and by
+# `python -m rl_zoo3.train --gym-packages rovtune --env rovtune/FuzzyPidTuning-v0 --algo ppo
+#  -conf agents/hyperparams/ppo.yml`. `env_kwargs` are the environment's constructor arguments.
+rovtune/FuzzyPidTuning-v0:
+  n_envs: 64
+  n_timesteps: !!float 6e5
+  policy: 'MlpPolicy'
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  n_steps: 100
+  batch_size: 800
+  n_epochs: 5
+  gamma: 0.98
+  gae_lambda: 0.92
+  learning_rate: lin_5e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-1.0, ortho_init=True, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  env_kwargs:
+    suite: train
+    action_mode: residual
+    decision_periods: 10

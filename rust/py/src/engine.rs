@@ -1,0 +1,471 @@
+//! The `Engine` class: owns a core engine and the NumPy buffers it writes into.
+//!
+//! Inputs are validated and copied into an owned `f64` buffer (allocated once) before the
+//! interpreter lock is released around the batch step (`py.detach`); observations, rewards
+//! and end flags are written straight into NumPy arrays allocated once at construction.
+
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict, PyTuple};
+use rovtune_core::control::{ActionMode, Controller, GAIN_NAMES, NUM_GAINS};
+use rovtune_core::engine::{Autoreset, Input, Outputs, RewardWeights, OBS_DIM};
+use rovtune_core::kernel::{metrics_of, METRIC_NAMES};
+use rovtune_core::suite::SCENARIO_NAMES;
+use rovtune_core::{Engine, EngineConfig};
+
+use crate::errors::{action_err, config_err, IntoPy};
+use crate::objects::PySuite;
+
+/// N environments of one suite, stepped together in Rust.
+#[pyclass(module = "rovtune._core", name = "Engine")]
+pub struct PyEngine {
+    inner: Engine,
+    kwargs: Py<PyDict>,
+    obs: Py<PyArray2<f32>>,
+    final_obs: Py<PyArray2<f32>>,
+    reward: Py<PyArray1<f32>>,
+    term: Py<PyArray1<bool>>,
+    trunc: Py<PyArray1<bool>>,
+    input: Vec<f64>,
+}
+
+fn parse_mode(s: &str) -> PyResult<ActionMode> {
+    Ok(match s {
+        "absolute" => ActionMode::Absolute,
+        "residual" => ActionMode::Residual,
+        "extended" => ActionMode::Extended,
+        o => return Err(config_err(format!("<engine>: field `action_mode`: must be absolute, residual or extended, got `{o}`"))),
+    })
+}
+
+/// Copy a float32/float64 C-contiguous array of `rows x cols` into `out`; `name` is the
+/// argument name in errors. Accepts shape `(cols,)` when `rows == 1`.
+fn read_matrix(obj: &Bound<'_, PyAny>, name: &str, rows: usize, cols: usize, out: &mut Vec<f64>) -> PyResult<()> {
+    let np = obj.py().import("numpy")?;
+    if !obj.is_instance(&np.getattr("ndarray")?)? {
+        return Err(action_err(format!("argument `{name}`: expected a numpy.ndarray of float32 or float64, got {}", obj.get_type().name()?)));
+    }
+    let shape_ok = |shape: &[usize]| shape == [rows, cols] || (rows == 1 && shape == [cols]);
+    out.clear();
+    if let Ok(a) = obj.cast::<numpy::PyArrayDyn<f64>>() {
+        if !shape_ok(a.shape()) {
+            return Err(action_err(format!("argument `{name}`: expected shape ({rows}, {cols}), got {:?}", a.shape())));
+        }
+        let ro = a.readonly();
+        let s = ro.as_slice().map_err(|_| action_err(format!("argument `{name}`: array must be C-contiguous")))?;
+        out.extend_from_slice(s);
+    } else if let Ok(a) = obj.cast::<numpy::PyArrayDyn<f32>>() {
+        if !shape_ok(a.shape()) {
+            return Err(action_err(format!("argument `{name}`: expected shape ({rows}, {cols}), got {:?}", a.shape())));
+        }
+        let ro = a.readonly();
+        let s = ro.as_slice().map_err(|_| action_err(format!("argument `{name}`: array must be C-contiguous")))?;
+        out.extend(s.iter().map(|v| *v as f64));
+    } else {
+        let dt = obj.getattr("dtype")?.str()?.to_string();
+        return Err(action_err(format!("argument `{name}`: dtype must be float32 or float64, got {dt}")));
+    }
+    Ok(())
+}
+
+fn dict_f64(d: &Bound<'_, PyDict>, key: &str, vals: Vec<f64>, n: usize, cols: usize) -> PyResult<()> {
+    let py = d.py();
+    let a = PyArray1::from_vec(py, vals);
+    if cols > 1 {
+        d.set_item(key, a.reshape([n, cols])?)?;
+    } else {
+        d.set_item(key, a)?;
+    }
+    Ok(())
+}
+
+impl PyEngine {
+    fn build(py: Python<'_>, suite: &PySuite, num_envs: usize, kwargs: Bound<'_, PyDict>) -> PyResult<Self> {
+        let mut cfg = EngineConfig::default();
+        let known = ["threads", "decision_periods", "action_mode", "gain_ranges", "residual_scale", "controller", "autoreset", "reward_weights"];
+        for (k, v) in kwargs.iter() {
+            let key: String = k.extract()?;
+            if !known.contains(&key.as_str()) {
+                return Err(config_err(format!("<engine>: unknown argument `{key}` (known: {})", known.join(", "))));
+            }
+            if v.is_none() {
+                continue;
+            }
+            let bad = |what: &str| config_err(format!("<engine>: field `{key}`: {what}"));
+            match key.as_str() {
+                "threads" => cfg.threads = Some(v.extract::<usize>().map_err(|_| bad("must be a positive integer or None"))?),
+                "decision_periods" => cfg.decision_periods = v.extract::<u32>().map_err(|_| bad("must be a positive integer"))?,
+                "action_mode" => cfg.action_mode = parse_mode(&v.extract::<String>().map_err(|_| bad("must be a string"))?)?,
+                "residual_scale" => cfg.residual_scale = v.extract::<f64>().map_err(|_| bad("must be a number"))?,
+                "controller" => {
+                    cfg.controller = match v.extract::<String>().map_err(|_| bad("must be a string"))?.as_str() {
+                        "fuzzy" => Controller::Fuzzy,
+                        "pid" => Controller::Pid,
+                        o => return Err(bad(&format!("must be fuzzy or pid, got `{o}`"))),
+                    }
+                }
+                "autoreset" => {
+                    cfg.autoreset = match v.extract::<String>().map_err(|_| bad("must be a string"))?.as_str() {
+                        "next_step" => Autoreset::NextStep,
+                        "same_step" => Autoreset::SameStep,
+                        "disabled" => Autoreset::Disabled,
+                        o => return Err(bad(&format!("must be next_step, same_step or disabled, got `{o}`"))),
+                    }
+                }
+                "gain_ranges" => {
+                    let d = v.cast::<PyDict>().map_err(|_| bad("must be a dict {gain: (low, high)}"))?;
+                    for (gk, gv) in d.iter() {
+                        let g: String = gk.extract()?;
+                        let i = GAIN_NAMES.iter().position(|n| *n == g).ok_or_else(|| {
+                            config_err(format!("<engine>: field `gain_ranges.{g}`: unknown gain (known: {})", GAIN_NAMES.join(", ")))
+                        })?;
+                        let (lo, hi): (f64, f64) =
+                            gv.extract().map_err(|_| config_err(format!("<engine>: field `gain_ranges.{g}`: must be a pair (low, high)")))?;
+                        cfg.ranges[i].lo = lo;
+                        cfg.ranges[i].hi = hi;
+                    }
+                }
+                "reward_weights" => {
+                    let d = v.cast::<PyDict>().map_err(|_| bad("must be a dict"))?;
+                    let mut w = RewardWeights::default();
+                    for (wk, wv) in d.iter() {
+                        let name: String = wk.extract()?;
+                        let x: f64 = wv.extract().map_err(|_| config_err(format!("<engine>: field `reward_weights.{name}`: must be a number")))?;
+                        match name.as_str() {
+                            "cross_track" => w.cross_track = x,
+                            "heading" => w.heading = x,
+                            "rudder" => w.rudder = x,
+                            "divergence" => w.divergence = x,
+                            o => return Err(config_err(format!("<engine>: field `reward_weights.{o}`: unknown weight (cross_track, heading, rudder, divergence)"))),
+                        }
+                    }
+                    cfg.reward = w;
+                }
+                _ => unreachable!(),
+            }
+        }
+        let inner = Engine::new(suite.inner.clone(), num_envs, cfg).py_err()?;
+        let n = num_envs;
+        Ok(PyEngine {
+            inner,
+            kwargs: kwargs.unbind(),
+            obs: PyArray2::zeros(py, [n, OBS_DIM], false).unbind(),
+            final_obs: PyArray2::zeros(py, [n, OBS_DIM], false).unbind(),
+            reward: PyArray1::zeros(py, n, false).unbind(),
+            term: PyArray1::from_vec(py, vec![false; n]).unbind(),
+            trunc: PyArray1::from_vec(py, vec![false; n]).unbind(),
+            input: Vec::with_capacity(n * NUM_GAINS),
+        })
+    }
+
+    fn outputs<'py>(&self, py: Python<'py>, copy: bool) -> PyResult<Bound<'py, PyTuple>> {
+        let o = self.obs.bind(py);
+        let r = self.reward.bind(py);
+        let t = self.term.bind(py);
+        let u = self.trunc.bind(py);
+        if copy {
+            PyTuple::new(py, [o.call_method0("copy")?, r.call_method0("copy")?, t.call_method0("copy")?, u.call_method0("copy")?])
+        } else {
+            PyTuple::new(py, [o.clone().into_any(), r.clone().into_any(), t.clone().into_any(), u.clone().into_any()])
+        }
+    }
+
+    fn run_step(&mut self, py: Python<'_>, gains: bool) -> PyResult<()> {
+        let obs = self.obs.bind(py).clone();
+        let fin = self.final_obs.bind(py).clone();
+        let rew = self.reward.bind(py).clone();
+        let term = self.term.bind(py).clone();
+        let trunc = self.trunc.bind(py).clone();
+        let mut obs_rw = obs.readwrite();
+        let mut fin_rw = fin.readwrite();
+        let mut rew_rw = rew.readwrite();
+        let mut term_rw = term.readwrite();
+        let mut trunc_rw = trunc.readwrite();
+        let out = Outputs {
+            obs: obs_rw.as_slice_mut()?,
+            final_obs: fin_rw.as_slice_mut()?,
+            reward: rew_rw.as_slice_mut()?,
+            terminated: term_rw.as_slice_mut()?,
+            truncated: trunc_rw.as_slice_mut()?,
+        };
+        let inner = &mut self.inner;
+        let input = &self.input;
+        py.detach(move || {
+            let inp = if gains { Input::Gains(input) } else { Input::Actions(input) };
+            inner.step(inp, out)
+        })
+        .py_err()
+    }
+}
+
+#[pymethods]
+impl PyEngine {
+    #[new]
+    #[pyo3(signature = (suite, num_envs, **kwargs))]
+    fn new(py: Python<'_>, suite: &Bound<'_, PySuite>, num_envs: i64, kwargs: Option<Bound<'_, PyDict>>) -> PyResult<Self> {
+        if num_envs < 1 {
+            return Err(config_err(format!("<engine>: field `num_envs`: must be >= 1, got {num_envs}")));
+        }
+        let kwargs = kwargs.unwrap_or_else(|| PyDict::new(py));
+        PyEngine::build(py, suite.get(), num_envs as usize, kwargs)
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.inner.num_envs()
+    }
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        OBS_DIM
+    }
+    #[getter]
+    fn act_dim(&self) -> usize {
+        self.inner.act_dim()
+    }
+    #[getter]
+    fn threads(&self) -> usize {
+        self.inner.threads()
+    }
+    #[getter]
+    fn forked(&self) -> bool {
+        self.inner.is_forked()
+    }
+    #[getter]
+    fn suite(&self) -> PySuite {
+        PySuite { inner: self.inner.suite().clone() }
+    }
+    #[getter]
+    fn decision_periods(&self) -> u32 {
+        self.inner.config().decision_periods
+    }
+    #[getter]
+    fn max_decisions(&self) -> u32 {
+        self.inner.max_decisions()
+    }
+    #[getter]
+    fn control_period(&self) -> f64 {
+        self.inner.control_period()
+    }
+    /// Bytes of simulation state per environment (without its path).
+    #[staticmethod]
+    fn state_bytes_per_env() -> usize {
+        Engine::state_bytes_per_env()
+    }
+    fn gain_bounds<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+        let r = &self.inner.action_map().ranges;
+        (PyArray1::from_vec(py, r.iter().map(|g| g.lo).collect()), PyArray1::from_vec(py, r.iter().map(|g| g.hi).collect()))
+    }
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.kwargs.bind(py).copy()
+    }
+    fn set_suite(&mut self, suite: &Bound<'_, PySuite>) -> PyResult<()> {
+        self.inner.set_suite(suite.get().inner.clone()).py_err()
+    }
+
+    #[pyo3(signature = (seeds = None, mask = None, *, copy = true))]
+    fn reset<'py>(&mut self, py: Python<'py>, seeds: Option<Bound<'py, PyAny>>, mask: Option<Bound<'py, PyAny>>, copy: bool) -> PyResult<Bound<'py, PyAny>> {
+        let n = self.inner.num_envs();
+        let seeds: Option<Vec<u64>> = match seeds {
+            None => None,
+            Some(s) if s.is_none() => None,
+            Some(s) => {
+                let v: Vec<i128> = s.extract().map_err(|_| action_err(format!("argument `seeds`: expected {n} non-negative integers")))?;
+                if v.len() != n {
+                    return Err(action_err(format!("argument `seeds`: expected {n} seeds, got {}", v.len())));
+                }
+                if let Some(bad) = v.iter().find(|x| **x < 0 || **x > u64::MAX as i128) {
+                    return Err(action_err(format!("argument `seeds`: {bad} is not a valid seed (0 .. 2^64-1)")));
+                }
+                Some(v.into_iter().map(|x| x as u64).collect())
+            }
+        };
+        let mask: Option<Vec<bool>> = match mask {
+            None => None,
+            Some(m) if m.is_none() => None,
+            Some(m) => {
+                let v: Vec<bool> = m.extract().map_err(|_| action_err(format!("argument `mask`: expected {n} booleans")))?;
+                Some(v)
+            }
+        };
+        let obs = self.obs.bind(py).clone();
+        {
+            let mut rw = obs.readwrite();
+            let o = rw.as_slice_mut()?;
+            let inner = &mut self.inner;
+            py.detach(|| inner.reset(seeds.as_deref(), mask.as_deref(), o)).py_err()?;
+        }
+        if copy {
+            obs.call_method0("copy")
+        } else {
+            Ok(obs.into_any())
+        }
+    }
+
+    #[pyo3(signature = (actions, *, copy = true))]
+    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>, copy: bool) -> PyResult<Bound<'py, PyTuple>> {
+        let (n, d) = (self.inner.num_envs(), self.inner.act_dim());
+        read_matrix(actions, "actions", n, d, &mut self.input)?;
+        self.run_step(py, false)?;
+        self.outputs(py, copy)
+    }
+
+    #[pyo3(signature = (gains, *, copy = true))]
+    fn step_gains<'py>(&mut self, py: Python<'py>, gains: &Bound<'py, PyAny>, copy: bool) -> PyResult<Bound<'py, PyTuple>> {
+        let n = self.inner.num_envs();
+        read_matrix(gains, "gains", n, NUM_GAINS, &mut self.input)?;
+        self.run_step(py, true)?;
+        self.outputs(py, copy)
+    }
+
+    fn run_gains(&mut self, py: Python<'_>, gains: &Bound<'_, PyAny>) -> PyResult<()> {
+        let n = self.inner.num_envs();
+        read_matrix(gains, "gains", n, NUM_GAINS, &mut self.input)?;
+        let inner = &mut self.inner;
+        let input = &self.input;
+        py.detach(move || inner.run_gains(input)).py_err()
+    }
+
+    fn final_obs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.final_obs.bind(py).call_method0("copy")
+    }
+
+    fn observe<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let n = self.inner.num_envs();
+        let mut v = vec![0f32; n * OBS_DIM];
+        self.inner.observe(&mut v).py_err()?;
+        PyArray1::from_vec(py, v).reshape([n, OBS_DIM])
+    }
+
+    fn done<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.done[l]))
+    }
+
+    fn episode_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let n = self.inner.num_envs();
+        for (j, name) in METRIC_NAMES.iter().enumerate() {
+            dict_f64(&d, name, self.inner.visit(|_, b, l, _| b.last_metrics[j][l]), n, 1)?;
+        }
+        Ok(d)
+    }
+
+    fn running_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let n = self.inner.num_envs();
+        let t = self.inner.control_period();
+        let rows = self.inner.visit(|_, b, l, _| metrics_of(b, l, t));
+        for (j, name) in METRIC_NAMES.iter().enumerate() {
+            dict_f64(&d, name, rows.iter().map(|r| r[j]).collect(), n, 1)?;
+        }
+        Ok(d)
+    }
+
+    fn scenarios<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let n = self.inner.num_envs();
+        let rows = self.inner.visit(|_, _, _, sc| sc.values());
+        for (j, name) in SCENARIO_NAMES.iter().enumerate() {
+            dict_f64(&d, name, rows.iter().map(|r| r[j]).collect(), n, 1)?;
+        }
+        d.set_item("seed", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.seed[l])))?;
+        d.set_item("episode", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.episode[l])))?;
+        Ok(d)
+    }
+
+    fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let t = self.inner.control_period();
+        let n = self.inner.num_envs();
+        dict_f64(&d, "time", self.inner.visit(|_, b, l, _| b.k[l] as f64 * t), n, 1)?;
+        d.set_item("decision", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.decision[l] as i64)))?;
+        d.set_item("end_reason", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.end_reason[l] as i64)))?;
+        d.set_item("certified", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.certified[l])))?;
+        d.set_item("gains", self.gains(py)?)?;
+        Ok(d)
+    }
+
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let n = self.inner.num_envs();
+        let t = self.inner.control_period();
+        dict_f64(&d, "x", self.inner.visit(|_, b, l, _| b.x[l]), n, 1)?;
+        dict_f64(&d, "y", self.inner.visit(|_, b, l, _| b.y[l]), n, 1)?;
+        dict_f64(&d, "psi", self.inner.visit(|_, b, l, _| b.psi[l]), n, 1)?;
+        dict_f64(&d, "u", self.inner.visit(|_, b, l, _| b.u[l]), n, 1)?;
+        dict_f64(&d, "v", self.inner.visit(|_, b, l, _| b.v[l]), n, 1)?;
+        dict_f64(&d, "r", self.inner.visit(|_, b, l, _| b.r[l]), n, 1)?;
+        dict_f64(&d, "s", self.inner.visit(|_, b, l, _| b.s[l]), n, 1)?;
+        dict_f64(&d, "time", self.inner.visit(|_, b, l, _| b.k[l] as f64 * t), n, 1)?;
+        let cur = self.inner.current_samples();
+        for (j, name) in ["l_t", "l_n", "heading_error", "u_cmd", "current_x", "current_y"].iter().enumerate() {
+            dict_f64(&d, name, cur.iter().map(|r| r[j]).collect(), n, 1)?;
+        }
+        Ok(d)
+    }
+
+    fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let n = self.inner.num_envs();
+        let mut v = Vec::with_capacity(n * NUM_GAINS);
+        self.inner.visit(|_, b, l, _| {
+            for g in 0..NUM_GAINS {
+                v.push(b.gains[g][l]);
+            }
+        });
+        PyArray1::from_vec(py, v).reshape([n, NUM_GAINS])
+    }
+
+    fn map_actions<'py>(&self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        let d = self.inner.act_dim();
+        let shape: Vec<usize> = actions.getattr("shape").and_then(|s| s.extract()).map_err(|_| action_err("argument `actions`: expected a numpy array"))?;
+        let rows = if shape.len() == 1 { 1 } else { shape[0] };
+        let mut buf = Vec::new();
+        read_matrix(actions, "actions", rows, d, &mut buf)?;
+        if let Some(i) = buf.iter().position(|v| !v.is_finite()) {
+            return Err(action_err(format!("argument `actions`: value {} at flat index {i} is not finite", buf[i])));
+        }
+        let map = self.inner.action_map();
+        let mut out = Vec::with_capacity(rows * NUM_GAINS);
+        for r in 0..rows {
+            let mut g = [0.0; NUM_GAINS];
+            map.map(&buf[r * d..(r + 1) * d], &mut g);
+            out.extend_from_slice(&g);
+        }
+        let a = PyArray1::from_vec(py, out);
+        if shape.len() == 1 {
+            Ok(a.into_any())
+        } else {
+            Ok(a.reshape([rows, NUM_GAINS])?.into_any())
+        }
+    }
+
+    #[pyo3(signature = (env, n = 256))]
+    fn path_points<'py>(&self, py: Python<'py>, env: usize, n: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let pts = self.inner.path_points(env, n).py_err()?;
+        let flat: Vec<f64> = pts.iter().flat_map(|p| [p[0], p[1]]).collect();
+        PyArray1::from_vec(py, flat).reshape([n, 2])
+    }
+
+    fn close(&mut self) {
+        self.inner.close();
+    }
+
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        let f = py.import("rovtune._core")?.getattr("_engine_from_state")?;
+        let snap = self.inner.snapshot().py_err()?;
+        let suite = PySuite { inner: self.inner.suite().clone() };
+        let args = (suite, self.inner.num_envs(), self.kwargs.bind(py).copy()?, PyBytes::new(py, &snap));
+        PyTuple::new(py, [f.into_any(), args.into_pyobject(py)?.into_any()])
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Engine(suite={:?}, num_envs={}, threads={})", self.inner.suite().name, self.inner.num_envs(), self.inner.threads())
+    }
+}
+
+/// Unpickle an engine: rebuild from its arguments, then restore the state.
+#[pyfunction]
+pub fn _engine_from_state(py: Python<'_>, suite: &Bound<'_, PySuite>, num_envs: usize, kwargs: Bound<'_, PyDict>, state: &[u8]) -> PyResult<PyEngine> {
+    let mut e = PyEngine::build(py, suite.get(), num_envs, kwargs)?;
+    e.inner.restore(state).py_err()?;
+    Ok(e)
+}

@@ -1,0 +1,211 @@
+//! `Vehicle` and `Suite`: validated configuration objects, converted to and from TOML and
+//! Python values.
+
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+use rovtune_core::suite::SCENARIO_NAMES;
+use rovtune_core::{Suite, Vehicle};
+
+use crate::errors::{config_err, IntoPy};
+
+/// A validated vehicle parameter set.
+#[pyclass(module = "rovtune._core", name = "Vehicle", frozen)]
+pub struct PyVehicle {
+    pub inner: Vehicle,
+}
+
+#[pymethods]
+impl PyVehicle {
+    #[staticmethod]
+    fn builtin(name: &str) -> PyResult<Self> {
+        Ok(PyVehicle { inner: Vehicle::builtin(name).py_err()? })
+    }
+    #[staticmethod]
+    fn load(path: &str) -> PyResult<Self> {
+        Ok(PyVehicle { inner: Vehicle::load(path).py_err()? })
+    }
+    #[staticmethod]
+    #[pyo3(signature = (text, source = "<string>"))]
+    fn from_toml(text: &str, source: &str) -> PyResult<Self> {
+        Ok(PyVehicle { inner: Vehicle::from_toml(text, source).py_err()? })
+    }
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.name.clone()
+    }
+    fn params<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for (k, v) in self.inner.params() {
+            d.set_item(k, v)?;
+        }
+        Ok(d)
+    }
+    fn to_toml(&self) -> String {
+        self.inner.to_toml()
+    }
+    fn __repr__(&self) -> String {
+        format!("Vehicle({:?})", self.inner.name)
+    }
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String, String))> {
+        let f = py.import("rovtune._core")?.getattr("_vehicle_from_toml")?;
+        Ok((f, (self.inner.to_toml(), format!("<pickled {}>", self.inner.name))))
+    }
+}
+
+/// A scenario suite.
+#[pyclass(module = "rovtune._core", name = "Suite", frozen)]
+pub struct PySuite {
+    pub inner: Suite,
+}
+
+/// Convert a Python value to TOML (bool, int, float, str, and lists/tuples of them).
+pub fn to_toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
+    if v.is_instance_of::<PyBool>() {
+        return Ok(toml::Value::Boolean(v.extract()?));
+    }
+    if v.is_instance_of::<PyInt>() {
+        return Ok(toml::Value::Integer(v.extract().map_err(|_| config_err(format!("<overrides>: field `{key}`: integer out of range")))?));
+    }
+    if v.is_instance_of::<PyFloat>() {
+        return Ok(toml::Value::Float(v.extract()?));
+    }
+    if v.is_instance_of::<PyString>() {
+        return Ok(toml::Value::String(v.extract()?));
+    }
+    if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
+        let mut out = Vec::new();
+        for item in v.try_iter()? {
+            out.push(to_toml_value(key, &item?)?);
+        }
+        return Ok(toml::Value::Array(out));
+    }
+    // numpy scalars and other numbers: via __index__ or __float__
+    if v.hasattr("dtype")? {
+        if let Ok(i) = v.call_method0("__index__") {
+            return Ok(toml::Value::Integer(i.extract()?));
+        }
+        if let Ok(f) = v.call_method0("__float__") {
+            return Ok(toml::Value::Float(f.extract()?));
+        }
+        if let Ok(l) = v.call_method0("tolist") {
+            return to_toml_value(key, &l);
+        }
+    }
+    Err(config_err(format!("<overrides>: field `{key}`: unsupported value type {}", v.get_type().name()?)))
+}
+
+fn toml_to_py<'py>(py: Python<'py>, v: &toml::Value) -> PyResult<Bound<'py, PyAny>> {
+    Ok(match v {
+        toml::Value::String(s) => s.into_pyobject(py)?.into_any(),
+        toml::Value::Integer(i) => i.into_pyobject(py)?.into_any(),
+        toml::Value::Float(f) => f.into_pyobject(py)?.into_any(),
+        toml::Value::Boolean(b) => PyBool::new(py, *b).to_owned().into_any(),
+        toml::Value::Datetime(d) => d.to_string().into_pyobject(py)?.into_any(),
+        toml::Value::Array(a) => {
+            let l = PyList::empty(py);
+            for x in a {
+                l.append(toml_to_py(py, x)?)?;
+            }
+            l.into_any()
+        }
+        toml::Value::Table(t) => {
+            let d = PyDict::new(py);
+            for (k, x) in t {
+                d.set_item(k, toml_to_py(py, x)?)?;
+            }
+            d.into_any()
+        }
+    })
+}
+
+/// The overrides dict as `(key, value)` pairs.
+pub fn overrides_from(d: &Bound<'_, PyAny>) -> PyResult<Vec<(String, toml::Value)>> {
+    let d = d.cast::<PyDict>().map_err(|_| config_err("overrides must be a dict of dotted suite keys"))?;
+    let mut out = Vec::new();
+    for (k, v) in d.iter() {
+        let key: String = k.extract().map_err(|_| config_err("override keys must be strings"))?;
+        out.push((key.clone(), to_toml_value(&key, &v)?));
+    }
+    Ok(out)
+}
+
+#[pymethods]
+impl PySuite {
+    #[staticmethod]
+    fn builtin(name: &str) -> PyResult<Self> {
+        Ok(PySuite { inner: Suite::builtin(name).py_err()? })
+    }
+    #[staticmethod]
+    fn load(path: &str) -> PyResult<Self> {
+        Ok(PySuite { inner: Suite::load(path).py_err()? })
+    }
+    #[staticmethod]
+    #[pyo3(signature = (text, source = "<string>"))]
+    fn from_toml(text: &str, source: &str) -> PyResult<Self> {
+        Ok(PySuite { inner: Suite::from_toml(text, source, None).py_err()? })
+    }
+    #[getter]
+    fn name(&self) -> String {
+        self.inner.name.clone()
+    }
+    #[getter]
+    fn episodes(&self) -> u64 {
+        self.inner.episodes
+    }
+    #[getter]
+    fn base_seed(&self) -> u64 {
+        self.inner.base_seed
+    }
+    #[getter]
+    fn duration(&self) -> f64 {
+        self.inner.duration
+    }
+    #[getter]
+    fn control_period(&self) -> f64 {
+        self.inner.control_period
+    }
+    #[getter]
+    fn vehicle(&self) -> PyVehicle {
+        PyVehicle { inner: self.inner.vehicle.clone() }
+    }
+    fn with_overrides(&self, overrides: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let o = overrides_from(overrides)?;
+        Ok(PySuite { inner: self.inner.with_overrides(&o).py_err()? })
+    }
+    fn to_toml(&self) -> String {
+        self.inner.to_toml()
+    }
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        toml_to_py(py, &toml::Value::Table(self.inner.table.clone()))
+    }
+    #[pyo3(signature = (seed, episode = 0))]
+    fn sample<'py>(&self, py: Python<'py>, seed: u64, episode: u64) -> PyResult<Bound<'py, PyDict>> {
+        let (sc, _) = self.inner.sample(seed, episode);
+        let d = PyDict::new(py);
+        for (k, v) in SCENARIO_NAMES.iter().zip(sc.values()) {
+            d.set_item(*k, v)?;
+        }
+        Ok(d)
+    }
+    fn __repr__(&self) -> String {
+        format!("Suite({:?}, episodes={}, base_seed={})", self.inner.name, self.inner.episodes, self.inner.base_seed)
+    }
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String, Option<String>))> {
+        let f = py.import("rovtune._core")?.getattr("_suite_from_toml")?;
+        let dir = self.inner.base_dir.as_ref().map(|p| p.to_string_lossy().into_owned());
+        Ok((f, (self.inner.to_toml(), dir)))
+    }
+}
+
+/// Unpickle a vehicle.
+#[pyfunction]
+pub fn _vehicle_from_toml(text: &str, source: &str) -> PyResult<PyVehicle> {
+    Ok(PyVehicle { inner: Vehicle::from_toml(text, source).py_err()? })
+}
+
+/// Unpickle a suite.
+#[pyfunction]
+#[pyo3(signature = (text, base_dir = None))]
+pub fn _suite_from_toml(text: &str, base_dir: Option<String>) -> PyResult<PySuite> {
+    Ok(PySuite { inner: Suite::from_toml(text, "<pickled suite>", base_dir.map(std::path::PathBuf::from)).py_err()? })
+}
