@@ -23,6 +23,11 @@ ENV_ID = "rovtune/FuzzyPidTuning-v0"
 N = 3
 
 
+def _same(a, b) -> bool:
+    """Equal, NaN equal to NaN."""
+    return bool(np.array_equal(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64), equal_nan=True))
+
+
 def _actions(steps: int, n: int, act_dim: int, seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).uniform(-1.2, 1.2, (steps, n, act_dim)).astype(np.float32)
 
@@ -43,7 +48,7 @@ def test_vector_equals_single_envs_with_autoreset(overrides):
         assert np.array_equal(obs[i], o)
         assert infos["_scenario"][i]
         for key, value in info["scenario"].items():
-            assert infos["scenario"][key][i] == value
+            assert _same(infos["scenario"][key][i], value), key
     steps = 230 if overrides is None else 120
     actions = _actions(steps, N, venv.single_action_space.shape[0])
     prev_done = np.zeros(N, bool)
@@ -53,12 +58,14 @@ def test_vector_equals_single_envs_with_autoreset(overrides):
         assert obs.shape == (N, venv.single_observation_space.shape[0]) and obs.dtype == np.float32
         for i, env in enumerate(singles):
             if prev_done[i]:  # next-step autoreset: the single env is reset instead of stepped
-                o, info = env.reset()
+                # (the vector env keeps its reset options for automatic resets; a single env
+                # reset applies the options passed to it)
+                o, info = env.reset(options=options)
                 r, te, tr = 0.0, False, False
                 ends["autoreset"] += 1
                 assert infos["_scenario"][i]
                 for key, value in info["scenario"].items():
-                    assert infos["scenario"][key][i] == value
+                    assert _same(infos["scenario"][key][i], value), key
             else:
                 o, r, te, tr, info = env.step(actions[t, i])
                 assert "_scenario" not in infos or not infos["_scenario"][i]
@@ -72,9 +79,7 @@ def test_vector_equals_single_envs_with_autoreset(overrides):
                 assert infos["_metrics"][i] and infos["_end_reason"][i]
                 assert infos["end_reason"][i] == info["end_reason"]
                 for key, value in info["metrics"].items():
-                    assert infos["metrics"][key][i] == value or (
-                        np.isnan(value) and np.isnan(infos["metrics"][key][i])
-                    )
+                    assert _same(infos["metrics"][key][i], value), key
             else:
                 assert "_metrics" not in infos or not infos["_metrics"][i]
         prev_done = term | trunc

@@ -85,8 +85,8 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
             if name not in OPTIONAL:
                 raise
             p = sub.add_parser(name, help=help_text, description=f"{help_text}\n(not available here)")
-            p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
             p.set_defaults(func=_unavailable(name, module, exc))
+            parser.set_defaults(_unavailable=name)
             continue
         p = mod.add_parser(sub)
         if p.get_default("func") is None:
@@ -105,7 +105,10 @@ def _error_types():
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(argv)
-    args = parser.parse_args(argv)
+    if parser.get_default("_unavailable"):
+        args, _ = parser.parse_known_args(argv)  # the command cannot run: report that instead
+    else:
+        args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()
         return 2

@@ -83,7 +83,6 @@ class RovtuneVecEnv(VecEnv):
         controller: str = "fuzzy",
         reward_weights: Mapping[str, float] | None = None,
         threads: int | None = None,
-        project_certified: bool = False,
         monitor: bool = True,
         render_mode: str | None = None,
     ) -> None:
@@ -101,7 +100,6 @@ class RovtuneVecEnv(VecEnv):
             residual_scale=residual_scale,
             controller=controller,
             reward_weights=reward_weights,
-            project_certified=project_certified,
         )
         self.engine = rovtune.Engine(
             base, int(num_envs), threads=threads, autoreset="same_step", **self._kwargs

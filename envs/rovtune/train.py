@@ -55,7 +55,6 @@ ENV_KWARGS = (
     "residual_scale",
     "controller",
     "reward_weights",
-    "project_certified",
 )
 #: Keys of a hyperparameter section that are not arguments of the algorithm.
 _NON_ALGO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "noise_type", "noise_std")
@@ -70,7 +69,6 @@ _ENV_DEFAULTS: dict[str, Any] = {
     "residual_scale": 0.5,
     "controller": "fuzzy",
     "reward_weights": None,
-    "project_certified": False,
 }
 
 #: Built-in hyperparameters (the same content as ``agents/hyperparams/{algo}.yml``).

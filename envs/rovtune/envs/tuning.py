@@ -72,13 +72,9 @@ def engine_kwargs(
     residual_scale: float,
     controller: str,
     reward_weights: Mapping[str, float] | None,
-    project_certified: bool,
 ) -> dict[str, Any]:
-    """The keyword arguments the environments pass on to :class:`rovtune.Engine`.
-
-    ``project_certified`` is passed only when it is on (the engine's default is off).
-    """
-    kwargs: dict[str, Any] = {
+    """The keyword arguments the environments pass on to :class:`rovtune.Engine`."""
+    return {
         "decision_periods": decision_periods,
         "action_mode": action_mode,
         "gain_ranges": None if gain_ranges is None else {k: tuple(v) for k, v in gain_ranges.items()},
@@ -86,9 +82,6 @@ def engine_kwargs(
         "controller": controller,
         "reward_weights": None if reward_weights is None else dict(reward_weights),
     }
-    if project_certified:
-        kwargs["project_certified"] = True
-    return kwargs
 
 
 def end_reason_names(codes: np.ndarray) -> list[str]:
@@ -137,11 +130,17 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     ## Rewards
 
-    Computed by the engine once per decision step from the samples of the decision interval,
-    aligned with the evaluation metrics: the cross-track error first, heading error and rudder
-    activity as smaller terms, and a one-off penalty when the vehicle diverges. The weights are
-    `reward_weights` (defaults `{"cross_track": 1.0, "heading": 0.1, "rudder": 0.01,
-    "divergence": 1.0}`); see `docs/envs.md` for the formula.
+    Computed by the engine once per decision step over its `P = decision_periods` control
+    periods of `T = 0.1 s`, aligned with the evaluation metrics (cross-track error first):
+
+    `r = -(w_ct sum|l_n| T + w_h sum e^2 T + w_d sum d^2 T) / (P T)`
+
+    i.e. minus the interval means of `|l_n|` (m), of the squared heading error `e` (rad^2) and
+    of the squared rudder angle `d` (rad^2), weighted by `reward_weights` (defaults
+    `{"cross_track": 1.0, "heading": 0.1, "rudder": 0.01, "divergence": 1.0}`). When the
+    episode ends by divergence the step also gets `-w_div * corridor * remaining_time / (P T)`,
+    as if the vehicle had stayed at the corridor edge for the rest of the episode, so leaving
+    the corridor never pays.
 
     ## Starting State
 
@@ -183,7 +182,6 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `residual_scale` | **float** | `0.5` | largest move of a normalised gain in residual mode, (0, 2] |
     | `controller` | **str** | `"fuzzy"` | `"fuzzy"` (hybrid fuzzy P+ID) or `"pid"` (eq. 8) |
     | `reward_weights` | **dict \\| None** | `None` | overrides of the reward weights |
-    | `project_certified` | **bool** | `False` | project actions into the certified stability region |
     | `render_mode` | **str \\| None** | `None` | `"rgb_array"` or `None` |
 
     Reset options: `options={"scenario": {dotted suite key: value}}` overrides the suite for
@@ -216,7 +214,6 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         residual_scale: float = 0.5,
         controller: str = "fuzzy",
         reward_weights: Mapping[str, float] | None = None,
-        project_certified: bool = False,
         render_mode: str | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
@@ -231,7 +228,6 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             residual_scale=residual_scale,
             controller=controller,
             reward_weights=reward_weights,
-            project_certified=project_certified,
         )
         self.engine = rovtune.Engine(base, 1, threads=1, autoreset="disabled", **self._kwargs)
         self.suite_name = suite_label(suite)

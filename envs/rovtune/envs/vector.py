@@ -131,7 +131,6 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
         controller: str = "fuzzy",
         reward_weights: Mapping[str, float] | None = None,
         threads: int | None = None,
-        project_certified: bool = False,
         render_mode: str | None = None,
         step_info: bool = True,
     ) -> None:
@@ -149,7 +148,6 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
             residual_scale=residual_scale,
             controller=controller,
             reward_weights=reward_weights,
-            project_certified=project_certified,
         )
         self.engine = rovtune.Engine(
             base, int(num_envs), threads=threads, autoreset="next_step", **self._kwargs

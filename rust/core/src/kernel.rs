@@ -391,12 +391,7 @@ pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample, integ_o
         let e = wrap(psi_a - psi_ws);
         let first = b.k[l] == 0;
         let e_dot = if first { 0.0 } else { wrap(e - b.e_prev[l]) / t_per };
-        let p_term = if fuzzy {
-            let sstar = (g(G_LAM) * e + (1.0 - g(G_LAM)) * e_dot) / g(G_GE);
-            g(G_KP) * g(G_GU) * sigmoid_pm(g(G_K) * sstar)
-        } else {
-            g(G_KP) * e
-        };
+        let p_term = p_term(fuzzy, e, e_dot, g(G_K), g(G_LAM), g(G_GE), g(G_GU), g(G_KP));
         let integ_try = b.integ[l] + e * t_per;
         let o_trial = p_term + g(G_KI) * integ_try - g(G_KD) * r;
         let hold = b.anti_windup[l] && o_trial.abs() > c.dmax[l] && e * o_trial > 0.0;
@@ -426,6 +421,19 @@ pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample, integ_o
         smp.along[l] = along;
         integ_out[l] = integ;
         sat[l] = d_raw.abs() > c.dmax[l];
+    }
+}
+
+/// The proportional term: fuzzy (eq. 2-4, 9) `Kp Gu (2 / (1 + exp(-K s*)) - 1)` with
+/// `s* = (lambda e + (1 - lambda) e_dot) / Ge`, or linear `Kp e` (PID, eq. 8).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn p_term(fuzzy: bool, e: Real, e_dot: Real, k: Real, lam: Real, ge: Real, gu: Real, kp: Real) -> Real {
+    if fuzzy {
+        let sstar = (lam * e + (1.0 - lam) * e_dot) / ge;
+        kp * gu * sigmoid_pm(k * sstar)
+    } else {
+        kp * e
     }
 }
 
@@ -504,7 +512,13 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     // record the sample; corridor check
     let mut ending = [END_RUNNING; W];
     for l in 0..W {
-        let run = running[l];
+        // a state that is already non-finite (e.g. set from outside) ends the episode before
+        // anything of it is recorded
+        let finite = b.x[l].is_finite() && b.y[l].is_finite() && b.psi[l].is_finite() && b.u[l].is_finite() && b.v[l].is_finite() && b.r[l].is_finite() && b.s[l].is_finite();
+        if running[l] && !finite {
+            ending[l] = END_NON_FINITE;
+        }
+        let run = running[l] && finite;
         let m = |acc: Real, inc: Real| if run { acc + inc } else { acc };
         let ln_abs = smp.l_n[l].abs();
         let e = smp.e[l];
