@@ -1,1 +1,47 @@
-fn main() {}
+//! Control steps per second of the batch engine (one control period of one vehicle, RK4
+//! included), for N = 1, 64, 4096, 65536 at 1 and 2 threads, on the `train` suite with fixed
+//! paper gains (episodes autoreset as they end, so resets and path building are included).
+//! Also prints the bytes of state per environment.
+//!
+//! `cargo bench -p rovtune-core` (criterion); `ROVTUNE_BENCH_QUICK=1` for a short run.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use rovtune_core::control::PAPER_GAINS;
+use rovtune_core::engine::{Autoreset, Input, Outputs, OBS_DIM};
+use rovtune_core::{Engine, EngineConfig, Suite};
+
+const PERIODS: u32 = 50;
+
+fn bench(c: &mut Criterion) {
+    println!("state bytes per environment: {}", Engine::state_bytes_per_env());
+    let quick = std::env::var("ROVTUNE_BENCH_QUICK").is_ok();
+    let mut g = c.benchmark_group("control_steps");
+    if quick {
+        g.sample_size(10).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
+    }
+    for threads in [1usize, 2] {
+        for n in [1usize, 64, 4096, 65536] {
+            let suite = Suite::builtin("train").unwrap();
+            let cfg = EngineConfig { threads: Some(threads), decision_periods: PERIODS, autoreset: Autoreset::NextStep, ..Default::default() };
+            let mut e = Engine::new(suite, n, cfg).unwrap();
+            let mut obs = vec![0f32; n * OBS_DIM];
+            let mut fin = vec![0f32; n * OBS_DIM];
+            let mut rew = vec![0f32; n];
+            let (mut term, mut trunc) = (vec![false; n], vec![false; n]);
+            let seeds: Vec<u64> = (0..n as u64).collect();
+            e.reset(Some(&seeds), None, &mut obs).unwrap();
+            let gains: Vec<f64> = (0..n).flat_map(|_| PAPER_GAINS).collect();
+            g.throughput(Throughput::Elements((n as u64) * PERIODS as u64));
+            g.bench_with_input(BenchmarkId::new(format!("threads{threads}"), n), &n, |b, _| {
+                b.iter(|| {
+                    let out = Outputs { obs: &mut obs, reward: &mut rew, terminated: &mut term, truncated: &mut trunc, final_obs: &mut fin };
+                    e.step(Input::Gains(&gains), out).unwrap();
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

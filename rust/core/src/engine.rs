@@ -500,13 +500,7 @@ impl Engine {
                     }
                 }
                 let c = Coeffs::gather(sh.vehicles, &b.vehicle);
-                let mut smp = Sample::default();
-                while running.iter().any(|r| *r) {
-                    kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
-                    for l in 0..W {
-                        running[l] = running[l] && !b.done[l];
-                    }
-                }
+                run_block(b, sc, &c, &sh.ctx, &mut running);
             }
         });
         Ok(())
@@ -551,9 +545,7 @@ impl Engine {
             let c = Coeffs::gather(sh.vehicles, &bb.vehicle);
             let mut smp = Sample::default();
             kernel::path_pass(&mut bb, &self.scen[bi * W..bi * W + W], &[true; W], &mut smp);
-            let mut integ = [0.0; W];
-            let mut sat = [false; W];
-            kernel::guidance_pass(&bb, &c, &sh.ctx, &mut smp, &mut integ, &mut sat);
+            kernel::guidance_pass(&bb, &c, &sh.ctx, &mut smp);
             for l in 0..W {
                 if bi * W + l < self.n {
                     out.push([smp.l_t[l], smp.l_n[l], smp.e[l], smp.u_cmd[l], smp.vcx[l], smp.vcy[l]]);
@@ -705,7 +697,119 @@ fn reset_one(b: &mut Block, l: usize, sc: &mut Scenario, sh: &Shared, seed: u64,
     set_gains(b, l, &PAPER_GAINS, sh.map);
 }
 
-fn step_block(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize, input: Input, act_dim: usize) -> BlockResult {
+/// Which instruction set the block kernels run with, detected once.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub enum Isa {
+    /// AVX-512 (F, DQ, VL, BW).
+    Avx512,
+    /// AVX2.
+    Avx2,
+    /// The portable build (SSE2 on x86-64).
+    Portable,
+}
+
+static ISA_CAP: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+/// Cap the instruction set (for tests and benchmarks): `None` restores the detected one.
+/// `ROVTUNE_ISA=portable|avx2|avx512` in the environment caps it too.
+pub fn cap_isa(cap: Option<Isa>) {
+    let v = match cap {
+        None => 0,
+        Some(Isa::Portable) => 1,
+        Some(Isa::Avx2) => 2,
+        Some(Isa::Avx512) => 3,
+    };
+    ISA_CAP.store(v, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The best instruction set of this machine, capped by [`cap_isa`] / `ROVTUNE_ISA`.
+pub fn isa() -> Isa {
+    static DETECTED: std::sync::OnceLock<u8> = std::sync::OnceLock::new();
+    let detected = *DETECTED.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        let best = if std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx512dq")
+            && std::is_x86_feature_detected!("avx512vl")
+            && std::is_x86_feature_detected!("avx512bw")
+        {
+            3
+        } else if std::is_x86_feature_detected!("avx2") {
+            2
+        } else {
+            1
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let best = 1;
+        let env_cap = match std::env::var("ROVTUNE_ISA").as_deref() {
+            Ok("portable") => 1,
+            Ok("avx2") => 2,
+            _ => 3,
+        };
+        best.min(env_cap)
+    });
+    let cap = ISA_CAP.load(std::sync::atomic::Ordering::Relaxed);
+    match if cap == 0 { detected } else { detected.min(cap) } {
+        3 => Isa::Avx512,
+        2 => Isa::Avx2,
+        _ => Isa::Portable,
+    }
+}
+
+/// Define a function `$name` that runs `$imp` compiled for the best available instruction set.
+/// The same source is compiled three times; lanes are independent and no fused multiply-add
+/// is ever formed, so all three give identical results.
+macro_rules! dispatch {
+    ($(#[$m:meta])* fn $name:ident / $imp:ident ( $($arg:ident : $ty:ty),* ) -> $ret:ty) => {
+        $(#[$m])*
+        fn $name($($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx2")]
+                unsafe fn avx512($($arg: $ty),*) -> $ret {
+                    $imp($($arg),*)
+                }
+                #[target_feature(enable = "avx2")]
+                unsafe fn avx2($($arg: $ty),*) -> $ret {
+                    $imp($($arg),*)
+                }
+                match isa() {
+                    // Safety: the features were detected at run time by `isa()`.
+                    Isa::Avx512 => unsafe { avx512($($arg),*) },
+                    Isa::Avx2 => unsafe { avx2($($arg),*) },
+                    Isa::Portable => $imp($($arg),*),
+                }
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            {
+                $imp($($arg),*)
+            }
+        }
+    };
+}
+
+dispatch!(
+    /// One decision step of a block.
+    fn step_block / step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize, input: Input, act_dim: usize) -> BlockResult
+);
+
+dispatch!(
+    /// Run the running lanes of a block to the end of their episodes.
+    fn run_block / run_block_impl(b: &mut Block, sc: &[Scenario], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W]) -> ()
+);
+
+#[inline(always)]
+fn run_block_impl(b: &mut Block, sc: &[Scenario], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W]) {
+    let mut smp = Sample::default();
+    while running.iter().any(|r| *r) {
+        kernel::period(b, sc, c, ctx, running, &mut smp);
+        for l in 0..W {
+            running[l] = running[l] && !b.done[l];
+        }
+    }
+}
+
+#[inline(always)]
+fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize, input: Input, act_dim: usize) -> BlockResult {
     let mut res = BlockResult {
         obs: [[0.0; OBS_DIM]; W],
         final_obs: [[0.0; OBS_DIM]; W],
@@ -773,7 +877,7 @@ fn step_block(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize, inpu
         if b.done[l] {
             let diverged = matches!(b.end_reason[l], kernel::END_CORRIDOR | kernel::END_NON_FINITE);
             if diverged {
-                let remaining = b.n_total[l].saturating_sub(b.k[l]) as Real * t;
+                let remaining = (b.n_total[l] - b.k[l]).max(0.0) * t;
                 r -= w.divergence * b.corridor[l] * remaining / denom;
             }
             res.term[l] = diverged;
@@ -811,9 +915,7 @@ fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared) -> [[f32; OBS_DIM]
     let mut smp = Sample::default();
     let all = [true; W];
     kernel::path_pass(b, sc, &all, &mut smp);
-    let mut integ = [0.0; W];
-    let mut sat = [false; W];
-    kernel::guidance_pass(b, &c, &sh.ctx, &mut smp, &mut integ, &mut sat);
+    kernel::guidance_pass(b, &c, &sh.ctx, &mut smp);
     let t = sh.ctx.t;
     let mut rows = [[0.0f32; OBS_DIM]; W];
     for l in 0..W {
@@ -838,7 +940,7 @@ fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared) -> [[f32; OBS_DIM]
             if n_i > 0.0 { b.i_ct[l] / (n_i * t) / 10.0 } else { 0.0 },
             if n_i > 0.0 { b.i_sat[l] / n_i } else { 0.0 },
             b.gains[G_KI][l] * b.integ[l] / c.dmax[l],
-            b.k[l] as Real / b.n_total[l].max(1) as Real,
+            b.k[l] / b.n_total[l].max(1.0),
             b.gains_unit[0][l],
             b.gains_unit[1][l],
             b.gains_unit[2][l],
@@ -848,7 +950,7 @@ fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared) -> [[f32; OBS_DIM]
             b.gains_unit[6][l],
             b.gains_unit[7][l],
             b.gains_unit[8][l],
-            if b.certified[l] { 1.0 } else { 0.0 },
+            b.certified[l],
         ];
         for (j, v) in vals.iter().enumerate() {
             // observations are finite and of order one whatever the state

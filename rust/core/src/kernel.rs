@@ -5,21 +5,24 @@
 //! passes over the lanes: (A) path geometry at the virtual target (per lane: piece lookup),
 //! (B) errors, guidance, controller, rudder, surge force, disturbance and the metrics of the
 //! sample, (C) RK4 over the period with inputs held, the virtual target and the wrap of `s`,
-//! (D) the ocean-current processes and the episode end checks. Passes B and C are branch-free
-//! loops the compiler vectorises; the same arithmetic runs on every lane whatever the SIMD
-//! width, so results do not depend on it.
+//! (D) the ocean-current processes (vectorised xoshiro256++ and Box-Muller noise) and the
+//! episode end checks. Everything but the piece lookup runs on [`V`] lanes with selects
+//! instead of branches; the same arithmetic runs on every lane whatever the SIMD width, so
+//! results do not depend on it. Lanes that are not running compute too, and their results are
+//! discarded by masks.
 
-use rand_distr::{Distribution, StandardNormal};
+use rand_xoshiro::rand_core::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::control::*;
-use crate::math::{atan2, sigmoid_pm, sincos, wrap};
+use crate::math::{self, atan2, floor, ln_pos, sigmoid_pm, sincos, wrap};
+use crate::path::Piece;
+use crate::simd::{unit_open0, Flt, Mk, Xoshiro8, V};
 use crate::suite::Scenario;
 use crate::vehicle::Vehicle;
 use crate::Real;
 
-/// Lanes per block (the AVX-512 width of f64).
-pub const W: usize = 8;
+pub use crate::simd::W;
 /// One value per lane.
 pub type Lane = [Real; W];
 
@@ -172,10 +175,14 @@ pub struct Block {
     pub s: Lane,
     /// Path piece of the virtual target (search hint).
     pub piece: [u32; W],
-    /// Index of the next sample.
-    pub k: [u32; W],
-    /// Samples per episode.
-    pub n_total: [u32; W],
+    /// Index of the next sample (an integer stored as f64).
+    pub k: Lane,
+    /// Samples per episode (integer as f64).
+    pub n_total: Lane,
+    /// Path length (m) and closedness (1.0 closed, 0.0 open).
+    pub path_len: Lane,
+    /// 1.0 for closed paths.
+    pub path_closed: Lane,
     // controller memory
     pub e_prev: Lane,
     pub integ: Lane,
@@ -183,7 +190,8 @@ pub struct Block {
     pub gains: [Lane; NUM_GAINS],
     /// Normalised coordinates of the gains (observations).
     pub gains_unit: [Lane; NUM_GAINS],
-    pub anti_windup: [bool; W],
+    /// 1.0 with anti-windup, 0.0 in paper mode.
+    pub anti_windup: Lane,
     // commanded speed
     pub u_cmd: Lane,
     pub u_cmd_after: Lane,
@@ -201,7 +209,8 @@ pub struct Block {
     // disturbance force
     pub f_paper: Lane,
     pub rf: [[Lane; 3]; 6],
-    pub rf_on: [bool; W],
+    /// 1.0 when the random force is on.
+    pub rf_on: Lane,
     pub corridor: Lane,
     /// Index of the lane's vehicle in the engine's vehicle table.
     pub vehicle: [u16; W],
@@ -215,7 +224,8 @@ pub struct Block {
     pub m_var: Lane,
     pub m_sat: Lane,
     pub m_cert: Lane,
-    pub m_last_bad: [i32; W],
+    /// Last sample with |l_n| >= 0.5 m (-1 for none).
+    pub m_last_bad: Lane,
     // decision-interval accumulators (reward, observations)
     pub i_ct: Lane,
     pub i_e2: Lane,
@@ -225,19 +235,20 @@ pub struct Block {
     // status
     pub done: [bool; W],
     pub end_reason: [u8; W],
-    pub certified: [bool; W],
+    /// 1.0 when the gains in use are certified.
+    pub certified: Lane,
     pub decision: [u32; W],
     // streams
     pub seed: [u64; W],
     pub episode: [u64; W],
-    pub rng: [Xoshiro256PlusPlus; W],
+    /// Noise generators of the current processes.
+    pub rng: Xoshiro8,
     /// Metrics of the last ended episode.
     pub last_metrics: [Lane; NUM_METRICS],
 }
 
 impl Default for Block {
     fn default() -> Self {
-        use rand_xoshiro::rand_core::SeedableRng;
         let z = [0.0; W];
         Block {
             x: z,
@@ -248,14 +259,16 @@ impl Default for Block {
             r: z,
             s: z,
             piece: [0; W],
-            k: [0; W],
-            n_total: [1; W],
+            k: z,
+            n_total: [1.0; W],
+            path_len: [1.0; W],
+            path_closed: z,
             e_prev: z,
             integ: z,
             d_prev: z,
             gains: std::array::from_fn(|i| [PAPER_GAINS[i]; W]),
             gains_unit: [z; NUM_GAINS],
-            anti_windup: [true; W],
+            anti_windup: [1.0; W],
             u_cmd: z,
             u_cmd_after: z,
             step_time: [Real::INFINITY; W],
@@ -270,7 +283,7 @@ impl Default for Block {
             cur_vmax: z,
             f_paper: z,
             rf: [[z; 3]; 6],
-            rf_on: [false; W],
+            rf_on: z,
             corridor: [1.0; W],
             vehicle: [0; W],
             m_iae_ct: z,
@@ -282,7 +295,7 @@ impl Default for Block {
             m_var: z,
             m_sat: z,
             m_cert: z,
-            m_last_bad: [-1; W],
+            m_last_bad: [-1.0; W],
             i_ct: z,
             i_e2: z,
             i_d2: z,
@@ -290,11 +303,11 @@ impl Default for Block {
             i_n: z,
             done: [true; W],
             end_reason: [END_RUNNING; W],
-            certified: [false; W],
+            certified: z,
             decision: [0; W],
             seed: [0; W],
             episode: [0; W],
-            rng: std::array::from_fn(|_| Xoshiro256PlusPlus::seed_from_u64(0)),
+            rng: Xoshiro8::default(),
             last_metrics: [[Real::NAN; W]; NUM_METRICS],
         }
     }
@@ -339,129 +352,147 @@ pub struct Sample {
     pub cos_sf: Lane,
 }
 
-/// Path geometry of the virtual target of each lane (pass A).
+#[inline(always)]
+fn v(a: &Lane) -> V {
+    V(*a)
+}
+
+/// Path geometry of the virtual target of each lane (pass A): the piece lookup per lane, the
+/// arc evaluation on all lanes (see [`crate::path::eval_piece`], the same formula).
 #[inline(always)]
 pub fn path_pass(b: &mut Block, scen: &[Scenario], active: &[bool; W], smp: &mut Sample) {
+    // wrap s on closed paths (also done after every update; here for externally set s)
+    let s = v(&b.s);
+    let len = v(&b.path_len);
+    let closed = v(&b.path_closed).gt(V::splat(0.5));
+    let sw = s - len * floor(s / len);
+    let sw = V::select(sw.ge(len), V::splat(0.0), sw);
+    let s = V::select(closed, sw, s);
+    let mut p = [Piece { s0: 0.0, x0: 0.0, y0: 0.0, psi0: 0.0, kappa: 0.0 }; W];
     for l in 0..W {
-        if !active[l] {
-            continue;
+        if active[l] {
+            let path = &scen[l].path;
+            let i = path.locate(s.0[l], b.piece[l] as usize);
+            b.piece[l] = i as u32;
+            p[l] = path.pieces[i];
         }
-        let path = &scen[l].path;
-        let mut hint = b.piece[l] as usize;
-        let p = path.eval(b.s[l], &mut hint);
-        b.piece[l] = hint as u32;
-        smp.px[l] = p.x;
-        smp.py[l] = p.y;
-        smp.psi_sf[l] = p.psi;
-        smp.sin_sf[l] = p.sin;
-        smp.cos_sf[l] = p.cos;
-        smp.kappa[l] = p.kappa;
     }
+    let f = |g: fn(&Piece) -> Real| V(std::array::from_fn(|l| g(&p[l])));
+    let (s0, x0, y0, psi0, kappa) = (f(|q| q.s0), f(|q| q.x0), f(|q| q.y0), f(|q| q.psi0), f(|q| q.kappa));
+    let ds = s - s0;
+    let h = V::splat(0.5) * kappa * ds;
+    let (sm, cm) = sincos(psi0 + h);
+    let (sh, ch) = sincos(h);
+    let tiny = h.abs().lt(V::splat(1e-5));
+    let hh = V::select(tiny, V::splat(1.0), h);
+    let sinc = V::select(tiny, V::splat(1.0) - h * h / V::splat(6.0), sh / hh);
+    let chord = ds * sinc;
+    smp.px = (x0 + chord * cm).0;
+    smp.py = (y0 + chord * sm).0;
+    smp.psi_sf = (psi0 + kappa * ds).0;
+    smp.sin_sf = (sm * ch + cm * sh).0;
+    smp.cos_sf = (cm * ch - sm * sh).0;
+    smp.kappa = kappa.0;
 }
 
 /// Guidance and control at the current state (pass B), without changing the block: fills
-/// `smp` and returns the integrator sum the controller would keep.
+/// `smp` and returns the integrator sum the controller keeps and the saturation mask.
 #[inline(always)]
-pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample, integ_out: &mut Lane, sat: &mut [bool; W]) {
-    let t_per = ctx.t;
-    let fuzzy = ctx.controller == Controller::Fuzzy;
-    for l in 0..W {
-        let (sp, cp) = sincos(b.psi[l]);
-        let (sc, cc) = sincos(b.cur_chi[l]);
-        let vcx = b.cur_v[l] * cc;
-        let vcy = b.cur_v[l] * sc;
-        let (u, v, r) = (b.u[l], b.v[l], b.r[l]);
-        let xd = cp * u - sp * v + vcx;
-        let yd = sp * u + cp * v + vcy;
-        let vt = (xd * xd + yd * yd).sqrt();
-        let slow = vt < 1e-3;
-        let gx = if slow { cp } else { xd };
-        let gy = if slow { sp } else { yd };
-        let (ss, cs) = (smp.sin_sf[l], smp.cos_sf[l]);
-        let dot = gx * cs + gy * ss;
-        let crs = -gx * ss + gy * cs;
-        let psi_ws = atan2(crs, dot);
-        let along = if slow { vt * dot } else { dot };
-        let dx = b.x[l] - smp.px[l];
-        let dy = b.y[l] - smp.py[l];
-        let l_t = cs * dx + ss * dy;
-        let l_n = -ss * dx + cs * dy;
-        let g = |i: usize| b.gains[i][l];
-        let psi_a = -g(G_PSIL) * sigmoid_pm(g(G_KN) * l_n);
-        let e = wrap(psi_a - psi_ws);
-        let first = b.k[l] == 0;
-        let e_dot = if first { 0.0 } else { wrap(e - b.e_prev[l]) / t_per };
-        let p_term = p_term(fuzzy, e, e_dot, g(G_K), g(G_LAM), g(G_GE), g(G_GU), g(G_KP));
-        let integ_try = b.integ[l] + e * t_per;
-        let o_trial = p_term + g(G_KI) * integ_try - g(G_KD) * r;
-        let hold = b.anti_windup[l] && o_trial.abs() > c.dmax[l] && e * o_trial > 0.0;
-        let integ = if hold { b.integ[l] } else { integ_try };
-        let o = p_term + g(G_KI) * integ - g(G_KD) * r;
-        let d_raw = c.sign[l] * o;
-        let d = d_raw.clamp(-c.dmax[l], c.dmax[l]);
-        let t_now = b.k[l] as Real * t_per;
-        let u_cmd = if t_now >= b.step_time[l] { b.u_cmd_after[l] } else { b.u_cmd[l] };
-        let tau = c.m11[l] * b.k_u[l] * (u_cmd - u) - c.xuu[l] * u * u.abs() - c.xu[l] * u;
-        let tau_x = tau.clamp(-c.taumax[l], c.taumax[l]);
-        smp.l_t[l] = l_t;
-        smp.l_n[l] = l_n;
-        smp.psi_ws[l] = psi_ws;
-        smp.psi_a[l] = psi_a;
-        smp.e[l] = e;
-        smp.e_dot[l] = e_dot;
-        smp.o[l] = o;
-        smp.d[l] = d;
-        smp.tau_x[l] = tau_x;
-        smp.vt[l] = vt;
-        smp.vcx[l] = vcx;
-        smp.vcy[l] = vcy;
-        smp.u_cmd[l] = u_cmd;
-        smp.xd[l] = xd;
-        smp.yd[l] = yd;
-        smp.along[l] = along;
-        integ_out[l] = integ;
-        sat[l] = d_raw.abs() > c.dmax[l];
-    }
+pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, Mk) {
+    let t_per = V::splat(ctx.t);
+    let zero = V::splat(0.0);
+    let (sp, cp) = sincos(v(&b.psi));
+    let (sc, cc) = sincos(v(&b.cur_chi));
+    let cur = v(&b.cur_v);
+    let vcx = cur * cc;
+    let vcy = cur * sc;
+    let (u, vv, r) = (v(&b.u), v(&b.v), v(&b.r));
+    let xd = cp * u - sp * vv + vcx;
+    let yd = sp * u + cp * vv + vcy;
+    let vt = (xd * xd + yd * yd).sqrt();
+    let slow = vt.lt(V::splat(1e-3));
+    let gx = V::select(slow, cp, xd);
+    let gy = V::select(slow, sp, yd);
+    let (ss, cs) = (v(&smp.sin_sf), v(&smp.cos_sf));
+    let dot = gx * cs + gy * ss;
+    let crs = -gx * ss + gy * cs;
+    let psi_ws = atan2(crs, dot);
+    let along = V::select(slow, vt * dot, dot);
+    let dx = v(&b.x) - v(&smp.px);
+    let dy = v(&b.y) - v(&smp.py);
+    let l_t = cs * dx + ss * dy;
+    let l_n = -ss * dx + cs * dy;
+    let g = |i: usize| V(b.gains[i]);
+    let psi_a = -g(G_PSIL) * sigmoid_pm(g(G_KN) * l_n);
+    let e = wrap(psi_a - psi_ws);
+    let first = v(&b.k).eq(zero);
+    let e_dot = V::select(first, zero, wrap(e - v(&b.e_prev)) / t_per);
+    let p_term = if ctx.controller == Controller::Fuzzy {
+        p_term(true, e, e_dot, g(G_K), g(G_LAM), g(G_GE), g(G_GU), g(G_KP))
+    } else {
+        p_term(false, e, e_dot, g(G_K), g(G_LAM), g(G_GE), g(G_GU), g(G_KP))
+    };
+    let integ_try = v(&b.integ) + e * t_per;
+    let o_trial = p_term + g(G_KI) * integ_try - g(G_KD) * r;
+    let dmax = v(&c.dmax);
+    let hold = V::and(V::and(v(&b.anti_windup).gt(V::splat(0.5)), o_trial.abs().gt(dmax)), (e * o_trial).gt(zero));
+    let integ = V::select(hold, v(&b.integ), integ_try);
+    let o = p_term + g(G_KI) * integ - g(G_KD) * r;
+    let d_raw = v(&c.sign) * o;
+    let d = d_raw.clamp_to(-dmax, dmax);
+    let t_now = v(&b.k) * t_per;
+    let u_cmd = V::select(t_now.ge(v(&b.step_time)), v(&b.u_cmd_after), v(&b.u_cmd));
+    let tau = v(&c.m11) * v(&b.k_u) * (u_cmd - u) - v(&c.xuu) * u * u.abs() - v(&c.xu) * u;
+    let taumax = v(&c.taumax);
+    let tau_x = tau.clamp_to(-taumax, taumax);
+    smp.l_t = l_t.0;
+    smp.l_n = l_n.0;
+    smp.psi_ws = psi_ws.0;
+    smp.psi_a = psi_a.0;
+    smp.e = e.0;
+    smp.e_dot = e_dot.0;
+    smp.o = o.0;
+    smp.d = d.0;
+    smp.tau_x = tau_x.0;
+    smp.vt = vt.0;
+    smp.vcx = vcx.0;
+    smp.vcy = vcy.0;
+    smp.u_cmd = u_cmd.0;
+    smp.xd = xd.0;
+    smp.yd = yd.0;
+    smp.along = along.0;
+    (integ, d_raw.abs().gt(dmax))
 }
 
 /// The proportional term: fuzzy (eq. 2-4, 9) `Kp Gu (2 / (1 + exp(-K s*)) - 1)` with
 /// `s* = (lambda e + (1 - lambda) e_dot) / Ge`, or linear `Kp e` (PID, eq. 8).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub fn p_term(fuzzy: bool, e: Real, e_dot: Real, k: Real, lam: Real, ge: Real, gu: Real, kp: Real) -> Real {
+pub fn p_term<T: Flt>(fuzzy: bool, e: T, e_dot: T, k: T, lam: T, ge: T, gu: T, kp: T) -> T {
     if fuzzy {
-        let sstar = (lam * e + (1.0 - lam) * e_dot) / ge;
+        let sstar = (lam * e + (T::splat(1.0) - lam) * e_dot) / ge;
         kp * gu * sigmoid_pm(k * sstar)
     } else {
         kp * e
     }
 }
 
+/// Time derivative of `(x, y, psi, u, v, r)`; inputs `[d, tau_x, X_d, Y_d, N_d, V_cx, V_cy]`.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn deriv(c: &Coeffs, l: usize, psi: Real, u: Real, v: Real, r: Real, inp: &[Real; 7]) -> [Real; 6] {
-    let [d, tau_x, fx, fy, fn_, vcx, vcy] = *inp;
+fn deriv(c: &Coeffs, psi: V, u: V, vv: V, r: V, inp: &[V; 7]) -> [V; 6] {
+    let [d, tau_x, fx, fy, fz, vcx, vcy] = *inp;
     let (sp, cp) = sincos(psi);
-    let xdot = cp * u - sp * v + vcx;
-    let ydot = sp * u + cp * v + vcy;
+    let xdot = cp * u - sp * vv + vcx;
+    let ydot = sp * u + cp * vv + vcy;
     let uu = u * u;
-    let fxx = c.xuu[l] * u * u.abs() + c.xu[l] * u + c.xvr[l] * v * r + c.xrr[l] * r * r + tau_x + fx;
-    let fyy = c.yvv[l] * v * v.abs() + c.yv[l] * v + c.yrr[l] * r * r.abs() + c.yuv[l] * u * v + c.yur[l] * u * r
-        + c.yuudr[l] * uu * d
-        + c.yd[l] * d
+    let fxx = v(&c.xuu) * u * u.abs() + v(&c.xu) * u + v(&c.xvr) * vv * r + v(&c.xrr) * r * r + tau_x + fx;
+    let fyy = v(&c.yvv) * vv * vv.abs() + v(&c.yv) * vv + v(&c.yrr) * r * r.abs() + v(&c.yuv) * u * vv + v(&c.yur) * u * r + v(&c.yuudr) * uu * d
+        + v(&c.yd) * d
         + fy;
-    let fnn = c.nvv[l] * v * v.abs() + c.nr[l] * r + c.nrr[l] * r * r.abs() + c.nuv[l] * u * v + c.nur[l] * u * r
-        + c.nuudr[l] * uu * d
-        + c.nd[l] * d
-        + fn_;
-    [
-        xdot,
-        ydot,
-        r,
-        c.inv_m11[l] * fxx,
-        c.a11[l] * fyy + c.a12[l] * fnn,
-        c.a21[l] * fyy + c.a22[l] * fnn,
-    ]
+    let fnn = v(&c.nvv) * vv * vv.abs() + v(&c.nr) * r + v(&c.nrr) * r * r.abs() + v(&c.nuv) * u * vv + v(&c.nur) * u * r + v(&c.nuudr) * uu * d
+        + v(&c.nd) * d
+        + fz;
+    [xdot, ydot, r, v(&c.inv_m11) * fxx, v(&c.a11) * fyy + v(&c.a12) * fnn, v(&c.a21) * fyy + v(&c.a22) * fnn]
 }
 
 /// One control period of every running lane; returns the number of lanes that ended.
@@ -470,168 +501,160 @@ fn deriv(c: &Coeffs, l: usize, psi: Real, u: Real, v: Real, r: Real, inp: &[Real
 #[inline(always)]
 pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: &[bool; W], smp: &mut Sample) -> usize {
     let t_per = ctx.t;
+    let tv = V::splat(t_per);
+    let zero = V::splat(0.0);
+    let one = V::splat(1.0);
+    let run_m = Mk::from_bools(running);
     path_pass(b, scen, running, smp);
-    let mut integ = [0.0; W];
-    let mut sat = [false; W];
-    guidance_pass(b, c, ctx, smp, &mut integ, &mut sat);
+    let (integ, sat) = guidance_pass(b, c, ctx, smp);
 
-    // disturbance force at t_k: paper force from one sincos (multiple-angle identities)
-    let any_rf = (0..W).any(|l| running[l] && b.rf_on[l]);
-    let mut fx = [0.0; W];
-    let mut fy = [0.0; W];
-    let mut fz = [0.0; W];
-    const SIN1: Real = 0.841_470_984_807_896_5;
-    const COS1: Real = 0.540_302_305_868_139_8;
-    for l in 0..W {
-        let t_now = b.k[l] as Real * t_per;
-        let (s1, c1) = sincos(0.05 * t_now);
-        let s2 = 2.0 * s1 * c1;
-        let c2 = c1 * c1 - s1 * s1;
-        let sin_01 = s2 * COS1 + c2 * SIN1; // sin(0.1 t + 1)
-        let sin_015 = s1 * (3.0 - 4.0 * s1 * s1); // sin(0.15 t)
-        let sin_02 = 2.0 * s2 * c2; // sin(0.2 t)
-        let fp = b.f_paper[l];
-        fx[l] = fp * 2.0 * sin_02;
-        fy[l] = fp * 3.0 * sin_01;
-        fz[l] = fp * sin_015;
-    }
-    if any_rf {
-        for l in 0..W {
-            let t_now = b.k[l] as Real * t_per;
-            let mut f = [0.0; 3];
-            for (j, comp) in b.rf.iter().enumerate() {
-                let (s, _) = sincos(comp[1][l] * t_now + comp[2][l]);
-                f[j / 2] += comp[0][l] * s;
-            }
-            fx[l] += f[0];
-            fy[l] += f[1];
-            fz[l] += f[2];
+    // disturbance force at t_k: the paper's three sinusoids from one sincos
+    let t_now = v(&b.k) * tv;
+    let (s1, c1) = sincos(V::splat(0.05) * t_now);
+    let s2 = V::splat(2.0) * s1 * c1;
+    let c2 = c1 * c1 - s1 * s1;
+    let sin_01 = s2 * V::splat(0.540_302_305_868_139_8) + c2 * V::splat(0.841_470_984_807_896_5); // sin(0.1 t + 1)
+    let sin_015 = s1 * (V::splat(3.0) - V::splat(4.0) * s1 * s1); // sin(0.15 t)
+    let sin_02 = V::splat(2.0) * s2 * c2; // sin(0.2 t)
+    let fp = v(&b.f_paper);
+    let mut fx = fp * V::splat(2.0) * sin_02;
+    let mut fy = fp * V::splat(3.0) * sin_01;
+    let mut fz = fp * sin_015;
+    if V::and(run_m, v(&b.rf_on).gt(V::splat(0.5))).any() {
+        let mut f = [zero; 3];
+        for (j, comp) in b.rf.iter().enumerate() {
+            let (s, _) = sincos(v(&comp[1]) * t_now + v(&comp[2]));
+            f[j / 2] = f[j / 2] + v(&comp[0]) * s;
         }
+        fx = fx + f[0];
+        fy = fy + f[1];
+        fz = fz + f[2];
     }
 
-    // record the sample; corridor check
-    let mut ending = [END_RUNNING; W];
-    for l in 0..W {
-        // a state that is already non-finite (e.g. set from outside) ends the episode before
-        // anything of it is recorded
-        let finite = b.x[l].is_finite() && b.y[l].is_finite() && b.psi[l].is_finite() && b.u[l].is_finite() && b.v[l].is_finite() && b.r[l].is_finite() && b.s[l].is_finite();
-        if running[l] && !finite {
-            ending[l] = END_NON_FINITE;
-        }
-        let run = running[l] && finite;
-        let m = |acc: Real, inc: Real| if run { acc + inc } else { acc };
-        let ln_abs = smp.l_n[l].abs();
-        let e = smp.e[l];
-        let d = smp.d[l];
-        b.m_iae_ct[l] = m(b.m_iae_ct[l], ln_abs * t_per);
-        b.m_ss_ct[l] = m(b.m_ss_ct[l], smp.l_n[l] * smp.l_n[l]);
-        b.m_max_ct[l] = if run { b.m_max_ct[l].max(ln_abs) } else { b.m_max_ct[l] };
-        b.m_iae_at[l] = m(b.m_iae_at[l], smp.l_t[l].abs() * t_per);
-        b.m_ss_e[l] = m(b.m_ss_e[l], e * e);
-        b.m_effort[l] = m(b.m_effort[l], d * d * t_per);
-        let var = if b.k[l] == 0 { 0.0 } else { (d - b.d_prev[l]).abs() };
-        b.m_var[l] = m(b.m_var[l], var);
-        b.m_sat[l] = m(b.m_sat[l], if sat[l] { 1.0 } else { 0.0 });
-        b.m_cert[l] = m(b.m_cert[l], if b.certified[l] { 1.0 } else { 0.0 });
-        if run && ln_abs >= CONVERGED {
-            b.m_last_bad[l] = b.k[l] as i32;
-        }
-        b.i_ct[l] = m(b.i_ct[l], ln_abs * t_per);
-        b.i_e2[l] = m(b.i_e2[l], e * e * t_per);
-        b.i_d2[l] = m(b.i_d2[l], d * d * t_per);
-        b.i_sat[l] = m(b.i_sat[l], if sat[l] { 1.0 } else { 0.0 });
-        b.i_n[l] = m(b.i_n[l], 1.0);
-        if run && !(ln_abs <= b.corridor[l]) {
-            ending[l] = END_CORRIDOR;
-        }
-    }
+    // record the sample (a state already non-finite ends the episode unrecorded); corridor
+    let (x, y, psi, u, vv, r, s) = (v(&b.x), v(&b.y), v(&b.psi), v(&b.u), v(&b.v), v(&b.r), v(&b.s));
+    let finite = V::and(V::and(V::and(x.finite(), y.finite()), V::and(psi.finite(), u.finite())), V::and(V::and(vv.finite(), r.finite()), s.finite()));
+    let rec = V::and(run_m, finite);
+    let add = |acc: &mut Lane, inc: V| *acc = V::select(rec, v(acc) + inc, v(acc)).0;
+    let l_n = v(&smp.l_n);
+    let ln_abs = l_n.abs();
+    let e = v(&smp.e);
+    let d = v(&smp.d);
+    let k = v(&b.k);
+    let satf = V::select(sat, one, zero);
+    add(&mut b.m_iae_ct, ln_abs * tv);
+    add(&mut b.m_ss_ct, l_n * l_n);
+    b.m_max_ct = V::select(rec, v(&b.m_max_ct).max(ln_abs), v(&b.m_max_ct)).0;
+    add(&mut b.m_iae_at, v(&smp.l_t).abs() * tv);
+    add(&mut b.m_ss_e, e * e);
+    add(&mut b.m_effort, d * d * tv);
+    add(&mut b.m_var, V::select(k.eq(zero), zero, (d - v(&b.d_prev)).abs()));
+    add(&mut b.m_sat, satf);
+    add(&mut b.m_cert, v(&b.certified));
+    b.m_last_bad = V::select(V::and(rec, ln_abs.ge(V::splat(CONVERGED))), k, v(&b.m_last_bad)).0;
+    add(&mut b.i_ct, ln_abs * tv);
+    add(&mut b.i_e2, e * e * tv);
+    add(&mut b.i_d2, d * d * tv);
+    add(&mut b.i_sat, satf);
+    add(&mut b.i_n, one);
+    // ending codes as floats: 0 running, 2 corridor, 3 non-finite (1, time limit, set below)
+    let mut ending = zero;
+    ending = V::select(V::and(rec, ln_abs.le(v(&b.corridor)).not()), V::splat(END_CORRIDOR as Real), ending);
+    ending = V::select(V::and(run_m, finite.not()), V::splat(END_NON_FINITE as Real), ending);
 
     // RK4 with inputs held, then the virtual target
-    let h = t_per / ctx.n_sub as Real;
-    for l in 0..W {
-        let inp = [smp.d[l], smp.tau_x[l], fx[l], fy[l], fz[l], smp.vcx[l], smp.vcy[l]];
-        let (mut x, mut y, mut psi, mut u, mut v, mut r) = (b.x[l], b.y[l], b.psi[l], b.u[l], b.v[l], b.r[l]);
-        for _ in 0..ctx.n_sub {
-            let k1 = deriv(c, l, psi, u, v, r, &inp);
-            let k2 = deriv(c, l, psi + 0.5 * h * k1[2], u + 0.5 * h * k1[3], v + 0.5 * h * k1[4], r + 0.5 * h * k1[5], &inp);
-            let k3 = deriv(c, l, psi + 0.5 * h * k2[2], u + 0.5 * h * k2[3], v + 0.5 * h * k2[4], r + 0.5 * h * k2[5], &inp);
-            let k4 = deriv(c, l, psi + h * k3[2], u + h * k3[3], v + h * k3[4], r + h * k3[5], &inp);
-            let w6 = h / 6.0;
-            x += w6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]);
-            y += w6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]);
-            psi += w6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]);
-            u += w6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]);
-            v += w6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]);
-            r += w6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]);
-        }
-        let s_new = b.s[l] + t_per * (smp.along[l] + K_S * smp.l_t[l]);
-        let finite = x.is_finite() && y.is_finite() && psi.is_finite() && u.is_finite() && v.is_finite() && r.is_finite() && s_new.is_finite();
-        if running[l] && !finite {
-            ending[l] = END_NON_FINITE;
-        }
-        let adv = running[l] && ending[l] == END_RUNNING;
-        let keep = |old: Real, new: Real| if adv { new } else { old };
-        b.x[l] = keep(b.x[l], x);
-        b.y[l] = keep(b.y[l], y);
-        b.psi[l] = keep(b.psi[l], wrap(psi));
-        b.u[l] = keep(b.u[l], u);
-        b.v[l] = keep(b.v[l], v);
-        b.r[l] = keep(b.r[l], r);
-        b.s[l] = keep(b.s[l], s_new);
-        b.e_prev[l] = if running[l] { smp.e[l] } else { b.e_prev[l] };
-        b.integ[l] = if running[l] { integ[l] } else { b.integ[l] };
-        b.d_prev[l] = if running[l] { smp.d[l] } else { b.d_prev[l] };
+    let h = V::splat(t_per / ctx.n_sub as Real);
+    let half = V::splat(0.5) * h;
+    let w6 = h / V::splat(6.0);
+    let two = V::splat(2.0);
+    let inp = [d, v(&smp.tau_x), fx, fy, fz, v(&smp.vcx), v(&smp.vcy)];
+    let (mut nx, mut ny, mut npsi, mut nu, mut nv, mut nr) = (x, y, psi, u, vv, r);
+    for _ in 0..ctx.n_sub {
+        let k1 = deriv(c, npsi, nu, nv, nr, &inp);
+        let k2 = deriv(c, npsi + half * k1[2], nu + half * k1[3], nv + half * k1[4], nr + half * k1[5], &inp);
+        let k3 = deriv(c, npsi + half * k2[2], nu + half * k2[3], nv + half * k2[4], nr + half * k2[5], &inp);
+        let k4 = deriv(c, npsi + h * k3[2], nu + h * k3[3], nv + h * k3[4], nr + h * k3[5], &inp);
+        let step = |i: usize| w6 * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
+        nx = nx + step(0);
+        ny = ny + step(1);
+        npsi = npsi + step(2);
+        nu = nu + step(3);
+        nv = nv + step(4);
+        nr = nr + step(5);
     }
+    let s_new = s + tv * (v(&smp.along) + V::splat(K_S) * v(&smp.l_t));
+    let len = v(&b.path_len);
+    let sw = s_new - len * floor(s_new / len);
+    let sw = V::select(sw.ge(len), zero, sw);
+    let s_new = V::select(v(&b.path_closed).gt(V::splat(0.5)), sw, s_new);
+    let new_finite = V::and(
+        V::and(V::and(nx.finite(), ny.finite()), V::and(npsi.finite(), nu.finite())),
+        V::and(V::and(nv.finite(), nr.finite()), s_new.finite()),
+    );
+    ending = V::select(V::and(V::and(run_m, ending.eq(zero)), new_finite.not()), V::splat(END_NON_FINITE as Real), ending);
+    let adv = V::and(run_m, ending.eq(zero));
+    b.x = V::select(adv, nx, x).0;
+    b.y = V::select(adv, ny, y).0;
+    b.psi = V::select(adv, wrap(npsi), psi).0;
+    b.u = V::select(adv, nu, u).0;
+    b.v = V::select(adv, nv, vv).0;
+    b.r = V::select(adv, nr, r).0;
+    b.s = V::select(adv, s_new, s).0;
+    b.e_prev = V::select(run_m, e, v(&b.e_prev)).0;
+    b.integ = V::select(run_m, integ, v(&b.integ)).0;
+    b.d_prev = V::select(run_m, d, v(&b.d_prev)).0;
 
-    // wrap s on closed paths, current processes, clocks and episode ends
-    let sqrt_t = t_per.sqrt();
-    let mut ended = 0;
-    for l in 0..W {
-        if !running[l] {
-            continue;
-        }
-        let path = &scen[l].path;
-        b.s[l] = path.wrap_s(b.s[l]);
-        if ending[l] == END_RUNNING {
-            let (w1, w2) = if b.cur_sv[l] > 0.0 || b.cur_schi[l] > 0.0 {
-                let a: Real = StandardNormal.sample(&mut b.rng[l]);
-                let c2: Real = StandardNormal.sample(&mut b.rng[l]);
-                (a, c2)
-            } else {
-                (0.0, 0.0)
-            };
-            let mu = b.cur_mu[l];
-            let vv = b.cur_v[l] + t_per * mu * (b.cur_vmean[l] - b.cur_v[l]) + b.cur_sv[l] * sqrt_t * w1;
-            b.cur_v[l] = vv.clamp(0.0, b.cur_vmax[l]);
-            let chi = b.cur_chi[l] + t_per * mu * wrap(b.cur_chimean[l] - b.cur_chi[l]) + b.cur_schi[l] * sqrt_t * w2;
-            b.cur_chi[l] = wrap(chi);
-        }
-        b.k[l] += 1;
-        if ending[l] == END_RUNNING && b.k[l] >= b.n_total[l] {
-            ending[l] = END_TIME;
-        }
-        if ending[l] != END_RUNNING {
-            b.done[l] = true;
-            b.end_reason[l] = ending[l];
-            finish_metrics(b, l, t_per);
-            ended += 1;
+    // current processes: Gauss-Markov speed and direction with Box-Muller noise; a lane draws
+    // noise only when its process is noisy, so its stream never depends on other lanes
+    let noisy = V::and(adv, V::or(v(&b.cur_sv).gt(zero), v(&b.cur_schi).gt(zero)));
+    let (w1, w2) = if noisy.any() {
+        let u1 = unit_open0(b.rng.next_masked(noisy));
+        let u2 = unit_open0(b.rng.next_masked(noisy));
+        let rad = (V::splat(-2.0) * ln_pos(u1)).sqrt();
+        let (sn, cn) = sincos(V::splat(math::TAU) * u2);
+        (V::select(noisy, rad * cn, zero), V::select(noisy, rad * sn, zero))
+    } else {
+        (zero, zero)
+    };
+    let sqrt_t = V::splat(t_per.sqrt());
+    let mu = v(&b.cur_mu);
+    let cv = v(&b.cur_v);
+    let cv_new = (cv + tv * mu * (v(&b.cur_vmean) - cv) + v(&b.cur_sv) * sqrt_t * w1).clamp_to(zero, v(&b.cur_vmax));
+    let chi = v(&b.cur_chi);
+    let chi_new = wrap(chi + tv * mu * wrap(v(&b.cur_chimean) - chi) + v(&b.cur_schi) * sqrt_t * w2);
+    b.cur_v = V::select(adv, cv_new, cv).0;
+    b.cur_chi = V::select(adv, chi_new, chi).0;
+
+    // clocks and episode ends
+    let k_new = k + one;
+    b.k = V::select(run_m, k_new, k).0;
+    ending = V::select(V::and(V::and(run_m, ending.eq(zero)), k_new.ge(v(&b.n_total))), V::splat(END_TIME as Real), ending);
+    let ended = V::and(run_m, ending.gt(zero));
+    let mut count = 0;
+    if ended.any() {
+        for l in 0..W {
+            if ended.get(l) {
+                b.done[l] = true;
+                b.end_reason[l] = ending.0[l] as u8;
+                finish_metrics(b, l, t_per);
+                count += 1;
+            }
         }
     }
-    ended
+    count
 }
 
 /// Metrics of the episode so far in lane `l`, in [`METRIC_NAMES`] order.
 pub fn metrics_of(b: &Block, l: usize, t_per: Real) -> [Real; NUM_METRICS] {
-    let n = b.k[l].max(1) as Real;
+    let n = b.k[l].max(1.0);
     let diverged = b.end_reason[l] == END_CORRIDOR || b.end_reason[l] == END_NON_FINITE;
-    let k_count = b.k[l] as i64;
-    let last_bad = b.m_last_bad[l] as i64;
-    let converge = if last_bad < 0 {
+    let last_bad = b.m_last_bad[l];
+    let converge = if last_bad < 0.0 {
         0.0
-    } else if last_bad >= k_count - 1 {
+    } else if last_bad >= b.k[l] - 1.0 {
         Real::NAN
     } else {
-        (last_bad + 1) as Real * t_per
+        (last_bad + 1.0) * t_per
     };
     let success = !converge.is_nan() && !diverged;
     [
@@ -646,7 +669,7 @@ pub fn metrics_of(b: &Block, l: usize, t_per: Real) -> [Real; NUM_METRICS] {
         converge,
         if success { 1.0 } else { 0.0 },
         if diverged { 1.0 } else { 0.0 },
-        b.k[l] as Real * t_per,
+        b.k[l] * t_per,
         b.m_cert[l] / n,
     ]
 }
@@ -658,9 +681,9 @@ fn finish_metrics(b: &mut Block, l: usize, t_per: Real) {
     }
 }
 
-/// Put lane `l` at the start of the episode described by `sc` (its generator already advanced
-/// past the scenario draws).
-pub fn reset_lane(b: &mut Block, l: usize, sc: &Scenario, suite: &crate::suite::Suite, vehicle: u16, rng: Xoshiro256PlusPlus) {
+/// Put lane `l` at the start of the episode described by `sc`; `rng` (already advanced past
+/// the scenario draws) seeds the lane's noise generator.
+pub fn reset_lane(b: &mut Block, l: usize, sc: &Scenario, suite: &crate::suite::Suite, vehicle: u16, mut rng: Xoshiro256PlusPlus) {
     let mut hint = 0;
     let p0 = sc.path.eval(0.0, &mut hint);
     b.x[l] = p0.x + p0.cos * sc.along_offset - p0.sin * sc.lateral_offset;
@@ -671,12 +694,14 @@ pub fn reset_lane(b: &mut Block, l: usize, sc: &Scenario, suite: &crate::suite::
     b.r[l] = 0.0;
     b.s[l] = 0.0;
     b.piece[l] = 0;
-    b.k[l] = 0;
-    b.n_total[l] = suite.samples();
+    b.k[l] = 0.0;
+    b.n_total[l] = suite.samples() as Real;
+    b.path_len[l] = sc.path.length;
+    b.path_closed[l] = if sc.path.closed { 1.0 } else { 0.0 };
     b.e_prev[l] = 0.0;
     b.integ[l] = 0.0;
     b.d_prev[l] = 0.0;
-    b.anti_windup[l] = !suite.paper_mode;
+    b.anti_windup[l] = if suite.paper_mode { 0.0 } else { 1.0 };
     b.u_cmd[l] = sc.u_cmd;
     b.u_cmd_after[l] = sc.u_cmd_after;
     b.step_time[l] = sc.step_time;
@@ -695,27 +720,30 @@ pub fn reset_lane(b: &mut Block, l: usize, sc: &Scenario, suite: &crate::suite::
             b.rf[j][q][l] = comp[q];
         }
     }
-    b.rf_on[l] = sc.random_force > 0.0;
+    b.rf_on[l] = if sc.random_force > 0.0 { 1.0 } else { 0.0 };
     b.corridor[l] = suite.corridor;
     b.vehicle[l] = vehicle;
-    b.m_iae_ct[l] = 0.0;
-    b.m_ss_ct[l] = 0.0;
-    b.m_max_ct[l] = 0.0;
-    b.m_iae_at[l] = 0.0;
-    b.m_ss_e[l] = 0.0;
-    b.m_effort[l] = 0.0;
-    b.m_var[l] = 0.0;
-    b.m_sat[l] = 0.0;
-    b.m_cert[l] = 0.0;
-    b.m_last_bad[l] = -1;
-    b.i_ct[l] = 0.0;
-    b.i_e2[l] = 0.0;
-    b.i_d2[l] = 0.0;
-    b.i_sat[l] = 0.0;
-    b.i_n[l] = 0.0;
+    for acc in [
+        &mut b.m_iae_ct,
+        &mut b.m_ss_ct,
+        &mut b.m_max_ct,
+        &mut b.m_iae_at,
+        &mut b.m_ss_e,
+        &mut b.m_effort,
+        &mut b.m_var,
+        &mut b.m_sat,
+        &mut b.m_cert,
+        &mut b.i_ct,
+        &mut b.i_e2,
+        &mut b.i_d2,
+        &mut b.i_sat,
+        &mut b.i_n,
+    ] {
+        acc[l] = 0.0;
+    }
+    b.m_last_bad[l] = -1.0;
     b.done[l] = false;
     b.end_reason[l] = END_RUNNING;
     b.decision[l] = 0;
-    b.rng[l] = rng;
+    b.rng.set_lane(l, [rng.next_u64(), rng.next_u64(), rng.next_u64(), rng.next_u64()]);
 }
-

@@ -25,6 +25,7 @@ pub mod engine;
 pub mod error;
 pub mod kernel;
 pub mod math;
+pub mod simd;
 pub mod path;
 pub mod suite;
 pub mod vehicle;

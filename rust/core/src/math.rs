@@ -1,15 +1,17 @@
-//! Deterministic, branch-free elementary functions.
+//! Deterministic, branch-free elementary functions, generic over one lane (`f64`) or
+//! [`W`](crate::simd::W) lanes ([`V`](crate::simd::V)).
 //!
 //! The simulator must give bit-identical results on every machine, for every batch size,
 //! thread count and SIMD width. Platform `libm` implementations differ in their last bits, so
 //! the hot path uses these functions instead: they are built only from `+ - * /`, `sqrt`,
-//! comparisons and bit operations (all exactly rounded IEEE-754 operations), contain no
-//! data-dependent branches (conditions become selects, so the compiler can vectorise the
-//! lane loops that call them) and are never contracted into fused multiply-adds (Rust does not
-//! contract floating-point expressions). Accuracy is about one unit in the last place over the
+//! comparisons, selects and bit operations (all exactly rounded IEEE-754 operations or exact),
+//! contain no data-dependent branches, and are never contracted into fused multiply-adds (Rust
+//! does not contract floating-point expressions). The scalar and vector versions are the same
+//! code, so they agree bit for bit. Accuracy is about one unit in the last place over the
 //! argument ranges the simulator uses (|x| < 1e5 for `sincos`); the unit tests check it
 //! against the standard library.
 
+use crate::simd::Flt;
 use crate::Real;
 
 /// pi.
@@ -23,16 +25,21 @@ const INV_TAU: Real = 1.0 / TAU;
 /// |x| < 2^51.
 const ROUND_MAGIC: Real = 6_755_399_441_055_744.0;
 
+#[inline(always)]
+fn c<T: Flt>(x: f64) -> T {
+    T::splat(x)
+}
+
 /// Round to the nearest integer, ties to even; valid for |x| < 2^51.
 #[inline(always)]
-pub fn round_int(x: Real) -> Real {
-    (x + ROUND_MAGIC) - ROUND_MAGIC
+pub fn round_int<T: Flt>(x: T) -> T {
+    (x + c(ROUND_MAGIC)) - c(ROUND_MAGIC)
 }
 
 /// Sine and cosine of `x` (|x| < 1e5 for full accuracy), as `(sin, cos)`.
 #[inline(always)]
-pub fn sincos(x: Real) -> (Real, Real) {
-    // Cody-Waite reduction by pi/2 in three parts (fdlibm's constants).
+pub fn sincos<T: Flt>(x: T) -> (T, T) {
+    // Cody-Waite reduction by pi/2 in three parts (fdlibm's constants and kernels).
     const PIO2_1: Real = 1.570_796_326_734_125_614_17e+00;
     const PIO2_2: Real = 6.077_100_506_303_965_976_60e-11;
     const PIO2_2T: Real = 2.022_266_248_795_950_631_54e-21;
@@ -48,62 +55,66 @@ pub fn sincos(x: Real) -> (Real, Real) {
     const C4: Real = -2.755_731_435_139_066_330_35e-07;
     const C5: Real = 2.087_572_321_298_174_827_90e-09;
     const C6: Real = -1.135_964_755_778_819_482_65e-11;
-    let k = round_int(x * std::f64::consts::FRAC_2_PI);
-    let r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_2T;
+    let k = round_int(x * c(std::f64::consts::FRAC_2_PI));
+    let r = ((x - k * c(PIO2_1)) - k * c(PIO2_2)) - k * c(PIO2_2T);
     let z = r * r;
-    let s = r + r * z * (S1 + z * (S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)))));
-    let c = 1.0 - 0.5 * z + z * z * (C1 + z * (C2 + z * (C3 + z * (C4 + z * (C5 + z * C6)))));
-    // quadrant q = k mod 4, computed exactly in floating point
-    let q = k - 4.0 * (round_int(k * 0.25 - 0.375));
-    let swap = q == 1.0 || q == 3.0;
-    let (mut sx, mut cx) = if swap { (c, s) } else { (s, c) };
-    if q >= 2.0 {
-        sx = -sx;
-    }
-    if q == 1.0 || q == 2.0 {
-        cx = -cx;
-    }
+    let s = r + r * z * (c::<T>(S1) + z * (c::<T>(S2) + z * (c::<T>(S3) + z * (c::<T>(S4) + z * (c::<T>(S5) + z * c(S6))))));
+    let co = c::<T>(1.0) - c::<T>(0.5) * z + z * z * (c::<T>(C1) + z * (c::<T>(C2) + z * (c::<T>(C3) + z * (c::<T>(C4) + z * (c::<T>(C5) + z * c(C6))))));
+    // quadrant q = k mod 4, exactly, in floating point
+    let q = k - c::<T>(4.0) * round_int(k * c(0.25) - c(0.375));
+    let q1 = q.eq(c(1.0));
+    let q2 = q.eq(c(2.0));
+    let q3 = q.eq(c(3.0));
+    let swap = T::or(q1, q3);
+    let sx = T::select(swap, co, s);
+    let cx = T::select(swap, s, co);
+    let sx = T::select(q.ge(c(2.0)), -sx, sx);
+    let cx = T::select(T::or(q1, q2), -cx, cx);
     (sx, cx)
 }
 
 /// `e^x`, for x clamped to [-700, 700].
 #[inline(always)]
-pub fn exp(x: Real) -> Real {
+pub fn exp<T: Flt>(x: T) -> T {
     const LN2_HI: Real = 6.931_471_803_691_238_164_90e-01;
     const LN2_LO: Real = 1.908_214_929_270_587_700_02e-10;
-    let x = x.clamp(-700.0, 700.0);
-    let m = x * std::f64::consts::LOG2_E + ROUND_MAGIC;
-    let k = m - ROUND_MAGIC;
-    let r = (x - k * LN2_HI) - k * LN2_LO;
+    let x = x.clamp_to(c(-700.0), c(700.0));
+    let m = x * c(std::f64::consts::LOG2_E) + c(ROUND_MAGIC);
+    let k = m - c(ROUND_MAGIC);
+    let r = (x - k * c(LN2_HI)) - k * c(LN2_LO);
     // Taylor polynomial of degree 13 on |r| <= ln2/2: truncation error < 5e-18 relative.
-    let p = 1.0
-        + r * (1.0
-            + r * (1.0 / 2.0
-                + r * (1.0 / 6.0
-                    + r * (1.0 / 24.0
-                        + r * (1.0 / 120.0
-                            + r * (1.0 / 720.0
-                                + r * (1.0 / 5040.0
-                                    + r * (1.0 / 40320.0
-                                        + r * (1.0 / 362880.0
-                                            + r * (1.0 / 3628800.0
-                                                + r * (1.0 / 39916800.0
-                                                    + r * (1.0 / 479001600.0
-                                                        + r * (1.0 / 6227020800.0)))))))))))));
-    // 2^k from the low bits of m (they hold 2^51 + k).
-    let scale = Real::from_bits(m.to_bits().wrapping_add(1023) << 52);
-    p * scale
+    const F: [Real; 14] = [
+        1.0,
+        1.0,
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+        1.0 / 40320.0,
+        1.0 / 362880.0,
+        1.0 / 3628800.0,
+        1.0 / 39916800.0,
+        1.0 / 479001600.0,
+        1.0 / 6227020800.0,
+    ];
+    let mut p = c::<T>(F[13]);
+    for i in (0..13).rev() {
+        p = c::<T>(F[i]) + r * p;
+    }
+    p * T::pow2_from_magic(m)
 }
 
 /// `2 / (1 + e^(-z)) - 1` (= tanh(z / 2)), the sigmoid of the paper's eq. 4 and 6.
 #[inline(always)]
-pub fn sigmoid_pm(z: Real) -> Real {
-    2.0 / (1.0 + exp(-z)) - 1.0
+pub fn sigmoid_pm<T: Flt>(z: T) -> T {
+    c::<T>(2.0) / (c::<T>(1.0) + exp(-z)) - c(1.0)
 }
 
 /// Four-quadrant arc tangent of `y / x` in (-pi, pi]; `atan2(0, 0) = 0`.
 #[inline(always)]
-pub fn atan2(y: Real, x: Real) -> Real {
+pub fn atan2<T: Flt>(y: T, x: T) -> T {
     // Cephes atan: rational approximation on [0, 0.66], one reduction step above.
     const P0: Real = -8.750_608_600_031_904_122_785e-1;
     const P1: Real = -1.615_753_718_733_365_076_637e1;
@@ -120,47 +131,61 @@ pub fn atan2(y: Real, x: Real) -> Real {
     let ay = y.abs();
     let mx = ax.max(ay);
     let mn = ax.min(ay);
-    let a = if mx > 0.0 { mn / mx } else { 0.0 };
-    let big = a > 0.66;
-    let t = if big { (a - 1.0) / (a + 1.0) } else { a };
+    let pos = mx.gt(c(0.0));
+    let a = T::select(pos, mn / T::select(pos, mx, c(1.0)), c(0.0));
+    let big = a.gt(c(0.66));
+    let t = T::select(big, (a - c(1.0)) / (a + c(1.0)), a);
     let z = t * t;
-    let pz = (((P0 * z + P1) * z + P2) * z + P3) * z + P4;
-    let qz = ((((z + Q0) * z + Q1) * z + Q2) * z + Q3) * z + Q4;
+    let pz = (((c::<T>(P0) * z + c(P1)) * z + c(P2)) * z + c(P3)) * z + c(P4);
+    let qz = ((((z + c(Q0)) * z + c(Q1)) * z + c(Q2)) * z + c(Q3)) * z + c(Q4);
     let at = t * (z * pz / qz) + t;
-    let mut th = if big { FRAC_PI_4 + (at + 0.5 * MOREBITS) } else { at };
-    if ay > ax {
-        th = FRAC_PI_2 - th;
-    }
-    if x < 0.0 {
-        th = PI - th;
-    }
-    if y < 0.0 {
-        th = -th;
-    }
-    th
+    let th = T::select(big, c::<T>(FRAC_PI_4) + (at + c(0.5 * MOREBITS)), at);
+    let th = T::select(ay.gt(ax), c::<T>(FRAC_PI_2) - th, th);
+    let th = T::select(x.lt(c(0.0)), c::<T>(PI) - th, th);
+    T::select(y.lt(c(0.0)), -th, th)
 }
 
 /// Wrap an angle to (-pi, pi].
 #[inline(always)]
-pub fn wrap(a: Real) -> Real {
-    let r = a - round_int(a * INV_TAU) * TAU;
-    if r <= -PI {
-        r + TAU
-    } else if r > PI {
-        r - TAU
-    } else {
-        r
-    }
+pub fn wrap<T: Flt>(a: T) -> T {
+    let r = a - round_int(a * c(INV_TAU)) * c(TAU);
+    let r = T::select(r.le(c(-PI)), r + c(TAU), r);
+    T::select(r.gt(c(PI)), r - c(TAU), r)
 }
 
 /// Largest integer not greater than `x` (|x| < 2^51), branch-free.
 #[inline(always)]
-pub fn floor(x: Real) -> Real {
+pub fn floor<T: Flt>(x: T) -> T {
     let r = round_int(x);
-    if r > x {
-        r - 1.0
+    T::select(r.gt(x), r - c(1.0), r)
+}
+
+/// Natural logarithm of a positive normal finite `x` (no checks: the callers guarantee it).
+#[inline(always)]
+pub fn ln_pos<T: Flt>(x: T) -> T {
+    const LN2: Real = std::f64::consts::LN_2;
+    const SQRT2: Real = std::f64::consts::SQRT_2;
+    let (k, m) = x.frexp1();
+    let big = m.gt(c(SQRT2));
+    let m = T::select(big, m * c(0.5), m);
+    let k = T::select(big, k + c(1.0), k);
+    // ln(m) = 2 atanh(t), t = (m - 1) / (m + 1), |t| <= 0.1716
+    let t = (m - c(1.0)) / (m + c(1.0));
+    let z = t * t;
+    let mut series = c::<T>(1.0 / 21.0);
+    for d in [19.0, 17.0, 15.0, 13.0, 11.0, 9.0, 7.0, 5.0, 3.0, 1.0] {
+        series = c::<T>(1.0 / d) + z * series;
+    }
+    k * c(LN2) + c::<T>(2.0) * t * series
+}
+
+/// Natural logarithm (scalar; NaN for non-positive or non-finite `x`).
+#[inline]
+pub fn ln(x: Real) -> Real {
+    if x > 0.0 && x.is_finite() && x >= Real::MIN_POSITIVE {
+        ln_pos(x)
     } else {
-        r
+        Real::NAN
     }
 }
 
@@ -234,35 +259,6 @@ mod tests {
         for z in grid(-20.0, 20.0, 4001) {
             assert!((sigmoid_pm(z) - (z / 2.0).tanh()).abs() < 1e-15);
         }
-    }
-}
-
-/// Natural logarithm of a positive finite `x` (deterministic; NaN for `x <= 0`).
-#[inline(always)]
-pub fn ln(x: Real) -> Real {
-    const LN2: Real = std::f64::consts::LN_2;
-    const SQRT2: Real = std::f64::consts::SQRT_2;
-    let bits = x.to_bits();
-    let mut k = ((bits >> 52) & 0x7ff) as i64 - 1023;
-    let mut m = Real::from_bits((bits & 0x000f_ffff_ffff_ffff) | (1023u64 << 52));
-    if m > SQRT2 {
-        m *= 0.5;
-        k += 1;
-    }
-    // ln(m) = 2 atanh(t), t = (m - 1) / (m + 1), |t| <= 0.1716
-    let t = (m - 1.0) / (m + 1.0);
-    let z = t * t;
-    let series = 1.0
-        + z * (1.0 / 3.0
-            + z * (1.0 / 5.0
-                + z * (1.0 / 7.0
-                    + z * (1.0 / 9.0
-                        + z * (1.0 / 11.0 + z * (1.0 / 13.0 + z * (1.0 / 15.0 + z * (1.0 / 17.0 + z * (1.0 / 19.0 + z / 21.0)))))))));
-    let r = k as Real * LN2 + 2.0 * t * series;
-    if x > 0.0 && x.is_finite() && x >= Real::MIN_POSITIVE {
-        r
-    } else {
-        Real::NAN
     }
 }
 

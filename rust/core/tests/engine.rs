@@ -100,6 +100,20 @@ fn identical_for_any_thread_count_and_batch_size() {
 }
 
 #[test]
+fn identical_for_every_instruction_set() {
+    use rovtune_core::engine::{cap_isa, isa, Isa};
+    let mut runs = Vec::new();
+    for cap in [Isa::Portable, Isa::Avx2, Isa::Avx512] {
+        cap_isa(Some(cap));
+        runs.push((isa(), rollout(37, 1, 77, 150)));
+    }
+    cap_isa(None);
+    for (used, r) in &runs[1..] {
+        assert!(*r == runs[0].1, "{used:?} differs from the portable build");
+    }
+}
+
+#[test]
 fn non_finite_vehicle_is_isolated() {
     let suite = Suite::builtin("train").unwrap();
     let cfg = EngineConfig { threads: Some(2), autoreset: Autoreset::Disabled, ..Default::default() };

@@ -1,0 +1,25 @@
+//! Quick throughput probe (for profiling): `cargo run --release --example throughput -- N THREADS STEPS`
+use rovtune_core::control::PAPER_GAINS;
+use rovtune_core::engine::{Autoreset, Input, Outputs, OBS_DIM};
+use rovtune_core::{Engine, EngineConfig, Suite};
+
+fn main() {
+    let args: Vec<usize> = std::env::args().skip(1).map(|a| a.parse().unwrap()).collect();
+    let (n, threads, steps) = (args.first().copied().unwrap_or(4096), args.get(1).copied().unwrap_or(1), args.get(2).copied().unwrap_or(20));
+    let suite = Suite::builtin(&std::env::var("SUITE").unwrap_or("train".into())).unwrap();
+    let cfg = EngineConfig { threads: Some(threads), decision_periods: 50, autoreset: Autoreset::NextStep, ..Default::default() };
+    let mut e = Engine::new(suite, n, cfg).unwrap();
+    let (mut obs, mut fin) = (vec![0f32; n * OBS_DIM], vec![0f32; n * OBS_DIM]);
+    let mut rew = vec![0f32; n];
+    let (mut term, mut trunc) = (vec![false; n], vec![false; n]);
+    let seeds: Vec<u64> = (0..n as u64).collect();
+    e.reset(Some(&seeds), None, &mut obs).unwrap();
+    let gains: Vec<f64> = (0..n).flat_map(|_| PAPER_GAINS).collect();
+    let t0 = std::time::Instant::now();
+    for _ in 0..steps {
+        let out = Outputs { obs: &mut obs, reward: &mut rew, terminated: &mut term, truncated: &mut trunc, final_obs: &mut fin };
+        e.step(Input::Gains(&gains), out).unwrap();
+    }
+    let dt = t0.elapsed().as_secs_f64();
+    println!("{:.3} M control steps/s", (n * steps * 50) as f64 / dt / 1e6);
+}
