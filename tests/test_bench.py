@@ -81,3 +81,19 @@ def test_module_entry_point_help():
     res = subprocess.run([sys.executable, "-m", "rovtune.bench", "--help"], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert "--quick" in res.stdout and "--out" in res.stdout
+
+
+def test_pure_env_spaces_match_native_env():
+    import gymnasium
+
+    import rovtune
+    from rovtune import pure_env
+
+    assert pure_env.OBS_NAMES == tuple(rovtune.OBS_NAMES)
+    native = gymnasium.make("rovtune/FuzzyPidTuning-v0")
+    try:
+        pure = pure_env.PureFuzzyPidTuningEnv()
+        assert pure.action_space == native.action_space
+        assert pure.observation_space == native.observation_space
+    finally:
+        native.close()

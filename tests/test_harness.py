@@ -61,7 +61,7 @@ def test_csv_matches_engine_and_trace(suite, reference):
         assert (math.isnan(v) and math.isnan(got)) or got == v, k
     sc = suite.sample(suite.base_seed + 3)
     for k in rt.SCENARIO_NAMES:
-        assert cols[k][3] == sc[k], k
+        assert cols[k][3] == sc[k] or (math.isnan(sc[k]) and math.isnan(cols[k][3])), k
 
 
 def test_summary(reference):

@@ -77,6 +77,8 @@ pure_env = importlib.util.module_from_spec(_pspec)
 _pspec.loader.exec_module(pure_env)
 
 
+# the space is Box(-inf, inf) like the native environment's; Gymnasium's checker warns about that
+@pytest.mark.filterwarnings("ignore:.*observation space (minimum|maximum) value is:UserWarning")
 def test_pure_env_passes_gymnasium_checker():
     from gymnasium.utils.env_checker import check_env
 
@@ -117,8 +119,11 @@ def test_pure_env_matches_reference():
         if k < 300:
             assert obs[0] == pytest.approx(tr["l_n"][k] / 10.0, abs=1e-6)  # float32 observation
             assert env.g["l_n"] == pytest.approx(tr["l_n"][k], abs=1e-9)
+            assert obs[14] == pytest.approx(np.mean(np.abs(tr["l_n"][k - 10:k])) / 10.0, abs=1e-6)
+            assert obs[15] == pytest.approx(np.mean(tr["saturated"][k - 10:k]), abs=1e-6)
+            assert obs[16] == pytest.approx(tr["integral"][k - 1] / ref.RUDDER_LIMIT, abs=1e-5)
             np.testing.assert_allclose(env.state, [tr[key][k] for key in ("x", "y", "psi", "u", "v", "r")], atol=1e-9)
         expected = -(np.mean(np.abs(tr["l_n"][k - 10:k])) + 0.1 * np.mean(tr["heading_error"][k - 10:k] ** 2)
-                     + 0.01 * np.mean((tr["rudder"][k - 10:k] / ref.RUDDER_LIMIT) ** 2))  # fmt: skip
+                     + 0.01 * np.mean(tr["rudder"][k - 10:k] ** 2))  # fmt: skip
         assert reward == pytest.approx(expected, rel=1e-9)
         assert not term and not trunc

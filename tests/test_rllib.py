@@ -17,7 +17,6 @@ import pytest
 ray = pytest.importorskip("ray")
 pytest.importorskip("ray.rllib")
 
-import rovtune  # noqa: E402
 from rovtune.envs import FuzzyPidTuningEnv, FuzzyPidTuningVectorEnv, rllib_env_creator  # noqa: E402
 
 CONFIG_FILE = Path(__file__).resolve().parents[1] / "agents" / "rllib" / "ppo_config.py"
@@ -67,10 +66,11 @@ def test_rllib_ppo_iterations(local_ray):
         returns = []
         for _ in range(3):
             result = algo.train()
-            assert result["num_env_steps_sampled_lifetime"] > 0
-            returns.append(result["env_runners"].get("episode_return_mean", np.nan))
+            runners = result["env_runners"]
+            returns.append(runners.get("episode_return_mean", np.nan))
+        # 3 x 50 steps per sub-env: each finished one 100-step episode
         assert result["num_env_steps_sampled_lifetime"] >= 3 * 8 * 50
-        assert np.isfinite(returns[-1])  # 150 steps per env: episodes (100 steps) finished
-        assert rovtune.END_REASONS[0] == "running"
+        assert runners["num_episodes_lifetime"] >= 8
+        assert np.isfinite(returns).any() and np.nanmax(returns) < 0.0  # rewards are costs
     finally:
         algo.stop()

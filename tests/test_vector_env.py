@@ -39,7 +39,7 @@ def _actions(steps: int, n: int, act_dim: int, seed: int = 0) -> np.ndarray:
 )
 def test_vector_equals_single_envs_with_autoreset(overrides):
     options = None if overrides is None else {"scenario": overrides}
-    venv = FuzzyPidTuningVectorEnv(num_envs=N, threads=2)
+    venv = FuzzyPidTuningVectorEnv(num_envs=N, threads=2, step_info=True)
     singles = [FuzzyPidTuningEnv() for _ in range(N)]
     seed = 100
     obs, infos = venv.reset(seed=seed, options=options)
@@ -134,7 +134,7 @@ def test_thread_count_does_not_change_results():
 
 
 def test_reset_mask_resets_only_selected():
-    venv = FuzzyPidTuningVectorEnv(num_envs=3)
+    venv = FuzzyPidTuningVectorEnv(num_envs=3, step_info=True)
     venv.reset(seed=0)
     act = np.zeros((3, venv.single_action_space.shape[0]), np.float32)
     for _ in range(4):
@@ -177,7 +177,7 @@ def test_bad_inputs_raise_and_keep_state():
 
 
 def test_record_episode_statistics_wrapper():
-    venv = FuzzyPidTuningVectorEnv(num_envs=2, step_info=False)
+    venv = FuzzyPidTuningVectorEnv(num_envs=2)
     wrapped = gym.wrappers.vector.RecordEpisodeStatistics(venv)
     wrapped.reset(seed=0)
     episodes = 0

@@ -33,7 +33,6 @@ DEFAULT_ENV_CONFIG: dict[str, Any] = {
     "action_mode": "residual",
     "decision_periods": 10,
     "threads": 1,  # one engine thread per env runner; scale out with more runners
-    "step_info": False,  # RLlib keeps every info dict: keep them small
 }
 
 

@@ -80,9 +80,10 @@ def markdown(cmp: dict[str, Any], suite_name: str, n: int) -> str:
            "|---|---:|---:|---:|---:|---:|"]
     for r in (r for r in cmp["rows"] if r["bin"] == "all"):
         is_ref = r["policy"] == ref
+        diff = f"{_pm(r['diff_mean'], '+.3f')} [{_pm(r['diff_lo'], '+.3f')}, {_pm(r['diff_hi'], '+.3f')}]"
         out.append(
             f"| {r['policy']} | {_f(r['mean'])} | {'-' if is_ref else _pm(r['pct_vs_ref']) + ' %'} | "
-            f"{'-' if is_ref else _pm(r['diff_mean'], '+.3f') + ' [' + _pm(r['diff_lo'], '+.3f') + ', ' + _pm(r['diff_hi'], '+.3f') + ']'} | "
+            f"{'-' if is_ref else diff} | "
             f"{_f(r['median'])} | {_f(100 * r['success_rate'], '.1f')} % |")
     binnames = [b for b in cmp["bins"] if b != "all"]
     if len(binnames) > 1:
@@ -221,7 +222,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
 def _common_eval_args(p) -> None:
     from rovtune.harness import DEFAULT_BATCH, positive_int
 
-    p.add_argument("--episodes", type=positive_int, default=None, metavar="N", help="override the suite's episode count")
+    p.add_argument("--episodes", type=positive_int, default=None, metavar="N",
+                   help="override the suite's episode count")
     p.add_argument("--batch-size", type=positive_int, default=DEFAULT_BATCH,
                    help=f"environments per engine batch (default {DEFAULT_BATCH}); results do not depend on it")
     p.add_argument("--threads", type=positive_int, default=None,
@@ -242,7 +244,8 @@ def run(args) -> int:
     suite = load_suite(args.suite, args.episodes)
     cmp = compare(suite, args.policies, args.out, reference=args.reference, metric=args.metric,
                   batch_size=args.batch_size, threads=args.threads, backend=args.backend,
-                  ray_address=args.ray_address, ray_num_cpus=args.ray_num_cpus, resume=args.resume, progress=not args.no_progress,
+                  ray_address=args.ray_address, ray_num_cpus=args.ray_num_cpus, resume=args.resume,
+                  progress=not args.no_progress,
                   plots=not args.no_plots)
     print(cmp["markdown"])
     print(f"wrote {Path(args.out) / 'comparison.md'}, comparison.csv, comparison.png")

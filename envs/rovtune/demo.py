@@ -20,16 +20,14 @@ smoke test.
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import sys
 import time
 from pathlib import Path
 
 #: Default budgets (measured to fit the 10-minute limit on 2 cores, see docs/harness.md).
-TUNE_BUDGET = 25600
+TUNE_BUDGET = 20608  # 128 episodes x (paper + 20 generations of 8)
 TUNE_EPISODES = 128
-TRAIN_TIMESTEPS = 300_000
+TRAIN_TIMESTEPS = 600_000
 ORACLE_BUDGET = 100
 
 
@@ -44,15 +42,15 @@ def find_models(root: Path = Path("agents/models")) -> list[Path]:
     return sorted(p.parent for p in root.glob("*/model.zip"))
 
 
-def _train(out: Path, timesteps: int, threads) -> tuple[Path | None, str]:
+def _train(out: Path, timesteps: int, threads, progress: bool = True) -> tuple[Path | None, str]:
     """Run ``rovtune train`` in-process; returns (model folder or None, message)."""
     try:
         import rovtune.train as train
     except ImportError as e:
         return None, f"skipped: rovtune.train is not importable ({e}); install rovtune[agents]"
-    try:
-        import stable_baselines3  # noqa: F401
-    except ImportError:
+    import importlib.util
+
+    if importlib.util.find_spec("stable_baselines3") is None:
         return None, "skipped: stable-baselines3 is not installed (pip install 'rovtune[agents]')"
     parser = argparse.ArgumentParser(prog="rovtune")
     sub = parser.add_subparsers(dest="command")
@@ -61,6 +59,8 @@ def _train(out: Path, timesteps: int, threads) -> tuple[Path | None, str]:
             "--eval-episodes", "0", "--no-tensorboard"]
     if threads:
         argv += ["--threads", str(threads)]
+    if not progress:
+        argv.append("--no-progress")
     args = parser.parse_args(argv)
     code = train.run(args)
     if code != 0 or not (out / "model.zip").exists():
@@ -115,7 +115,10 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
 
     _say(f"\n== 3/4 train: a short PPO run ({train_timesteps} steps)")
     t0 = time.perf_counter()
-    trained, msg = (None, "skipped (--skip-train)") if skip_train else _train(out / "train", train_timesteps, threads)
+    if skip_train:
+        trained, msg = None, "skipped (--skip-train)"
+    else:
+        trained, msg = _train(out / "train", train_timesteps, threads, progress)
     _say(f"train: {msg}")
     timings["train"] = time.perf_counter() - t0
 

@@ -631,6 +631,10 @@ def add_parser(sub):
     return p
 
 
+def _g(v, spec: str = ".4g") -> str:
+    return "n/a" if v is None or not math.isfinite(v) else format(v, spec)
+
+
 def run(args) -> int:
     suite = load_suite(args.suite, args.episodes)
     s = evaluate(suite, args.policy, args.out, batch_size=args.batch_size, threads=args.threads,
@@ -645,8 +649,9 @@ def run(args) -> int:
         d = m[k]
         if d["mean"] is None:
             continue
-        print(f"  {k:20s} mean {d['mean']:.4g} [{d['ci95'][0]:.4g}, {d['ci95'][1]:.4g}]  median {d['median']:.4g}"
+        print(f"  {k:20s} mean {_g(d['mean'])} [{_g(d['ci95'][0])}, {_g(d['ci95'][1])}]  median {_g(d['median'])}"
               + (f"  ({d['n_missing']} never)" if k == "converge_time" and d["n_missing"] else ""))
-    print(f"  success rate         {100 * sr['mean']:.1f} % [{100 * sr['ci95'][0]:.1f}, {100 * sr['ci95'][1]:.1f}]")
+    print(f"  success rate         {_g(100 * sr['mean'], '.1f')} % [{_g(100 * sr['ci95'][0], '.1f')}, "
+          f"{_g(100 * sr['ci95'][1], '.1f')}]")
     print(f"wrote {Path(args.out) / 'episodes.csv'} and summary.json")
     return 0

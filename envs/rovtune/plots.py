@@ -156,7 +156,7 @@ def trajectories(trajs: Sequence[dict], path, *, title: str = "") -> None:
         a.plot(p[:, 1], p[:, 0], color="0.6", linewidth=3, alpha=0.6, label="path")
         a.plot(tr["y"], tr["x"], color="C0", linewidth=1.3, label="vehicle")
         a.plot([tr["y"][0]], [tr["x"][0]], "ko", markersize=4)
-        a.set_aspect("equal", adjustable="datalim")
+        _zoom(a, np.asarray(tr["y"]), np.asarray(tr["x"]))
         a.set_xlabel("y, east (m)")
         a.set_ylabel("x, north (m)")
         a.set_title(f"episode {tr['episode']}: IAE {tr['iae']:.1f} m s", fontsize=9)
@@ -167,6 +167,19 @@ def trajectories(trajs: Sequence[dict], path, *, title: str = "") -> None:
     if title:
         fig.suptitle(title)
     _save(fig, path)
+
+
+def _zoom(ax, h, v, pad: float = 8.0) -> None:
+    """Equal-aspect view of the trajectory (not of the whole, possibly long, path)."""
+    ok = np.isfinite(h) & np.isfinite(v)
+    if not ok.any():
+        return
+    h, v = h[ok], v[ok]
+    span = max(np.ptp(h), np.ptp(v)) * 1.1 + 2 * pad
+    ch, cv = (h.min() + h.max()) / 2, (v.min() + v.max()) / 2
+    ax.set_xlim(ch - span / 2, ch + span / 2)
+    ax.set_ylim(cv - span / 2, cv + span / 2)
+    ax.set_aspect("equal", adjustable="box")
 
 
 def convergence(curves: dict[str, tuple[np.ndarray, np.ndarray]], path, *, reference: float | None = None,
@@ -180,7 +193,8 @@ def convergence(curves: dict[str, tuple[np.ndarray, np.ndarray]], path, *, refer
         ax.axhline(reference, color="k", linestyle="--", linewidth=1, label="paper settings")
     ax.set_xlabel("episode simulations used")
     ax.set_ylabel(ylabel)
-    ys = np.concatenate([np.asarray(y, float) for _, y in curves.values()] + ([np.array([reference])] if reference else []))
+    ys = [np.asarray(y, float) for _, y in curves.values()]
+    ys = np.concatenate(ys + ([np.array([reference], float)] if reference is not None else []))
     ys = ys[np.isfinite(ys)]
     if len(ys):
         lo, hi = float(np.min(ys)), float(np.quantile(ys, 0.9))

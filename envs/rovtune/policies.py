@@ -446,7 +446,8 @@ class CallableSchedule(Policy):
 
         st = engine.state()
         n = engine.num_envs
-        out = np.asarray(self._resolve()(np.asarray(st["u_cmd"], dtype=np.float64), current_speed(st)), dtype=np.float64)
+        u_cmd = np.asarray(st["u_cmd"], dtype=np.float64)
+        out = np.asarray(self._resolve()(u_cmd, current_speed(st)), dtype=np.float64)
         ng = _core().NUM_GAINS
         if out.shape == (n, len(FUZZY_GAINS)):
             g = np.tile(_core().paper_gains(), (n, 1))
@@ -682,7 +683,8 @@ class SB3Policy(Policy):
             try:
                 model, norm, _cfg = train.load_policy(str(self.path))
             except ImportError as e:
-                raise PolicyError(f"{self.spec}: needs stable-baselines3 (pip install 'rovtune[agents]'): {e}") from None
+                raise PolicyError(
+                    f"{self.spec}: needs stable-baselines3 (pip install 'rovtune[agents]'): {e}") from None
             except (ValueError, OSError, KeyError) as e:
                 raise PolicyError(f"{self.spec}: cannot load the model: {e}") from None
         else:

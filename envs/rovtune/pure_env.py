@@ -13,15 +13,19 @@ Action Space
     ``Kp, KI, KD, k_N, psi_l`` stay at the paper's values. Actions are clipped to [-1, 1].
 
 Observation Space
-    ``Box(-OBS_BOUND, OBS_BOUND, (13,), float32)`` (clipped), :data:`OBS_NAMES`: cross-track and along-track error
-    (m / 10), heading error (rad / pi), its rate (rad/s / pi), yaw rate (rad/s), surge speed
-    error ``u - u_cmd`` (m/s), ``u_cmd`` (m/s), curvature x 10 m, rudder / limit, and the four
-    current gains normalised to [-1, 1] (the inverse of the action map).
+    ``Box(-inf, inf, (28,), float32)``, the layout and scales of the native environment
+    (:data:`OBS_NAMES` equals ``rovtune.OBS_NAMES``), every entry clipped to [-10, 10]:
+    ``l_n / 10``, ``l_t / 10``, ``e / pi``, ``psi_ws / pi``, ``r / 0.5``, ``u_cmd - u``,
+    ``u_cmd / 2``, ``v / 0.5``, ``V_t / 2``, ``10 kappa`` here, 10 m and 25 m ahead, the current
+    along and across the path ``/ 0.5``, mean ``|l_n| / 10`` and saturated fraction over the last
+    decision interval, ``KI I / d_max``, episode progress, the nine gains normalised to [-1, 1]
+    over their default ranges, and ``certified`` (always 0 here: no stability certificate).
 
 Rewards
-    Per step, over its ``decision_periods`` samples: ``-(w_ct mean|l_n| + w_h mean e^2 +
-    w_r mean(d / d_max)^2)``, and ``-w_div * 10`` once when the episode diverges; default
-    weights ``cross_track=1, heading=0.1, rudder=0.01, divergence=1``.
+    As the native engine: ``-(w_ct sum|l_n| T + w_h sum e^2 T + w_r sum d^2 T) / (P T)`` over the
+    ``P`` control periods of the step, minus ``w_div corridor (remaining time) / (P T)`` when the
+    episode diverges; default weights ``cross_track=1, heading=0.1, rudder=0.01,
+    divergence=1``.
 
 Starting State
     Drawn from ``self.np_random`` at reset: circle radius U[15, 40] m, direction cw/ccw,
@@ -46,9 +50,13 @@ from gymnasium import spaces
 
 __all__ = ["PureFuzzyPidTuningEnv", "OBS_NAMES", "map_action"]
 
+#: Observation entries, as ``rovtune.OBS_NAMES``.
 OBS_NAMES = (
-    "cross_track", "along_track", "heading_error", "heading_error_rate", "yaw_rate",
-    "surge_error", "u_cmd", "curvature", "rudder", "K", "lambda", "Ge", "Gu",
+    "cross_track", "along_track", "heading_error", "course_error", "yaw_rate", "surge_error",
+    "u_cmd", "sway_speed", "ground_speed", "curvature", "curvature_10m", "curvature_25m",
+    "current_along", "current_across", "interval_cross_track", "interval_saturation",
+    "integral_term", "progress", "gain_K", "gain_lambda", "gain_Ge", "gain_Gu", "gain_Kp",
+    "gain_KI", "gain_KD", "gain_k_N", "gain_psi_l", "certified",
 )  # fmt: skip
 
 # REMUS-100, SPEC section 2
@@ -62,11 +70,13 @@ _M11 = _M - _XUD
 _M22, _M23, _M32, _M33 = _M - _YVD, -_YRD, -_NVD, _IZZ - _NRD
 _DET = _M22 * _M33 - _M23 * _M32
 _TWO_PI = 2.0 * math.pi
-#: Observations are clipped to [-OBS_BOUND, OBS_BOUND].
-OBS_BOUND = 100.0
+#: Observation entries are clipped to [-OBS_CLIP, OBS_CLIP] (the space itself is unbounded).
+OBS_CLIP = 10.0
 
 #: (low, high, log scale) of K, lambda, Ge, Gu (SPEC section 9).
 GAIN_RANGES = ((1.0, 12.0, True), (0.0, 1.0, False), (math.radians(1.0), math.radians(45.0), True), (0.05, 1.5, True))
+#: Default ranges of the fixed gains Kp, KI, KD, k_N, psi_l (for the normalised observation).
+FIXED_GAIN_RANGES = ((0.5, 8.0, True), (0.05, 4.0, True), (0.5, 8.0, True), (0.05, 1.5, True), (0.2, math.pi / 2.0, False))
 PAPER = dict(Kp=2.0, KI=1.0, KD=2.2, k_N=0.3, psi_l=math.pi / 2.0)
 
 
@@ -88,9 +98,12 @@ def map_action(action) -> tuple[float, float, float, float]:
 
 
 def _unmap(g: float, lo: float, hi: float, log: bool) -> float:
+    """Inverse of the action map: a gain to [-1, 1] (clipped)."""
     if log:
-        return 2.0 * (math.log(g) - math.log(lo)) / (math.log(hi) - math.log(lo)) - 1.0
-    return 2.0 * (g - lo) / (hi - lo) - 1.0
+        f = (math.log(g) - math.log(lo)) / (math.log(hi) - math.log(lo))
+    else:
+        f = (g - lo) / (hi - lo)
+    return min(max(2.0 * f - 1.0, -1.0), 1.0)
 
 
 def _deriv(st, d, tx, fx, fy, fn, cx, cy):
@@ -130,7 +143,7 @@ class PureFuzzyPidTuningEnv(gymnasium.Env):
         self.w = dict(cross_track=1.0, heading=0.1, rudder=0.01, divergence=1.0)
         self.w.update(reward_weights or {})
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(OBS_NAMES),), np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (len(OBS_NAMES),), np.float32)
         self._started = False
 
     # -- Gymnasium API ----------------------------------------------------------------------
@@ -153,7 +166,7 @@ class PureFuzzyPidTuningEnv(gymnasium.Env):
         self.e_prev = 0.0
         self.k = 0
         self.gains = map_action((0.0, 0.0, 0.0, 0.0))
-        self.last = dict(l_n=0.0, l_t=0.0, e=0.0, e_dot=0.0, d=0.0)
+        self.interval = (0.0, 0.0, 0)  # sum |l_n| T, saturated samples, samples
         self._started = True
         self._errors()
         return self._obs(), {}
@@ -162,24 +175,28 @@ class PureFuzzyPidTuningEnv(gymnasium.Env):
         if not self._started:
             raise RuntimeError("step() before reset()")
         self.gains = map_action(np.asarray(action, dtype=np.float64).reshape(4))
+        T = self.T
         acc_ct = acc_he = acc_rd = 0.0
-        n = 0
+        n_sat = n = 0
         terminated = False
         for _ in range(self.decision_periods):
             if self.k >= self.n_samples:
                 break
-            l_n, e, d = self._period()
-            acc_ct += abs(l_n)
-            acc_he += e * e
-            acc_rd += (d / _DMAX) ** 2
+            l_n, e, d, sat = self._period()
+            acc_ct += abs(l_n) * T
+            acc_he += e * e * T
+            acc_rd += d * d * T
+            n_sat += sat
             n += 1
             if abs(l_n) > self.corridor or not all(math.isfinite(a) for a in self.state):
                 terminated = True
                 break
-        n = max(n, 1)
-        reward = -(self.w["cross_track"] * acc_ct + self.w["heading"] * acc_he + self.w["rudder"] * acc_rd) / n
+        self.interval = (acc_ct, n_sat, n)
+        denom = self.decision_periods * T
+        reward = -(self.w["cross_track"] * acc_ct + self.w["heading"] * acc_he + self.w["rudder"] * acc_rd) / denom
         if terminated:
-            reward -= 10.0 * self.w["divergence"]
+            remaining = (self.n_samples - self.k) * T
+            reward -= self.w["divergence"] * self.corridor * remaining / denom
         truncated = (not terminated) and self.k >= self.n_samples
         self._errors()
         return self._obs(), float(reward), terminated, truncated, {}
@@ -200,10 +217,10 @@ class PureFuzzyPidTuningEnv(gymnasium.Env):
         psi_ws = _wrap(psi + beta - psf)
         psi_a = -PAPER["psi_l"] * _sig(PAPER["k_N"] * l_n)
         e = _wrap(psi_a + psf - beta - psi)
-        self.g = dict(l_t=l_t, l_n=l_n, V_t=V_t, psi_ws=psi_ws, e=e)
+        self.g = dict(l_t=l_t, l_n=l_n, V_t=V_t, psi_ws=psi_ws, e=e, sin_sf=ss, cos_sf=cs)
 
     def _period(self):
-        """One control period (SPEC section 6). Returns the recorded ``(l_n, e, d)``."""
+        """One control period (SPEC section 6). Returns the recorded ``(l_n, e, d, saturated)``."""
         T = self.T
         g = self.g
         x, y, psi, u, v, r = self.state
@@ -217,6 +234,7 @@ class PureFuzzyPidTuningEnv(gymnasium.Env):
             self.integral += e * T
         o = P + PAPER["KI"] * self.integral - D
         d = min(max(-o, -_DMAX), _DMAX)
+        saturated = abs(o) > _DMAX
         tx = min(max(_M11 * 5.0 * (self.u_cmd - u) - _XUU * u * abs(u), -_FMAX), _FMAX)
         t = self.k * T
         f = (self.pf * 2.0 * math.sin(0.2 * t), self.pf * 3.0 * math.sin(0.1 * t + 1.0), self.pf * math.sin(0.15 * t))
@@ -233,18 +251,23 @@ class PureFuzzyPidTuningEnv(gymnasium.Env):
         self.s = s - self.length * math.floor(s / self.length)
         self.e_prev = e
         self.k += 1
-        self.last = dict(l_n=g["l_n"], l_t=g["l_t"], e=e, e_dot=e_dot, d=d)
         self._errors()
-        return g["l_n"], e, d
+        return g["l_n"], e, d, saturated
 
     def _obs(self) -> np.ndarray:
         g = self.g
         x, y, psi, u, v, r = self.state
-        e_dot = 0.0 if self.k == 0 else _wrap(g["e"] - self.e_prev) / self.T
-        norm = [_unmap(a, lo, hi, log) for a, (lo, hi, log) in zip(self.gains, GAIN_RANGES)]
+        ss, cs = g["sin_sf"], g["cos_sf"]
+        acc_ct, n_sat, n = self.interval
+        fixed = (PAPER["Kp"], PAPER["KI"], PAPER["KD"], PAPER["k_N"], PAPER["psi_l"])
+        norm = [_unmap(a, lo, hi, log) for a, (lo, hi, log) in zip(self.gains + fixed, GAIN_RANGES + FIXED_GAIN_RANGES)]
+        kappa10 = 10.0 * self.kappa  # a circle: the same curvature ahead
         obs = [
-            g["l_n"] / 10.0, g["l_t"] / 10.0, g["e"] / math.pi, e_dot / math.pi, r,
-            u - self.u_cmd, self.u_cmd, self.kappa * 10.0, self.last["d"] / _DMAX, *norm,
+            g["l_n"] / 10.0, g["l_t"] / 10.0, g["e"] / math.pi, g["psi_ws"] / math.pi, r / 0.5,
+            self.u_cmd - u, self.u_cmd / 2.0, v / 0.5, g["V_t"] / 2.0, kappa10, kappa10, kappa10,
+            (self.cx * cs + self.cy * ss) / 0.5, (-self.cx * ss + self.cy * cs) / 0.5,
+            acc_ct / (n * self.T) / 10.0 if n else 0.0, n_sat / n if n else 0.0,
+            PAPER["KI"] * self.integral / _DMAX, self.k / self.n_samples, *norm, 0.0,
         ]  # fmt: skip
-        out = np.nan_to_num(np.array(obs, dtype=np.float64), nan=0.0)
-        return np.clip(out, -OBS_BOUND, OBS_BOUND).astype(np.float32)
+        out = np.nan_to_num(np.array(obs, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+        return np.clip(out, -OBS_CLIP, OBS_CLIP).astype(np.float32)

@@ -273,7 +273,7 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, default=None, help="engine worker threads (default: all cores)")
     parser.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (default: 1)")
     parser.add_argument("--checkpoint-every", type=int, default=100000,
-                        help="environment steps between checkpoints (default: 100000)")
+                        help="environment steps between checkpoints (default: 100000; 0: none)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
     parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (default: 0)")
@@ -384,15 +384,17 @@ def run(args: argparse.Namespace) -> int:
     env.seed(int(suite.base_seed) + int(args.seed) * num_envs + int(offset))
 
     start_steps = model.num_timesteps
-    callbacks = [
-        CheckpointCallback(
-            save_freq=max(int(args.checkpoint_every) // num_envs, 1),
-            save_path=str(out / "checkpoints"),
-            name_prefix="model",
-            save_vecnormalize=True,
-        ),
-        EpisodeMetricsCallback(),
-    ]
+    metrics_callback = EpisodeMetricsCallback()
+    callbacks: list[Any] = [metrics_callback]
+    if args.checkpoint_every > 0:
+        callbacks.append(
+            CheckpointCallback(
+                save_freq=max(int(args.checkpoint_every) // num_envs, 1),
+                save_path=str(out / "checkpoints"),
+                name_prefix="model",
+                save_vecnormalize=True,
+            )
+        )
     progress = not args.no_progress and _progress_bar_available()
     t0 = time.perf_counter()
     model.learn(
@@ -417,6 +419,7 @@ def run(args: argparse.Namespace) -> int:
         "num_envs": num_envs,
         "torch_threads": int(args.torch_threads),
         "engine_threads": venv.engine.threads,
+        "learning_curve": metrics_callback.history,
     }
     venv.close()
     episodes = args.eval_episodes
@@ -453,7 +456,8 @@ def _vecnormalize_for(checkpoint: Path) -> Path | None:
 
 
 def EpisodeMetricsCallback() -> Any:  # noqa: N802 - factory named like the class it builds
-    """An SB3 callback logging the mean SPEC metrics of finished episodes (``rollout/*``)."""
+    """An SB3 callback logging the mean SPEC metrics of finished training episodes per rollout
+    (``rollout/iae_cross_track``, ``rollout/success_rate``; also kept in ``.history``)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class _EpisodeMetrics(BaseCallback):
@@ -461,6 +465,8 @@ def EpisodeMetricsCallback() -> Any:  # noqa: N802 - factory named like the clas
             super().__init__()
             self._iae: list[float] = []
             self._success: list[float] = []
+            #: ``[timesteps, mean iae_cross_track, success rate, episodes]`` per rollout.
+            self.history: list[list[float]] = []
 
         def _on_step(self) -> bool:
             dones = self.locals.get("dones")
@@ -476,8 +482,10 @@ def EpisodeMetricsCallback() -> Any:  # noqa: N802 - factory named like the clas
 
         def _on_rollout_end(self) -> None:
             if self._iae:
-                self.logger.record("rollout/iae_cross_track", float(np.nanmean(self._iae)))
-                self.logger.record("rollout/success_rate", float(np.nanmean(self._success)))
+                iae, success = float(np.nanmean(self._iae)), float(np.nanmean(self._success))
+                self.logger.record("rollout/iae_cross_track", iae)
+                self.logger.record("rollout/success_rate", success)
+                self.history.append([int(self.num_timesteps), iae, success, len(self._iae)])
                 self._iae.clear()
                 self._success.clear()
 

@@ -27,9 +27,9 @@ single constant: expect a few percent at most, and read the validation numbers.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -262,6 +262,7 @@ def tune(
     u_nodes: Sequence[float] = U_NODES,
     c_nodes: Sequence[float] = C_NODES,
     quiet: bool = False,
+    command: str | None = None,
 ) -> dict[str, Any]:
     """Run one tuning job (see the module docstring); returns the result record."""
     import rovtune as rt
@@ -364,6 +365,7 @@ def tune(
         "seed": seed,
         "popsize": popsize,
         "optimizer_log": own_log,
+        "command": command,
     }
     if schedule:
         tbl = ScheduleTable(u_nodes, c_nodes, best, spec="schedule")
@@ -438,6 +440,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
 def run(args) -> int:
     rec = tune(method=args.method, suite=args.suite, budget=args.budget, out=args.out, episodes=args.episodes,
                validate=args.validate, schedule=args.schedule, extended=args.extended, init=args.init,
-               popsize=args.popsize, sigma0=args.sigma0, seed=args.seed, threads=args.threads, quiet=args.quiet)
+               popsize=args.popsize, sigma0=args.sigma0, seed=args.seed, threads=args.threads, quiet=args.quiet,
+               command=shlex.join(["rovtune", *sys.argv[1:]]))
     print(summary_text(rec))
     return 0

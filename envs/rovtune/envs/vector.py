@@ -77,11 +77,13 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
 
     ## Infos
 
-    A dict of arrays with boolean `_key` masks (Gymnasium's convention): every step `time`
-    (s), `decision` (decision steps into the episode), `certified` (bool), `gains`
-    (`(num_envs, NUM_GAINS)`, in `rovtune.GAIN_NAMES` order); set `step_info=False` to skip
-    these per-step entries (the end-of-episode and autoreset entries stay). All returned
-    arrays are fresh (never reused buffers).
+    A dict of arrays with boolean `_key` masks (Gymnasium's convention). By default only the
+    end-of-episode entries (`metrics`, `end_reason`) and the autoreset entries (`scenario`)
+    appear, so that a step costs one native call plus a few array operations. With
+    `step_info=True` every step also carries `time` (s), `decision` (decision steps into the
+    episode), `certified` (bool) and `gains` (`(num_envs, NUM_GAINS)`, in
+    `rovtune.GAIN_NAMES` order), as the single environment's info does. All returned arrays
+    are fresh (never reused buffers).
 
     ## Arguments
 
@@ -97,7 +99,7 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
     ```
 
     The arguments of the single environment, plus `num_envs` (default 1), `threads` (engine
-    worker threads; `None`: all cores, `1`: serial) and `step_info` (default `True`).
+    worker threads; `None`: all cores, `1`: serial) and `step_info` (default `False`).
     `reset(seed=s)` seeds sub-environment `i` with `s + i` (a list gives one seed per
     sub-environment); `reset(options={"scenario": {...}})` takes the suite overrides of the
     single environment; `reset(options={"reset_mask": mask})` resets only the selected
@@ -132,7 +134,7 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
         reward_weights: Mapping[str, float] | None = None,
         threads: int | None = None,
         render_mode: str | None = None,
-        step_info: bool = True,
+        step_info: bool = False,
     ) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise rovtune.ConfigError(
