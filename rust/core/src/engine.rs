@@ -545,7 +545,7 @@ impl Engine {
             let c = Coeffs::gather(sh.vehicles, &bb.vehicle);
             let mut smp = Sample::default();
             kernel::path_pass(&mut bb, &self.scen[bi * W..bi * W + W], &[true; W], &mut smp);
-            kernel::guidance_pass(&bb, &c, &sh.ctx, &mut smp);
+            let _ = kernel::guidance_pass(&bb, &c, &sh.ctx, &mut smp);
             for l in 0..W {
                 if bi * W + l < self.n {
                     out.push([smp.l_t[l], smp.l_n[l], smp.e[l], smp.u_cmd[l], smp.vcx[l], smp.vcy[l]]);
@@ -910,12 +910,13 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
 }
 
 /// Observations of the lanes of a block at their current state (see [`OBS_NAMES`]).
+#[inline(always)]
 fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared) -> [[f32; OBS_DIM]; W] {
     let c = Coeffs::gather(sh.vehicles, &b.vehicle);
     let mut smp = Sample::default();
     let all = [true; W];
     kernel::path_pass(b, sc, &all, &mut smp);
-    kernel::guidance_pass(b, &c, &sh.ctx, &mut smp);
+    let _ = kernel::guidance_pass(b, &c, &sh.ctx, &mut smp);
     let t = sh.ctx.t;
     let mut rows = [[0.0f32; OBS_DIM]; W];
     for l in 0..W {

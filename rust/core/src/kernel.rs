@@ -96,6 +96,7 @@ pub struct Coeffs {
 
 impl Coeffs {
     /// Gather the coefficients of each lane's vehicle.
+    #[inline(always)]
     pub fn gather(vehicles: &[Vehicle], idx: &[u16; W]) -> Coeffs {
         let mut c = Coeffs {
             inv_m11: [0.0; W],
@@ -398,7 +399,7 @@ pub fn path_pass(b: &mut Block, scen: &[Scenario], active: &[bool; W], smp: &mut
 /// Guidance and control at the current state (pass B), without changing the block: fills
 /// `smp` and returns the integrator sum the controller keeps and the saturation mask.
 #[inline(always)]
-pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, Mk) {
+pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, Mk, (V, V)) {
     let t_per = V::splat(ctx.t);
     let zero = V::splat(0.0);
     let (sp, cp) = sincos(v(&b.psi));
@@ -461,7 +462,7 @@ pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, 
     smp.xd = xd.0;
     smp.yd = yd.0;
     smp.along = along.0;
-    (integ, d_raw.abs().gt(dmax))
+    (integ, d_raw.abs().gt(dmax), (sp, cp))
 }
 
 /// The proportional term: fuzzy (eq. 2-4, 9) `Kp Gu (2 / (1 + exp(-K s*)) - 1)` with
@@ -477,11 +478,11 @@ pub fn p_term<T: Flt>(fuzzy: bool, e: T, e_dot: T, k: T, lam: T, ge: T, gu: T, k
     }
 }
 
-/// Time derivative of `(x, y, psi, u, v, r)`; inputs `[d, tau_x, X_d, Y_d, N_d, V_cx, V_cy]`.
+/// Time derivative of `(x, y, psi, u, v, r)` given `(sin psi, cos psi)`; inputs
+/// `[d, tau_x, X_d, Y_d, N_d, V_cx, V_cy]`.
 #[inline(always)]
-fn deriv(c: &Coeffs, psi: V, u: V, vv: V, r: V, inp: &[V; 7]) -> [V; 6] {
+fn deriv(c: &Coeffs, (sp, cp): (V, V), u: V, vv: V, r: V, inp: &[V; 7]) -> [V; 6] {
     let [d, tau_x, fx, fy, fz, vcx, vcy] = *inp;
-    let (sp, cp) = sincos(psi);
     let xdot = cp * u - sp * vv + vcx;
     let ydot = sp * u + cp * vv + vcy;
     let uu = u * u;
@@ -506,7 +507,7 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     let one = V::splat(1.0);
     let run_m = Mk::from_bools(running);
     path_pass(b, scen, running, smp);
-    let (integ, sat) = guidance_pass(b, c, ctx, smp);
+    let (integ, sat, sc_psi) = guidance_pass(b, c, ctx, smp);
 
     // disturbance force at t_k: the paper's three sinusoids from one sincos
     let t_now = v(&b.k) * tv;
@@ -569,11 +570,12 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     let two = V::splat(2.0);
     let inp = [d, v(&smp.tau_x), fx, fy, fz, v(&smp.vcx), v(&smp.vcy)];
     let (mut nx, mut ny, mut npsi, mut nu, mut nv, mut nr) = (x, y, psi, u, vv, r);
-    for _ in 0..ctx.n_sub {
-        let k1 = deriv(c, npsi, nu, nv, nr, &inp);
-        let k2 = deriv(c, npsi + half * k1[2], nu + half * k1[3], nv + half * k1[4], nr + half * k1[5], &inp);
-        let k3 = deriv(c, npsi + half * k2[2], nu + half * k2[3], nv + half * k2[4], nr + half * k2[5], &inp);
-        let k4 = deriv(c, npsi + h * k3[2], nu + h * k3[3], nv + h * k3[4], nr + h * k3[5], &inp);
+    for sub in 0..ctx.n_sub {
+        // the first stage of the first substep is at the sampled heading: reuse its sincos
+        let k1 = deriv(c, if sub == 0 { sc_psi } else { sincos(npsi) }, nu, nv, nr, &inp);
+        let k2 = deriv(c, sincos(npsi + half * k1[2]), nu + half * k1[3], nv + half * k1[4], nr + half * k1[5], &inp);
+        let k3 = deriv(c, sincos(npsi + half * k2[2]), nu + half * k2[3], nv + half * k2[4], nr + half * k2[5], &inp);
+        let k4 = deriv(c, sincos(npsi + h * k3[2]), nu + h * k3[3], nv + h * k3[4], nr + h * k3[5], &inp);
         let step = |i: usize| w6 * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
         nx = nx + step(0);
         ny = ny + step(1);

@@ -8,7 +8,7 @@
 //! exact; sinusoid and spline are G1 arc splines with pieces of at most 0.5 m. Closed paths
 //! wrap `s` into `[0, L)`; open paths continue along their end tangents.
 
-use crate::math::{self, sincos, wrap, PI, TAU};
+use crate::math::{self, atan2, sincos, wrap, PI, TAU};
 use crate::Real;
 
 /// One constant-curvature piece.
@@ -131,8 +131,8 @@ impl Path {
         let knots: Vec<([Real; 2], Real)> = (0..=n)
             .map(|k| {
                 let x = wavelength * k as Real / 16.0;
-                let (s, c) = (w * x).sin_cos();
-                ([x, sgn * amplitude * (1.0 - c)], (sgn * amplitude * w * s).atan2(1.0))
+                let (s, c) = sincos(w * x);
+                ([x, sgn * amplitude * (1.0 - c)], atan2(sgn * amplitude * w * s, 1.0))
             })
             .collect();
         biarc_spline(&knots)
@@ -150,7 +150,7 @@ impl Path {
                 } else {
                     let a = waypoints[i - 1];
                     let b = waypoints[(i + 1).min(n - 1)];
-                    (b[1] - a[1]).atan2(b[0] - a[0])
+                    atan2(b[1] - a[1], b[0] - a[0])
                 };
                 (waypoints[i], tangent)
             })
@@ -271,8 +271,13 @@ impl Builder {
         if chord < 1e-12 {
             return;
         }
-        let half = wrap(c[1].atan2(c[0]) - self.psi);
-        let (len, kappa) = if half.abs() < 1e-9 { (chord, 0.0) } else { (chord * half / half.sin(), 2.0 * half / (chord * half / half.sin())) };
+        let half = wrap(atan2(c[1], c[0]) - self.psi);
+        let (len, kappa) = if half.abs() < 1e-9 {
+            (chord, 0.0)
+        } else {
+            let len = chord * half / sincos(half).0;
+            (len, 2.0 * half / len)
+        };
         let start = Piece { s0: self.s, x0: self.x, y0: self.y, psi0: self.psi, kappa };
         self.pieces.push(start);
         self.s += len;
@@ -296,8 +301,10 @@ fn biarc_spline(knots: &[([Real; 2], Real)]) -> Path {
     b.psi = knots[0].1;
     for win in knots.windows(2) {
         let (p1, th1) = win[1];
-        let t0 = [b.psi.cos(), b.psi.sin()];
-        let t1 = [th1.cos(), th1.sin()];
+        let (s0, c0) = sincos(b.psi);
+        let (s1, c1) = sincos(th1);
+        let t0 = [c0, s0];
+        let t1 = [c1, s1];
         let v = [p1[0] - b.x, p1[1] - b.y];
         let vv = v[0] * v[0] + v[1] * v[1];
         if vv < 1e-18 {

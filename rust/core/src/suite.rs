@@ -4,7 +4,8 @@
 //! A range is written either as a number (a point) or as `[low, high]`. Episode `j` of a stream
 //! seeded with `seed` samples its scenario from `Xoshiro256++` seeded with
 //! `stream_seed(seed, j)`; the same generator then drives that episode's ocean current, so an
-//! episode depends only on `(suite, seed, j)`. A suite evaluation runs episode 0 of the streams
+//! episode depends only on `(suite, seed, j)`. Paths are built with the crate's own
+//! deterministic `sincos`/`atan2`, never the platform libm, so they are identical everywhere. A suite evaluation runs episode 0 of the streams
 //! `base_seed + i`, `i = 0 .. episodes`.
 
 use std::path::{Path as FsPath, PathBuf};
@@ -571,8 +572,9 @@ impl Suite {
                     // first turn follows the direction; later ones are random within +-60 deg
                     let dh = if i == 0 { sgn * 0.3 } else { (uniform(rng) * 2.0 - 1.0) * (60.0 as Real).to_radians() };
                     h += dh;
-                    x += step * h.cos();
-                    y += step * h.sin();
+                    let (sh, ch) = crate::math::sincos(h);
+                    x += step * ch;
+                    y += step * sh;
                     pts.push([x, y]);
                 }
                 Path::spline(&pts)
