@@ -119,7 +119,10 @@ class Suite:
     def to_dict(self) -> dict[str, Any]: ...
     def sample(self, seed: int, episode: int = 0) -> dict[str, float]:
         """The scenario parameters (``SCENARIO_NAMES``) episode ``episode`` of a stream
-        seeded with ``seed`` would get."""
+        seeded with ``seed`` would get (``speed_step_time`` is NaN when the speed does not
+        step)."""
+    @property
+    def vehicle(self) -> Vehicle: ...
 
 class Engine:
     """``num_envs`` environments of one suite, stepped together in Rust.
@@ -137,6 +140,11 @@ class Engine:
     * ``autoreset``: ``"next_step"``, ``"same_step"`` or ``"disabled"`` (Gymnasium semantics).
     * ``reward_weights``: ``{"cross_track": 1.0, "heading": 0.1, "rudder": 0.01,
       "divergence": 1.0}`` overrides.
+    * ``project_certified``: move mapped actions towards the paper gains (bisection in
+      normalised coordinates) until the stability certificate holds (``docs/stability.md``).
+
+    ``reset`` and ``step`` return fresh copies by default; with ``copy=False`` they return the
+    engine's own buffers, allocated once and overwritten by the next call (zero-copy).
     """
 
     def __init__(
@@ -152,6 +160,7 @@ class Engine:
         controller: Literal["fuzzy", "pid"] = "fuzzy",
         autoreset: Literal["next_step", "same_step", "disabled"] = "next_step",
         reward_weights: Mapping[str, float] | None = None,
+        project_certified: bool = False,
     ) -> None: ...
     @property
     def num_envs(self) -> int: ...
@@ -178,6 +187,8 @@ class Engine:
         self,
         seeds: NDArray[np.uint64] | Sequence[int] | None = None,
         mask: NDArray[np.bool_] | None = None,
+        *,
+        copy: bool = True,
     ) -> NDArray[np.float32]:
         """Start a new episode in the environments selected by ``mask`` (default all).
 
@@ -185,7 +196,7 @@ class Engine:
         that seed; without seeds each env goes on to the next episode of its stream.
         Returns the observations, shape ``(num_envs, obs_dim)``."""
     def step(
-        self, actions: NDArray[np.float32] | NDArray[np.float64]
+        self, actions: NDArray[np.float32] | NDArray[np.float64], *, copy: bool = True
     ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_]]:
         """Apply actions (shape ``(num_envs, act_dim)``, values in [-1, 1] after clipping,
         NaN/inf rejected) and simulate ``decision_periods`` control periods.
@@ -197,13 +208,24 @@ class Engine:
         finished envs stay finished (further steps leave them unchanged) until
         :meth:`reset` with a mask."""
     def step_gains(
-        self, gains: NDArray[np.float64]
+        self, gains: NDArray[np.float64], *, copy: bool = True
     ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_]]:
         """As :meth:`step` but with absolute gain vectors, shape ``(num_envs, NUM_GAINS)``
         (no action mapping, no clipping; invalid gains, e.g. ``Ge <= 0``, raise ActionError)."""
     def run_gains(self, gains: NDArray[np.float64]) -> None:
         """With autoreset disabled: hold ``gains`` fixed and simulate every env to the end
         of its episode (fast path for fixed-gain evaluation)."""
+    def observe(self) -> NDArray[np.float32]:
+        """Observations of every env at its current state (no state change)."""
+    @property
+    def forked(self) -> bool:
+        """True when the process forked after the thread pool started: the engine then runs
+        serially (rayon's threads do not survive ``fork``)."""
+    @property
+    def control_period(self) -> float: ...
+    @staticmethod
+    def state_bytes_per_env() -> int:
+        """Bytes of simulation state per environment (without its path)."""
     def final_obs(self) -> NDArray[np.float32]:
         """Last observation of the envs that ended in the last step (same_step mode)."""
     def done(self) -> NDArray[np.bool_]:

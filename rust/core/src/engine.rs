@@ -13,6 +13,7 @@
 
 use rayon::prelude::*;
 
+use crate::certify;
 use crate::control::*;
 use crate::error::{Error, Result};
 use crate::kernel::{self, Block, Coeffs, Ctx, Sample, W};
@@ -109,6 +110,8 @@ pub struct EngineConfig {
     pub autoreset: Autoreset,
     /// Reward weights.
     pub reward: RewardWeights,
+    /// Project mapped actions into the certified region (bisection towards the paper gains).
+    pub project_certified: bool,
 }
 
 impl Default for EngineConfig {
@@ -122,6 +125,7 @@ impl Default for EngineConfig {
             controller: Controller::Fuzzy,
             autoreset: Autoreset::NextStep,
             reward: RewardWeights::default(),
+            project_certified: false,
         }
     }
 }
@@ -495,7 +499,7 @@ impl Engine {
                 for l in 0..W {
                     let i = base + l;
                     if i < sh.n && !b.done[l] {
-                        set_gains(b, l, &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], sh.map);
+                        set_gains(b, l, &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], &sh);
                         running[l] = true;
                     }
                 }
@@ -578,7 +582,7 @@ impl Engine {
         let (bi, l) = (env / W, env % W);
         let (sh, _, blocks, scen) = self.parts();
         let b = &mut blocks[bi];
-        set_gains(b, l, gains, sh.map);
+        set_gains(b, l, gains, &sh);
         let sc = &scen[bi * W..bi * W + W];
         let c = Coeffs::gather(sh.vehicles, &b.vehicle);
         let mut running = [false; W];
@@ -681,11 +685,41 @@ struct BlockResult {
     reset_now: [bool; W],
 }
 
-fn set_gains(b: &mut Block, l: usize, g: &[Real], map: &ActionMap) {
+fn set_gains(b: &mut Block, l: usize, g: &[Real], sh: &Shared) {
+    let mut gv = [0.0; NUM_GAINS];
+    gv.copy_from_slice(&g[..NUM_GAINS]);
     for i in 0..NUM_GAINS {
-        b.gains[i][l] = g[i];
-        b.gains_unit[i][l] = map.ranges[i].to_unit(g[i]);
+        b.gains[i][l] = gv[i];
+        b.gains_unit[i][l] = sh.map.ranges[i].to_unit(gv[i]);
     }
+    let veh = &sh.vehicles[b.vehicle[l] as usize];
+    let c = sh.cfg.controller;
+    let cert = |u: Real| if certify::certified(veh, u, &gv, c) { 1.0 } else { 0.0 };
+    b.certified[l] = cert(b.u_cmd[l]);
+    b.certified_after[l] = if b.u_cmd_after[l] == b.u_cmd[l] { b.certified[l] } else { cert(b.u_cmd_after[l]) };
+}
+
+/// Move `g` towards the paper gains (in normalised coordinates) until it is certified at
+/// speed `u` (bisection, 10 steps); unchanged if already certified or if the paper gains are
+/// not certified either.
+fn project(g: &mut [Real; NUM_GAINS], veh: &Vehicle, u: Real, sh: &Shared) {
+    let c = sh.cfg.controller;
+    if certify::certified(veh, u, g, c) || !certify::certified(veh, u, &PAPER_GAINS, c) {
+        return;
+    }
+    let z: Vec<Real> = (0..NUM_GAINS).map(|i| sh.map.ranges[i].to_unit(g[i])).collect();
+    let zp = sh.map.paper_unit;
+    let (mut lo, mut hi) = (0.0, 1.0); // fraction of the way from the paper gains to g
+    let at = |t: Real| -> [Real; NUM_GAINS] { std::array::from_fn(|i| sh.map.ranges[i].from_unit(zp[i] + t * (z[i] - zp[i]))) };
+    for _ in 0..10 {
+        let mid = 0.5 * (lo + hi);
+        if certify::certified(veh, u, &at(mid), c) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    *g = if lo == 0.0 { PAPER_GAINS } else { at(lo) };
 }
 
 fn reset_one(b: &mut Block, l: usize, sc: &mut Scenario, sh: &Shared, seed: u64, episode: u64) {
@@ -694,7 +728,7 @@ fn reset_one(b: &mut Block, l: usize, sc: &mut Scenario, sh: &Shared, seed: u64,
     kernel::reset_lane(b, l, sc, sh.suite, sh.suite_vehicle, rng);
     b.seed[l] = seed;
     b.episode[l] = episode;
-    set_gains(b, l, &PAPER_GAINS, sh.map);
+    set_gains(b, l, &PAPER_GAINS, sh);
 }
 
 /// Which instruction set the block kernels run with, detected once.
@@ -840,10 +874,17 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
         }
         let mut g = [0.0; NUM_GAINS];
         match input {
-            Input::Actions(a) => sh.map.map(&a[i * act_dim..(i + 1) * act_dim], &mut g),
+            Input::Actions(a) => {
+                sh.map.map(&a[i * act_dim..(i + 1) * act_dim], &mut g);
+                if sh.cfg.project_certified {
+                    let t_now = b.k[l] * sh.ctx.t;
+                    let u = if t_now >= b.step_time[l] { b.u_cmd_after[l] } else { b.u_cmd[l] };
+                    project(&mut g, &sh.vehicles[b.vehicle[l] as usize], u, sh);
+                }
+            }
             Input::Gains(gs) => g.copy_from_slice(&gs[i * NUM_GAINS..(i + 1) * NUM_GAINS]),
         }
-        set_gains(b, l, &g, sh.map);
+        set_gains(b, l, &g, sh);
         b.i_ct[l] = 0.0;
         b.i_e2[l] = 0.0;
         b.i_d2[l] = 0.0;
@@ -951,7 +992,7 @@ fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared) -> [[f32; OBS_DIM]
             b.gains_unit[6][l],
             b.gains_unit[7][l],
             b.gains_unit[8][l],
-            b.certified[l],
+            if b.k[l] * t >= b.step_time[l] { b.certified_after[l] } else { b.certified[l] },
         ];
         for (j, v) in vals.iter().enumerate() {
             // observations are finite and of order one whatever the state

@@ -236,8 +236,10 @@ pub struct Block {
     // status
     pub done: [bool; W],
     pub end_reason: [u8; W],
-    /// 1.0 when the gains in use are certified.
+    /// 1.0 when the gains in use are certified at the commanded speed before the speed step.
     pub certified: Lane,
+    /// The same after the speed step.
+    pub certified_after: Lane,
     pub decision: [u32; W],
     // streams
     pub seed: [u64; W],
@@ -305,6 +307,7 @@ impl Default for Block {
             done: [true; W],
             end_reason: [END_RUNNING; W],
             certified: z,
+            certified_after: z,
             decision: [0; W],
             seed: [0; W],
             episode: [0; W],
@@ -551,7 +554,7 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     add(&mut b.m_effort, d * d * tv);
     add(&mut b.m_var, V::select(k.eq(zero), zero, (d - v(&b.d_prev)).abs()));
     add(&mut b.m_sat, satf);
-    add(&mut b.m_cert, v(&b.certified));
+    add(&mut b.m_cert, V::select(t_now.ge(v(&b.step_time)), v(&b.certified_after), v(&b.certified)));
     b.m_last_bad = V::select(V::and(rec, ln_abs.ge(V::splat(CONVERGED))), k, v(&b.m_last_bad)).0;
     add(&mut b.i_ct, ln_abs * tv);
     add(&mut b.i_e2, e * e * tv);

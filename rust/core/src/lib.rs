@@ -8,6 +8,7 @@
 //! - [`kernel`]: one control period of a block of [`kernel::W`] vehicles: guidance, controller,
 //!   disturbances, RK4, virtual target, metrics (SPEC sections 3-6, 8).
 //! - [`control`]: gains, gain ranges and the action mapping of the tuning problem (SPEC 9).
+//! - [`certify`]: the stability-region check of retuned gains (circle criterion).
 //! - [`engine`]: N environments in blocks, stepped with rayon, with resets, rewards and
 //!   observations.
 //! - [`math`]: deterministic branch-free `sincos`, `exp`, `atan2`, `ln`, `wrap`.
@@ -20,6 +21,7 @@
 /// The floating-point type of all internal arithmetic.
 pub type Real = f64;
 
+pub mod certify;
 pub mod control;
 pub mod engine;
 pub mod error;

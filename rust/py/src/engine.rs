@@ -82,7 +82,7 @@ fn dict_f64(d: &Bound<'_, PyDict>, key: &str, vals: Vec<f64>, n: usize, cols: us
 impl PyEngine {
     fn build(py: Python<'_>, suite: &PySuite, num_envs: usize, kwargs: Bound<'_, PyDict>) -> PyResult<Self> {
         let mut cfg = EngineConfig::default();
-        let known = ["threads", "decision_periods", "action_mode", "gain_ranges", "residual_scale", "controller", "autoreset", "reward_weights"];
+        let known = ["threads", "decision_periods", "action_mode", "gain_ranges", "residual_scale", "controller", "autoreset", "reward_weights", "project_certified"];
         for (k, v) in kwargs.iter() {
             let key: String = k.extract()?;
             if !known.contains(&key.as_str()) {
@@ -97,6 +97,7 @@ impl PyEngine {
                 "decision_periods" => cfg.decision_periods = v.extract::<u32>().map_err(|_| bad("must be a positive integer"))?,
                 "action_mode" => cfg.action_mode = parse_mode(&v.extract::<String>().map_err(|_| bad("must be a string"))?)?,
                 "residual_scale" => cfg.residual_scale = v.extract::<f64>().map_err(|_| bad("must be a number"))?,
+                "project_certified" => cfg.project_certified = v.extract::<bool>().map_err(|_| bad("must be a bool"))?,
                 "controller" => {
                     cfg.controller = match v.extract::<String>().map_err(|_| bad("must be a string"))?.as_str() {
                         "fuzzy" => Controller::Fuzzy,
@@ -376,10 +377,16 @@ impl PyEngine {
         let d = PyDict::new(py);
         let t = self.inner.control_period();
         let n = self.inner.num_envs();
-        dict_f64(&d, "time", self.inner.visit(|_, b, l, _| b.k[l] as f64 * t), n, 1)?;
+        dict_f64(&d, "time", self.inner.visit(|_, b, l, _| b.k[l] * t), n, 1)?;
         d.set_item("decision", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.decision[l] as i64)))?;
         d.set_item("end_reason", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.end_reason[l] as i64)))?;
-        d.set_item("certified", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.certified[l])))?;
+        d.set_item(
+            "certified",
+            PyArray1::from_vec(
+                py,
+                self.inner.visit(|_, b, l, _| if b.k[l] * t >= b.step_time[l] { b.certified_after[l] > 0.5 } else { b.certified[l] > 0.5 }),
+            ),
+        )?;
         d.set_item("gains", self.gains(py)?)?;
         Ok(d)
     }
@@ -395,7 +402,7 @@ impl PyEngine {
         dict_f64(&d, "v", self.inner.visit(|_, b, l, _| b.v[l]), n, 1)?;
         dict_f64(&d, "r", self.inner.visit(|_, b, l, _| b.r[l]), n, 1)?;
         dict_f64(&d, "s", self.inner.visit(|_, b, l, _| b.s[l]), n, 1)?;
-        dict_f64(&d, "time", self.inner.visit(|_, b, l, _| b.k[l] as f64 * t), n, 1)?;
+        dict_f64(&d, "time", self.inner.visit(|_, b, l, _| b.k[l] * t), n, 1)?;
         let cur = self.inner.current_samples();
         for (j, name) in ["l_t", "l_n", "heading_error", "u_cmd", "current_x", "current_y"].iter().enumerate() {
             dict_f64(&d, name, cur.iter().map(|r| r[j]).collect(), n, 1)?;

@@ -80,7 +80,7 @@ fn trace_episode<'py>(
     let mut cols: Vec<Vec<f64>> = vec![Vec::with_capacity(rows.len()); TRACE_NAMES.len()];
     for (b, s, integ) in &rows {
         let vals = [
-            b.k[l] as f64 * t,
+            b.k[l] * t,
             b.x[l],
             b.y[l],
             b.psi[l],

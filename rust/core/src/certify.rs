@@ -1,0 +1,190 @@
+//! A sufficient stability test for retuned gains: the circle criterion on the linearised yaw
+//! loop with the fuzzy P term as a sector-bounded nonlinearity (docs/stability.md derives it).
+//!
+//! Linearised at forward speed `u0` (sway-yaw dynamics, quadratic damping vanishing at
+//! `v = r = 0`), with the heading reference held, the loop state `x = [v, r, psi, z]`
+//! (`z` the integral of `e = -psi`) obeys `x' = A x + B w` where `w` is the P term, and the P
+//! term is `w = -phi(y)` with `y = lambda psi + (1 - lambda) r` (so `sigma = -y` is the fuzzy
+//! input), `phi(y) = Kp Gu tanh(K y / (2 Ge))`. On the region `|y| <= SIGMA_MAX`, `phi` lies in
+//! the sector `[k1, k2]`, `k2 = Kp Gu K / (2 Ge)` (the slope at 0), `k1 = k2 tanh(a) / a`,
+//! `a = K SIGMA_MAX / (2 Ge)`. The circle criterion then gives absolute stability if
+//! `A - k1 B C` is Hurwitz and `Re[1 + (k2 - k1) G1(jw)] > 0` for all `w >= 0`, where
+//! `G1 = G / (1 + k1 G)`, `G(s) = C (sI - A)^-1 B`. With `G = N / D` this is: `D + k1 N` Hurwitz
+//! (Routh-Hurwitz, exact) and `Re[(D + k2 N)(jw) conj((D + k1 N)(jw))] > 0`, checked at
+//! [`FREQS`] log-spaced frequencies plus the limits `w -> 0` and `w -> inf`. For the PID the
+//! P term is linear (`k1 = k2 = Kp`, `lambda = 1`) and only the Hurwitz test remains.
+//!
+//! The certificate is regional (it assumes `|y| <= SIGMA_MAX` and an unsaturated rudder) and
+//! continuous-time (the controller is sampled at T = 0.1 s): a sufficient condition for the
+//! linearised loop, not a proof for the nonlinear sampled system.
+
+use crate::control::*;
+use crate::vehicle::Vehicle;
+use crate::Real;
+
+/// Bound of the fuzzy input region the certificate covers (rad, about 11.5 deg: tracking near
+/// the path; the approach from far away is outside it).
+pub const SIGMA_MAX: Real = 0.2;
+/// Frequencies checked, log-spaced in [1e-3, 1e3] rad/s.
+pub const FREQS: usize = 48;
+
+type M4 = [[Real; 4]; 4];
+
+fn matmul(a: &M4, b: &M4) -> M4 {
+    let mut c = [[0.0; 4]; 4];
+    for i in 0..4 {
+        for j in 0..4 {
+            for k in 0..4 {
+                c[i][j] += a[i][k] * b[k][j];
+            }
+        }
+    }
+    c
+}
+
+/// Coefficients (ascending powers) of `D(s) = det(sI - A)` (monic, degree 4) and
+/// `N(s) = C adj(sI - A) B` (degree 3), by Faddeev-LeVerrier.
+fn transfer(a: &M4, b: &[Real; 4], c: &[Real; 4]) -> ([Real; 5], [Real; 4]) {
+    let mut m: M4 = [[0.0; 4]; 4];
+    for (i, row) in m.iter_mut().enumerate() {
+        row[i] = 1.0;
+    }
+    let mut d = [0.0; 5];
+    d[4] = 1.0;
+    let mut n = [0.0; 4];
+    let cmb = |m: &M4| -> Real { (0..4).map(|i| c[i] * (0..4).map(|j| m[i][j] * b[j]).sum::<Real>()).sum() };
+    for k in 1..=4 {
+        // N gets C M_k B at power 4 - k
+        n[4 - k] = cmb(&m);
+        let am = matmul(a, &m);
+        let tr: Real = (0..4).map(|i| am[i][i]).sum();
+        let ck = -tr / k as Real;
+        d[4 - k] = ck;
+        m = am;
+        for (i, row) in m.iter_mut().enumerate() {
+            row[i] += ck;
+        }
+    }
+    (d, n)
+}
+
+/// Routh-Hurwitz for a quartic `p0 + p1 s + p2 s^2 + p3 s^3 + p4 s^4` with `p4 > 0`.
+fn hurwitz4(p: &[Real; 5]) -> bool {
+    let [a0, a1, a2, a3, a4] = *p;
+    a4 > 0.0 && a3 > 0.0 && a2 > 0.0 && a1 > 0.0 && a0 > 0.0 && a3 * a2 > a4 * a1 && a3 * a2 * a1 > a4 * a1 * a1 + a3 * a3 * a0
+}
+
+/// `(re, im)` of a polynomial (ascending coefficients) at `s = jw`.
+fn at_jw(p: &[Real], w: Real) -> (Real, Real) {
+    let (mut re, mut im) = (0.0, 0.0);
+    let (mut pr, mut pi) = (1.0, 0.0); // (jw)^k
+    for &c in p {
+        re += c * pr;
+        im += c * pi;
+        let (nr, ni) = (-pi * w, pr * w);
+        pr = nr;
+        pi = ni;
+    }
+    (re, im)
+}
+
+/// Whether `gains` are certified for `vehicle` at forward speed `u0` (m/s) with the given
+/// controller.
+pub fn certified(vehicle: &Vehicle, u0: Real, gains: &[Real; NUM_GAINS], controller: Controller) -> bool {
+    certified_region(vehicle, u0, gains, controller, SIGMA_MAX)
+}
+
+/// [`certified`] for the region `|y| <= sigma_max`.
+pub fn certified_region(vehicle: &Vehicle, u0: Real, gains: &[Real; NUM_GAINS], controller: Controller, sigma_max: Real) -> bool {
+    let v = vehicle;
+    let u0 = u0.max(0.05);
+    let s = v.rudder_sign;
+    let im = v.inv_m2;
+    let f = [[v.Y_uv * u0 + v.Y_v, (v.Y_ur - v.m) * u0], [v.N_uv * u0, v.N_ur * u0 + v.N_r]];
+    let a2 = [[im[0] * f[0][0] + im[1] * f[1][0], im[0] * f[0][1] + im[1] * f[1][1]], [im[2] * f[0][0] + im[3] * f[1][0], im[2] * f[0][1] + im[3] * f[1][1]]];
+    let g = [v.Y_uudr * u0 * u0 + v.Y_d, v.N_uudr * u0 * u0 + v.N_d];
+    let b2 = [s * (im[0] * g[0] + im[1] * g[1]), s * (im[2] * g[0] + im[3] * g[1])];
+    let (ki, kd) = (gains[G_KI], gains[G_KD]);
+    let a: M4 = [
+        [a2[0][0], a2[0][1] - b2[0] * kd, 0.0, b2[0] * ki],
+        [a2[1][0], a2[1][1] - b2[1] * kd, 0.0, b2[1] * ki],
+        [0.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, -1.0, 0.0],
+    ];
+    let b = [b2[0], b2[1], 0.0, 0.0];
+    let (lam, k1, k2) = match controller {
+        Controller::Pid => (1.0, gains[G_KP], gains[G_KP]),
+        Controller::Fuzzy => {
+            let k2 = gains[G_KP] * gains[G_GU] * gains[G_K] / (2.0 * gains[G_GE]);
+            let x = gains[G_K] * sigma_max / (2.0 * gains[G_GE]);
+            let k1 = if x < 1e-8 { k2 } else { k2 * crate::math::sigmoid_pm(2.0 * x) / x };
+            (gains[G_LAM], k1, k2)
+        }
+    };
+    let c = [0.0, 1.0 - lam, lam, 0.0];
+    if !(k1.is_finite() && k2.is_finite()) {
+        return false;
+    }
+    let (d, n) = transfer(&a, &b, &c);
+    let d1: [Real; 5] = [d[0] + k1 * n[0], d[1] + k1 * n[1], d[2] + k1 * n[2], d[3] + k1 * n[3], d[4]];
+    if !hurwitz4(&d1) {
+        return false;
+    }
+    if k2 - k1 <= 1e-12 * k2.abs().max(1.0) {
+        return true;
+    }
+    let d2: [Real; 5] = [d[0] + k2 * n[0], d[1] + k2 * n[1], d[2] + k2 * n[2], d[3] + k2 * n[3], d[4]];
+    // w -> 0: ratio d2(0) / d1(0) > 0; w -> inf: both monic quartics, ratio -> 1 > 0
+    if d2[0] * d1[0] <= 0.0 {
+        return false;
+    }
+    for i in 0..FREQS {
+        let w = crate::math::exp((-3.0 + 6.0 * i as Real / (FREQS - 1) as Real) * std::f64::consts::LN_10);
+        let (ar, ai) = at_jw(&d2, w);
+        let (br, bi) = at_jw(&d1, w);
+        // Re[(ar + j ai)(br - j bi)] = ar br + ai bi
+        if ar * br + ai * bi <= 0.0 {
+            return false;
+        }
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn faddeev_leverrier_matches_a_known_system() {
+        // diagonal A: D = prod (s - a_i); with B = C = e_1, N = prod_{i>1} (s - a_i)
+        let a: M4 = [[-1.0, 0.0, 0.0, 0.0], [0.0, -2.0, 0.0, 0.0], [0.0, 0.0, -3.0, 0.0], [0.0, 0.0, 0.0, -4.0]];
+        let (d, n) = transfer(&a, &[1.0, 0.0, 0.0, 0.0], &[1.0, 0.0, 0.0, 0.0]);
+        assert_eq!(d, [24.0, 50.0, 35.0, 10.0, 1.0]);
+        assert_eq!(n, [24.0, 26.0, 9.0, 1.0]);
+        assert!(hurwitz4(&d));
+        assert!(!hurwitz4(&[24.0, -50.0, 35.0, 10.0, 1.0]));
+    }
+
+    #[test]
+    fn paper_settings() {
+        // documented in docs/stability.md: certified near the path at all three speeds, not for
+        // the whole approach region at 1.0 and 1.5 m/s
+        let v = Vehicle::builtin("remus100").unwrap();
+        for u in [1.0, 1.5, 2.0] {
+            assert!(certified(&v, u, &PAPER_GAINS, Controller::Fuzzy), "{u}");
+            assert!(!certified_region(&v, u, &PAPER_GAINS, Controller::Fuzzy, std::f64::consts::FRAC_PI_2), "{u}");
+        }
+        assert!(!certified_region(&v, 1.0, &PAPER_GAINS, Controller::Fuzzy, 0.35));
+        assert!(certified_region(&v, 2.0, &PAPER_GAINS, Controller::Fuzzy, 0.7));
+    }
+
+    #[test]
+    fn huge_gain_is_not_certified_and_paper_pid_is() {
+        let v = Vehicle::builtin("remus100").unwrap();
+        assert!(certified(&v, 1.5, &PAPER_GAINS, Controller::Pid));
+        let mut g = PAPER_GAINS;
+        g[G_KD] = 0.0;
+        g[G_KI] = 50.0;
+        assert!(!certified(&v, 1.5, &g, Controller::Pid));
+    }
+}
