@@ -24,6 +24,7 @@ pub type Real = f64;
 pub mod certify;
 pub mod control;
 pub mod engine;
+pub mod fuzzing;
 pub mod error;
 pub mod kernel;
 pub mod math;
