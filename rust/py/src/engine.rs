@@ -27,6 +27,7 @@ pub struct PyEngine {
     term: Py<PyArray1<bool>>,
     trunc: Py<PyArray1<bool>>,
     input: Vec<f64>,
+    warned_fork: bool,
 }
 
 fn parse_mode(s: &str) -> PyResult<ActionMode> {
@@ -156,6 +157,7 @@ impl PyEngine {
             term: PyArray1::from_vec(py, vec![false; n]).unbind(),
             trunc: PyArray1::from_vec(py, vec![false; n]).unbind(),
             input: Vec::with_capacity(n * NUM_GAINS),
+            warned_fork: false,
         })
     }
 
@@ -171,7 +173,24 @@ impl PyEngine {
         }
     }
 
+    /// Warn once when the process forked after the thread pool started (the engine then runs
+    /// serially: rayon's worker threads do not survive `fork`).
+    fn warn_if_forked(&mut self, py: Python<'_>) -> PyResult<()> {
+        if self.inner.is_forked() && !self.warned_fork {
+            self.warned_fork = true;
+            let cat = py.get_type::<pyo3::exceptions::PyRuntimeWarning>();
+            PyErr::warn(
+                py,
+                &cat,
+                c"rovtune.Engine: the process forked after the engine's thread pool started; this engine now runs serially (create engines after forking, or use the 'spawn'/'forkserver' start method, to use threads)",
+                1,
+            )?;
+        }
+        Ok(())
+    }
+
     fn run_step(&mut self, py: Python<'_>, gains: bool) -> PyResult<()> {
+        self.warn_if_forked(py)?;
         let obs = self.obs.bind(py).clone();
         let fin = self.final_obs.bind(py).clone();
         let rew = self.reward.bind(py).clone();
@@ -288,6 +307,7 @@ impl PyEngine {
                 Some(v)
             }
         };
+        self.warn_if_forked(py)?;
         let obs = self.obs.bind(py).clone();
         {
             let mut rw = obs.readwrite();
@@ -321,6 +341,7 @@ impl PyEngine {
     fn run_gains(&mut self, py: Python<'_>, gains: &Bound<'_, PyAny>) -> PyResult<()> {
         let n = self.inner.num_envs();
         read_matrix(gains, "gains", n, NUM_GAINS, &mut self.input)?;
+        self.warn_if_forked(py)?;
         let inner = &mut self.inner;
         let input = &self.input;
         py.detach(move || inner.run_gains(input)).py_err()
