@@ -7,7 +7,8 @@ fn main() {
     let args: Vec<usize> = std::env::args().skip(1).map(|a| a.parse().unwrap()).collect();
     let (n, threads, steps) = (args.first().copied().unwrap_or(4096), args.get(1).copied().unwrap_or(1), args.get(2).copied().unwrap_or(20));
     let suite = Suite::builtin(&std::env::var("SUITE").unwrap_or("train".into())).unwrap();
-    let cfg = EngineConfig { threads: Some(threads), decision_periods: 50, autoreset: Autoreset::NextStep, ..Default::default() };
+    let periods: u32 = std::env::var("PERIODS").ok().and_then(|p| p.parse().ok()).unwrap_or(50);
+    let cfg = EngineConfig { threads: Some(threads), decision_periods: periods, autoreset: Autoreset::NextStep, ..Default::default() };
     let mut e = Engine::new(suite, n, cfg).unwrap();
     let (mut obs, mut fin) = (vec![0f32; n * OBS_DIM], vec![0f32; n * OBS_DIM]);
     let mut rew = vec![0f32; n];
@@ -21,5 +22,5 @@ fn main() {
         e.step(Input::Gains(&gains), out).unwrap();
     }
     let dt = t0.elapsed().as_secs_f64();
-    println!("{:.3} M control steps/s", (n * steps * 50) as f64 / dt / 1e6);
+    println!("{:.3} M control steps/s", (n * steps * periods as usize) as f64 / dt / 1e6);
 }

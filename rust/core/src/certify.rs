@@ -74,18 +74,15 @@ fn hurwitz4(p: &[Real; 5]) -> bool {
     a4 > 0.0 && a3 > 0.0 && a2 > 0.0 && a1 > 0.0 && a0 > 0.0 && a3 * a2 > a4 * a1 && a3 * a2 * a1 > a4 * a1 * a1 + a3 * a3 * a0
 }
 
-/// `(re, im)` of a polynomial (ascending coefficients) at `s = jw`.
-fn at_jw(p: &[Real], w: Real) -> (Real, Real) {
-    let (mut re, mut im) = (0.0, 0.0);
-    let (mut pr, mut pi) = (1.0, 0.0); // (jw)^k
-    for &c in p {
-        re += c * pr;
-        im += c * pi;
-        let (nr, ni) = (-pi * w, pr * w);
-        pr = nr;
-        pi = ni;
-    }
-    (re, im)
+/// The squared frequencies `w^2` checked, `w` log-spaced in [1e-3, 1e3] rad/s.
+fn freq_grid() -> &'static [Real; FREQS] {
+    static GRID: std::sync::OnceLock<[Real; FREQS]> = std::sync::OnceLock::new();
+    GRID.get_or_init(|| {
+        std::array::from_fn(|i| {
+            let w = crate::math::exp((-3.0 + 6.0 * i as Real / (FREQS - 1) as Real) * std::f64::consts::LN_10);
+            w * w
+        })
+    })
 }
 
 /// Whether `gains` are certified for `vehicle` at forward speed `u0` (m/s) with the given
@@ -138,12 +135,13 @@ pub fn certified_region(vehicle: &Vehicle, u0: Real, gains: &[Real; NUM_GAINS], 
     if d2[0] * d1[0] <= 0.0 {
         return false;
     }
-    for i in 0..FREQS {
-        let w = crate::math::exp((-3.0 + 6.0 * i as Real / (FREQS - 1) as Real) * std::f64::consts::LN_10);
-        let (ar, ai) = at_jw(&d2, w);
-        let (br, bi) = at_jw(&d1, w);
-        // Re[(ar + j ai)(br - j bi)] = ar br + ai bi
-        if ar * br + ai * bi <= 0.0 {
+    // Re[D2(jw) conj(D1(jw))] = A2 A1 + x B2 B1 with x = w^2, A = d0 - d2 x + d4 x^2 (real part),
+    // B = d1 - d3 x (imaginary part over w): a quartic in x, checked on the grid
+    let ev = |d: &[Real; 5], x: Real| (d[0] - d[2] * x + d[4] * x * x, d[1] - d[3] * x);
+    for &x in freq_grid() {
+        let (a2r, b2r) = ev(&d2, x);
+        let (a1r, b1r) = ev(&d1, x);
+        if a2r * a1r + x * b2r * b1r <= 0.0 {
             return false;
         }
     }

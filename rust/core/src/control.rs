@@ -93,12 +93,17 @@ pub const DEFAULT_RANGES: [GainRange; NUM_GAINS] = [
 ];
 
 impl GainRange {
+    /// `ln(hi / lo)` of a log-scaled range.
+    #[inline]
+    fn log_span(&self) -> Real {
+        math::ln(self.hi / self.lo)
+    }
     /// Gain for a normalised coordinate `z` in [-1, 1].
     #[inline]
     pub fn from_unit(&self, z: Real) -> Real {
         let f = 0.5 * (z.clamp(-1.0, 1.0) + 1.0);
         if self.log {
-            self.lo * math::exp(f * math::ln(self.hi / self.lo))
+            self.lo * math::exp(f * self.log_span())
         } else {
             self.lo + (self.hi - self.lo) * f
         }
@@ -108,7 +113,7 @@ impl GainRange {
     pub fn to_unit(&self, g: Real) -> Real {
         let f = if self.log {
             if self.hi > self.lo {
-                math::ln(g.max(Real::MIN_POSITIVE) / self.lo) / math::ln(self.hi / self.lo)
+                math::ln(g.max(Real::MIN_POSITIVE) / self.lo) / self.log_span()
             } else {
                 0.5
             }
@@ -175,6 +180,8 @@ pub struct ActionMap {
     pub residual_scale: Real,
     /// Normalised coordinates of the paper gains.
     pub paper_unit: [Real; NUM_GAINS],
+    /// `ln(hi / lo)` of each log-scaled range (0 for linear ones), precomputed.
+    spans: [Real; NUM_GAINS],
 }
 
 impl ActionMap {
@@ -187,33 +194,62 @@ impl ActionMap {
             return Err(Error::config("<engine>", "residual_scale", format!("must be in (0, 2], got {residual_scale}")));
         }
         let mut paper_unit = [0.0; NUM_GAINS];
+        let mut spans = [0.0; NUM_GAINS];
         for i in 0..NUM_GAINS {
             paper_unit[i] = ranges[i].to_unit(PAPER_GAINS[i]);
+            spans[i] = if ranges[i].log { ranges[i].log_span() } else { 0.0 };
         }
-        Ok(ActionMap { mode, ranges, residual_scale, paper_unit })
+        Ok(ActionMap { mode, ranges, residual_scale, paper_unit, spans })
+    }
+
+    /// Gain `i` for normalised coordinate `z` (as [`GainRange::from_unit`], span precomputed).
+    #[inline]
+    pub fn from_unit(&self, i: usize, z: Real) -> Real {
+        let r = &self.ranges[i];
+        let f = 0.5 * (z.clamp(-1.0, 1.0) + 1.0);
+        if r.log {
+            r.lo * math::exp(f * self.spans[i])
+        } else {
+            r.lo + (r.hi - r.lo) * f
+        }
+    }
+
+    /// Normalised coordinate of gain `i` (as [`GainRange::to_unit`], span precomputed).
+    #[inline]
+    pub fn to_unit(&self, i: usize, g: Real) -> Real {
+        let r = &self.ranges[i];
+        let f = if r.hi <= r.lo {
+            0.5
+        } else if r.log {
+            math::ln(g.max(Real::MIN_POSITIVE) / r.lo) / self.spans[i]
+        } else {
+            (g - r.lo) / (r.hi - r.lo)
+        };
+        (2.0 * f - 1.0).clamp(-1.0, 1.0)
     }
 
     /// Map one env's (already validated, finite) actions to gains.
     #[inline]
     pub fn map(&self, a: &[Real], out: &mut [Real; NUM_GAINS]) {
+        let mut z = [0.0; NUM_GAINS];
+        self.map_unit(a, out, &mut z);
+    }
+
+    /// [`ActionMap::map`], also giving the normalised coordinate of every gain.
+    #[inline]
+    pub fn map_unit(&self, a: &[Real], out: &mut [Real; NUM_GAINS], z: &mut [Real; NUM_GAINS]) {
         *out = PAPER_GAINS;
-        match self.mode {
-            ActionMode::Absolute => {
-                for i in 0..4 {
-                    out[i] = self.ranges[i].from_unit(a[i]);
-                }
-            }
-            ActionMode::Residual => {
-                for i in 0..4 {
-                    let z = (self.paper_unit[i] + self.residual_scale * a[i].clamp(-1.0, 1.0)).clamp(-1.0, 1.0);
-                    out[i] = self.ranges[i].from_unit(z);
-                }
-            }
-            ActionMode::Extended => {
-                for i in 0..NUM_GAINS {
-                    out[i] = self.ranges[i].from_unit(a[i]);
-                }
-            }
+        *z = self.paper_unit;
+        let n = match self.mode {
+            ActionMode::Absolute | ActionMode::Residual => 4,
+            ActionMode::Extended => NUM_GAINS,
+        };
+        for i in 0..n {
+            z[i] = match self.mode {
+                ActionMode::Residual => (self.paper_unit[i] + self.residual_scale * a[i].clamp(-1.0, 1.0)).clamp(-1.0, 1.0),
+                _ => a[i].clamp(-1.0, 1.0),
+            };
+            out[i] = self.from_unit(i, z[i]);
         }
     }
 }

@@ -499,7 +499,7 @@ impl Engine {
                 for l in 0..W {
                     let i = base + l;
                     if i < sh.n && !b.done[l] {
-                        set_gains(b, l, &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], &sh);
+                        set_gains(b, l, &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], &sh, None);
                         running[l] = true;
                     }
                 }
@@ -582,7 +582,7 @@ impl Engine {
         let (bi, l) = (env / W, env % W);
         let (sh, _, blocks, scen) = self.parts();
         let b = &mut blocks[bi];
-        set_gains(b, l, gains, &sh);
+        set_gains(b, l, gains, &sh, None);
         let sc = &scen[bi * W..bi * W + W];
         let c = Coeffs::gather(sh.vehicles, &b.vehicle);
         let mut running = [false; W];
@@ -685,15 +685,30 @@ struct BlockResult {
     reset_now: [bool; W],
 }
 
-fn set_gains(b: &mut Block, l: usize, g: &[Real], sh: &Shared) {
+/// Set lane `l`'s gains (and their normalised coordinates `unit`, computed when not given),
+/// and certify them unless nothing changed.
+fn set_gains(b: &mut Block, l: usize, g: &[Real], sh: &Shared, unit: Option<&[Real; NUM_GAINS]>) {
     let mut gv = [0.0; NUM_GAINS];
     gv.copy_from_slice(&g[..NUM_GAINS]);
     for i in 0..NUM_GAINS {
         b.gains[i][l] = gv[i];
-        b.gains_unit[i][l] = sh.map.ranges[i].to_unit(gv[i]);
+        b.gains_unit[i][l] = match unit {
+            Some(z) => z[i],
+            None => sh.map.to_unit(i, gv[i]),
+        };
     }
     let veh = &sh.vehicles[b.vehicle[l] as usize];
     let c = sh.cfg.controller;
+    // FNV-1a over the bits of everything the certificate depends on
+    let mut key: u64 = 0xcbf2_9ce4_8422_2325;
+    for x in gv.iter().chain([b.u_cmd[l], b.u_cmd_after[l], b.vehicle[l] as Real].iter()) {
+        key = (key ^ x.to_bits()).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    let key = key | 1; // 0 means "none yet"
+    if b.cert_key[l] == key {
+        return; // same gains, speeds and vehicle as last time: same certificate
+    }
+    b.cert_key[l] = key;
     let cert = |u: Real| if certify::certified(veh, u, &gv, c) { 1.0 } else { 0.0 };
     b.certified[l] = cert(b.u_cmd[l]);
     b.certified_after[l] = if b.u_cmd_after[l] == b.u_cmd[l] { b.certified[l] } else { cert(b.u_cmd_after[l]) };
@@ -707,10 +722,10 @@ fn project(g: &mut [Real; NUM_GAINS], veh: &Vehicle, u: Real, sh: &Shared) {
     if certify::certified(veh, u, g, c) || !certify::certified(veh, u, &PAPER_GAINS, c) {
         return;
     }
-    let z: Vec<Real> = (0..NUM_GAINS).map(|i| sh.map.ranges[i].to_unit(g[i])).collect();
+    let z: [Real; NUM_GAINS] = std::array::from_fn(|i| sh.map.to_unit(i, g[i]));
     let zp = sh.map.paper_unit;
     let (mut lo, mut hi) = (0.0, 1.0); // fraction of the way from the paper gains to g
-    let at = |t: Real| -> [Real; NUM_GAINS] { std::array::from_fn(|i| sh.map.ranges[i].from_unit(zp[i] + t * (z[i] - zp[i]))) };
+    let at = |t: Real| -> [Real; NUM_GAINS] { std::array::from_fn(|i| sh.map.from_unit(i, zp[i] + t * (z[i] - zp[i]))) };
     for _ in 0..10 {
         let mid = 0.5 * (lo + hi);
         if certify::certified(veh, u, &at(mid), c) {
@@ -728,7 +743,7 @@ fn reset_one(b: &mut Block, l: usize, sc: &mut Scenario, sh: &Shared, seed: u64,
     kernel::reset_lane(b, l, sc, sh.suite, sh.suite_vehicle, rng);
     b.seed[l] = seed;
     b.episode[l] = episode;
-    set_gains(b, l, &PAPER_GAINS, sh);
+    set_gains(b, l, &PAPER_GAINS, sh, Some(&sh.map.paper_unit));
 }
 
 /// Which instruction set the block kernels run with, detected once.
@@ -873,18 +888,23 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
             continue;
         }
         let mut g = [0.0; NUM_GAINS];
+        let mut z = [0.0; NUM_GAINS];
+        let mut known_unit = false;
         match input {
             Input::Actions(a) => {
-                sh.map.map(&a[i * act_dim..(i + 1) * act_dim], &mut g);
+                sh.map.map_unit(&a[i * act_dim..(i + 1) * act_dim], &mut g, &mut z);
+                known_unit = true;
                 if sh.cfg.project_certified {
                     let t_now = b.k[l] * sh.ctx.t;
                     let u = if t_now >= b.step_time[l] { b.u_cmd_after[l] } else { b.u_cmd[l] };
+                    let before = g;
                     project(&mut g, &sh.vehicles[b.vehicle[l] as usize], u, sh);
+                    known_unit = g == before;
                 }
             }
             Input::Gains(gs) => g.copy_from_slice(&gs[i * NUM_GAINS..(i + 1) * NUM_GAINS]),
         }
-        set_gains(b, l, &g, sh);
+        set_gains(b, l, &g, sh, if known_unit { Some(&z) } else { None });
         b.i_ct[l] = 0.0;
         b.i_e2[l] = 0.0;
         b.i_d2[l] = 0.0;

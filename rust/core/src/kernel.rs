@@ -240,6 +240,9 @@ pub struct Block {
     pub certified: Lane,
     /// The same after the speed step.
     pub certified_after: Lane,
+    /// Hash of the gains, speeds and vehicle the certificate was computed for (unchanged
+    /// inputs are not certified again).
+    pub cert_key: [u64; W],
     pub decision: [u32; W],
     // streams
     pub seed: [u64; W],
@@ -308,6 +311,7 @@ impl Default for Block {
             end_reason: [END_RUNNING; W],
             certified: z,
             certified_after: z,
+            cert_key: [0; W],
             decision: [0; W],
             seed: [0; W],
             episode: [0; W],
@@ -563,8 +567,8 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     add(&mut b.i_n, one);
     // ending codes as floats: 0 running, 2 corridor, 3 non-finite (1, time limit, set below)
     let mut ending = zero;
-    ending = V::select(V::and(rec, ln_abs.le(v(&b.corridor)).not()), V::splat(END_CORRIDOR as Real), ending);
-    ending = V::select(V::and(run_m, finite.not()), V::splat(END_NON_FINITE as Real), ending);
+    ending = V::select(V::and(rec, !ln_abs.le(v(&b.corridor))), V::splat(END_CORRIDOR as Real), ending);
+    ending = V::select(V::and(run_m, !finite), V::splat(END_NON_FINITE as Real), ending);
 
     // RK4 with inputs held, then the virtual target
     let h = V::splat(t_per / ctx.n_sub as Real);
@@ -596,7 +600,7 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
         V::and(V::and(nx.finite(), ny.finite()), V::and(npsi.finite(), nu.finite())),
         V::and(V::and(nv.finite(), nr.finite()), s_new.finite()),
     );
-    ending = V::select(V::and(V::and(run_m, ending.eq(zero)), new_finite.not()), V::splat(END_NON_FINITE as Real), ending);
+    ending = V::select(V::and(V::and(run_m, ending.eq(zero)), !new_finite), V::splat(END_NON_FINITE as Real), ending);
     let adv = V::and(run_m, ending.eq(zero));
     b.x = V::select(adv, nx, x).0;
     b.y = V::select(adv, ny, y).0;

@@ -17,6 +17,9 @@
 //! gains, never on the batch size, its position in the batch, the thread count or the SIMD
 //! width of the machine.
 #![deny(missing_docs)]
+// Lane loops `for l in 0..W` index several arrays at once on purpose: that is the form the
+// compiler vectorises.
+#![allow(clippy::needless_range_loop)]
 
 /// The floating-point type of all internal arithmetic.
 pub type Real = f64;

@@ -11,6 +11,9 @@
 //! argument ranges the simulator uses (|x| < 1e5 for `sincos`); the unit tests check it
 //! against the standard library.
 
+// The polynomial coefficients are the published fdlibm/Cephes values, digit for digit.
+#![allow(clippy::excessive_precision)]
+
 use crate::simd::Flt;
 use crate::Real;
 

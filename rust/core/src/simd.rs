@@ -180,9 +180,13 @@ impl Mk {
         }
         acc != 0
     }
+}
+
+impl std::ops::Not for Mk {
+    type Output = Mk;
     /// Lane-wise not.
     #[inline(always)]
-    pub fn not(self) -> Mk {
+    fn not(self) -> Mk {
         let mut m = self.0;
         for x in m.iter_mut() {
             *x = !*x;

@@ -381,7 +381,7 @@ impl Suite {
             format!("must be in [0.001, 1] s, got {}", f.control_period),
         )?;
         let samples = (f.duration / f.control_period).round();
-        check(s, "duration", samples >= 1.0 && samples <= 1e7, format!("gives {samples} samples (1 .. 1e7 allowed)"))?;
+        check(s, "duration", (1.0..=1e7).contains(&samples), format!("gives {samples} samples (1 .. 1e7 allowed)"))?;
         check(s, "substeps", (1..=100).contains(&f.substeps), format!("must be in [1, 100], got {}", f.substeps))?;
         check(s, "corridor", f.corridor.is_finite() && f.corridor > 0.0, format!("must be positive, got {}", f.corridor))?;
         check(s, "path.kinds", !f.path.kinds.is_empty(), "must list at least one path kind")?;

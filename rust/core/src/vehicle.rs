@@ -273,7 +273,7 @@ impl Vehicle {
             return Err(Error::config(source, "added_mass", "the diagonal of the mass matrix (m - Y_vdot, Izz - N_rdot) must be positive"));
         }
         let det = a * d - b * c;
-        if !(det.abs() > 1e-9 * (a * d).abs()) {
+        if det.abs() <= 1e-9 * (a * d).abs() || det.is_nan() {
             return Err(Error::config(source, "added_mass", format!("the mass matrix is singular (sway-yaw determinant {det:e})")));
         }
         if self.Y_uudr == 0.0 && self.N_uudr == 0.0 && self.Y_d == 0.0 && self.N_d == 0.0 {

@@ -1,5 +1,6 @@
 //! Integration tests of the batch engine: the paper scenario, determinism across thread
 //! counts and batch sizes, fault isolation, snapshots, and controller identities.
+#![allow(clippy::type_complexity, clippy::needless_range_loop)]
 
 use rovtune_core::control::*;
 use rovtune_core::engine::{Autoreset, Input, Outputs, OBS_DIM};

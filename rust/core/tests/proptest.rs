@@ -52,7 +52,7 @@ fn suite_strategy() -> impl Strategy<Value = Suite> {
 fn gains_strategy() -> impl Strategy<Value = [f64; NUM_GAINS]> {
     // anywhere in the valid domain, including its edges and far beyond the tuning ranges
     let pos = prop_oneof![Just(1e-6), Just(1e3), 1e-3f64..50.0];
-    (pos.clone(), 0.0f64..=1.0, pos.clone(), pos.clone(), 0.0f64..20.0, 0.0f64..20.0, 0.0f64..20.0, 0.0f64..3.0, 0.0f64..=3.14)
+    (pos.clone(), 0.0f64..=1.0, pos.clone(), pos.clone(), 0.0f64..20.0, 0.0f64..20.0, 0.0f64..20.0, 0.0f64..3.0, 0.0f64..=std::f64::consts::PI)
         .prop_map(|(k, l, ge, gu, kp, ki, kd, kn, pl)| [k, l, ge, gu, kp, ki, kd, kn, pl])
 }
 

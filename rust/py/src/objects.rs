@@ -8,6 +8,9 @@ use rovtune_core::{Suite, Vehicle};
 
 use crate::errors::{config_err, IntoPy};
 
+/// What `__reduce__` returns: the rebuilding function and its arguments.
+type Reduced<'py, A> = (Bound<'py, PyAny>, A);
+
 /// A validated vehicle parameter set.
 #[pyclass(module = "rovtune._core", name = "Vehicle", frozen)]
 pub struct PyVehicle {
@@ -46,7 +49,7 @@ impl PyVehicle {
     fn __repr__(&self) -> String {
         format!("Vehicle({:?})", self.inner.name)
     }
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String, String))> {
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py, (String, String)>> {
         let f = py.import("rovtune._core")?.getattr("_vehicle_from_toml")?;
         Ok((f, (self.inner.to_toml(), format!("<pickled {}>", self.inner.name))))
     }
@@ -190,7 +193,7 @@ impl PySuite {
     fn __repr__(&self) -> String {
         format!("Suite({:?}, episodes={}, base_seed={})", self.inner.name, self.inner.episodes, self.inner.base_seed)
     }
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (String, Option<String>))> {
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py, (String, Option<String>)>> {
         let f = py.import("rovtune._core")?.getattr("_suite_from_toml")?;
         let dir = self.inner.base_dir.as_ref().map(|p| p.to_string_lossy().into_owned());
         Ok((f, (self.inner.to_toml(), dir)))
