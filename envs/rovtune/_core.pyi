@@ -240,7 +240,9 @@ class Engine:
         ``seed`` and ``episode`` (index in the stream)."""
     def info(self) -> dict[str, NDArray[Any]]:
         """Per-env step information: ``time`` (s), ``decision`` (int), ``end_reason``
-        (int, see ``END_REASONS``), ``certified`` (bool), ``gains`` ((N, NUM_GAINS))."""
+        (int, see ``END_REASONS``; of the current episode), ``last_end_reason`` (why the most recently
+        ended episode ended: use it with same-step autoreset), ``certified`` (bool), ``gains``
+        ((N, NUM_GAINS))."""
     def state(self) -> dict[str, NDArray[np.float64]]:
         """Current state: ``x, y, psi, u, v, r, s, l_t, l_n, heading_error, u_cmd,
         current_x, current_y, time``."""

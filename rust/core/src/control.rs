@@ -128,9 +128,9 @@ impl GainRange {
 
 /// Validate a range (names the gain in errors).
 pub fn check_range(name: &str, r: &GainRange) -> Result<()> {
-    let ok = r.lo.is_finite() && r.hi.is_finite() && r.lo <= r.hi && (!r.log || r.lo > 0.0);
+    let ok = r.lo.is_finite() && r.hi.is_finite() && r.lo <= r.hi && (!r.log || r.lo > 0.0) && r.lo.abs() <= 1e6 && r.hi.abs() <= 1e6 && (!r.log || r.lo >= 1e-9);
     if !ok {
-        return Err(Error::config("<engine>", &format!("gain_ranges.{name}"), format!("invalid range [{}, {}] (low <= high, finite, positive for log-scaled gains)", r.lo, r.hi)));
+        return Err(Error::config("<engine>", &format!("gain_ranges.{name}"), format!("invalid range [{}, {}] (need low <= high within [-1e6, 1e6], and low >= 1e-9 for log-scaled gains)", r.lo, r.hi)));
     }
     if name == "lambda" && (r.lo < 0.0 || r.hi > 1.0) {
         return Err(Error::config("<engine>", "gain_ranges.lambda", "lambda must stay within [0, 1]"));

@@ -202,8 +202,8 @@ impl Engine {
         }
         let rw = cfg.reward;
         for (name, v) in [("cross_track", rw.cross_track), ("heading", rw.heading), ("rudder", rw.rudder), ("divergence", rw.divergence)] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::config("<engine>", &format!("reward_weights.{name}"), format!("must be finite and >= 0, got {v}")));
+            if !(0.0..=1e6).contains(&v) {
+                return Err(Error::config("<engine>", &format!("reward_weights.{name}"), format!("must be in [0, 1e6], got {v}")));
             }
         }
         let map = ActionMap::new(cfg.action_mode, cfg.ranges, cfg.residual_scale)?;
@@ -652,6 +652,21 @@ impl Engine {
         if snap.n != self.n || snap.blocks.len() != self.blocks.len() || snap.scen.len() != self.scen.len() {
             return Err(Error::State("engine state is for a different num_envs".into()));
         }
+        let corrupt = |what: &str| Error::State(format!("corrupt engine state: {what}"));
+        if snap.vehicles.is_empty() || snap.suite_vehicle as usize >= snap.vehicles.len() {
+            return Err(corrupt("vehicle table"));
+        }
+        for (bi, b) in snap.blocks.iter().enumerate() {
+            for l in 0..W {
+                let sc = &snap.scen[bi * W + l];
+                if b.vehicle[l] as usize >= snap.vehicles.len() || sc.path.pieces.is_empty() || b.piece[l] as usize >= sc.path.pieces.len() {
+                    return Err(corrupt("lane references"));
+                }
+                if !(sc.path.length > 0.0) || !(b.n_total[l] >= 1.0) {
+                    return Err(corrupt("path or clock"));
+                }
+            }
+        }
         let suite = Suite::from_toml(&snap.suite_toml, &snap.suite_source, snap.base_dir.map(std::path::PathBuf::from))?;
         self.suite = suite;
         self.vehicles = snap.vehicles;
@@ -944,7 +959,9 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
             res.term[l] = diverged;
             res.trunc[l] = !diverged;
         }
-        res.reward[l] = r as f32;
+        // finite whatever the state: clamp into the f32 range (a NaN cannot occur: every
+        // recorded sample is finite)
+        res.reward[l] = if r.is_nan() { -1e30 } else { r.clamp(-1e30, 1e30) } as f32;
     }
     let _ = skipped;
     res.obs = observe_block(b, sc, sh);

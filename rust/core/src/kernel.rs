@@ -236,6 +236,8 @@ pub struct Block {
     // status
     pub done: [bool; W],
     pub end_reason: [u8; W],
+    /// Why the last ended episode ended (kept across resets, for same-step autoreset).
+    pub last_end_reason: [u8; W],
     /// 1.0 when the gains in use are certified at the commanded speed before the speed step.
     pub certified: Lane,
     /// The same after the speed step.
@@ -309,6 +311,7 @@ impl Default for Block {
             i_n: z,
             done: [true; W],
             end_reason: [END_RUNNING; W],
+            last_end_reason: [END_RUNNING; W],
             certified: z,
             certified_after: z,
             cert_key: [0; W],
@@ -542,6 +545,9 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     // record the sample (a state already non-finite ends the episode unrecorded); corridor
     let (x, y, psi, u, vv, r, s) = (v(&b.x), v(&b.y), v(&b.psi), v(&b.u), v(&b.v), v(&b.r), v(&b.s));
     let finite = V::and(V::and(V::and(x.finite(), y.finite()), V::and(psi.finite(), u.finite())), V::and(V::and(vv.finite(), r.finite()), s.finite()));
+    // ... and so do non-finite controller or guidance values (absurd but valid gains)
+    let finite = V::and(finite, V::and(V::and(v(&smp.e).finite(), v(&smp.d).finite()), V::and(v(&smp.l_n).finite(), v(&smp.l_t).finite())));
+    let finite = V::and(finite, V::and(v(&smp.tau_x).finite(), v(&smp.along).finite()));
     let rec = V::and(run_m, finite);
     let add = |acc: &mut Lane, inc: V| *acc = V::select(rec, v(acc) + inc, v(acc)).0;
     let l_n = v(&smp.l_n);
@@ -645,6 +651,7 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
             if ended.get(l) {
                 b.done[l] = true;
                 b.end_reason[l] = ending.0[l] as u8;
+                b.last_end_reason[l] = ending.0[l] as u8;
                 finish_metrics(b, l, t_per);
                 count += 1;
             }

@@ -383,7 +383,7 @@ impl Suite {
         let samples = (f.duration / f.control_period).round();
         check(s, "duration", (1.0..=1e7).contains(&samples), format!("gives {samples} samples (1 .. 1e7 allowed)"))?;
         check(s, "substeps", (1..=100).contains(&f.substeps), format!("must be in [1, 100], got {}", f.substeps))?;
-        check(s, "corridor", f.corridor.is_finite() && f.corridor > 0.0, format!("must be positive, got {}", f.corridor))?;
+        check(s, "corridor", f.corridor > 0.0 && f.corridor <= 1e6, format!("must be in (0, 1e6] m, got {}", f.corridor))?;
         check(s, "path.kinds", !f.path.kinds.is_empty(), "must list at least one path kind")?;
         let mut kinds = Vec::new();
         for k in &f.path.kinds {

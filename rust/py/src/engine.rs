@@ -48,6 +48,10 @@ fn read_matrix(obj: &Bound<'_, PyAny>, name: &str, rows: usize, cols: usize, out
     }
     let shape_ok = |shape: &[usize]| shape == [rows, cols] || (rows == 1 && shape == [cols]);
     out.clear();
+    let c_contig: bool = obj.getattr("flags")?.getattr("c_contiguous")?.extract()?;
+    if !c_contig {
+        return Err(action_err(format!("argument `{name}`: array must be C-contiguous (use numpy.ascontiguousarray)")));
+    }
     if let Ok(a) = obj.cast::<numpy::PyArrayDyn<f64>>() {
         if !shape_ok(a.shape()) {
             return Err(action_err(format!("argument `{name}`: expected shape ({rows}, {cols}), got {:?}", a.shape())));
@@ -121,8 +125,12 @@ impl PyEngine {
                         let i = GAIN_NAMES.iter().position(|n| *n == g).ok_or_else(|| {
                             config_err(format!("<engine>: field `gain_ranges.{g}`: unknown gain (known: {})", GAIN_NAMES.join(", ")))
                         })?;
-                        let (lo, hi): (f64, f64) =
+                        let pair: Vec<f64> =
                             gv.extract().map_err(|_| config_err(format!("<engine>: field `gain_ranges.{g}`: must be a pair (low, high)")))?;
+                        if pair.len() != 2 {
+                            return Err(config_err(format!("<engine>: field `gain_ranges.{g}`: must be a pair (low, high), got {} numbers", pair.len())));
+                        }
+                        let (lo, hi) = (pair[0], pair[1]);
                         cfg.ranges[i].lo = lo;
                         cfg.ranges[i].hi = hi;
                     }
@@ -189,8 +197,29 @@ impl PyEngine {
         Ok(())
     }
 
+    /// Replace any output buffer a caller made read-only (or otherwise unwritable) by a fresh one.
+    fn ensure_writable(&mut self, py: Python<'_>) {
+        let n = self.inner.num_envs();
+        if self.obs.bind(py).try_readwrite().is_err() {
+            self.obs = PyArray2::zeros(py, [n, OBS_DIM], false).unbind();
+        }
+        if self.final_obs.bind(py).try_readwrite().is_err() {
+            self.final_obs = PyArray2::zeros(py, [n, OBS_DIM], false).unbind();
+        }
+        if self.reward.bind(py).try_readwrite().is_err() {
+            self.reward = PyArray1::zeros(py, n, false).unbind();
+        }
+        if self.term.bind(py).try_readwrite().is_err() {
+            self.term = PyArray1::from_vec(py, vec![false; n]).unbind();
+        }
+        if self.trunc.bind(py).try_readwrite().is_err() {
+            self.trunc = PyArray1::from_vec(py, vec![false; n]).unbind();
+        }
+    }
+
     fn run_step(&mut self, py: Python<'_>, gains: bool) -> PyResult<()> {
         self.warn_if_forked(py)?;
+        self.ensure_writable(py);
         let obs = self.obs.bind(py).clone();
         let fin = self.final_obs.bind(py).clone();
         let rew = self.reward.bind(py).clone();
@@ -222,11 +251,18 @@ impl PyEngine {
 impl PyEngine {
     #[new]
     #[pyo3(signature = (suite, num_envs, **kwargs))]
-    fn new(py: Python<'_>, suite: &Bound<'_, PySuite>, num_envs: i64, kwargs: Option<Bound<'_, PyDict>>) -> PyResult<Self> {
+    fn new(py: Python<'_>, suite: &Bound<'_, PySuite>, num_envs: &Bound<'_, PyAny>, kwargs: Option<Bound<'_, PyDict>>) -> PyResult<Self> {
+        let num_envs: i64 = num_envs
+            .extract()
+            .map_err(|_| config_err(format!("<engine>: field `num_envs`: must be an integer in [1, 2^26], got {}", num_envs.repr().map(|r| r.to_string()).unwrap_or_default())))?;
         if num_envs < 1 {
             return Err(config_err(format!("<engine>: field `num_envs`: must be >= 1, got {num_envs}")));
         }
-        let kwargs = kwargs.unwrap_or_else(|| PyDict::new(py));
+        // own a deep copy: later changes to the caller's dicts must not reach config() or pickles
+        let kwargs = match kwargs {
+            Some(k) => py.import("copy")?.getattr("deepcopy")?.call1((k,))?.cast_into::<PyDict>()?,
+            None => PyDict::new(py),
+        };
         PyEngine::build(py, suite.get(), num_envs as usize, kwargs)
     }
 
@@ -308,6 +344,7 @@ impl PyEngine {
             }
         };
         self.warn_if_forked(py)?;
+        self.ensure_writable(py);
         let obs = self.obs.bind(py).clone();
         {
             let mut rw = obs.readwrite();
@@ -401,6 +438,7 @@ impl PyEngine {
         dict_f64(&d, "time", self.inner.visit(|_, b, l, _| b.k[l] * t), n, 1)?;
         d.set_item("decision", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.decision[l] as i64)))?;
         d.set_item("end_reason", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.end_reason[l] as i64)))?;
+        d.set_item("last_end_reason", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.last_end_reason[l] as i64)))?;
         d.set_item(
             "certified",
             PyArray1::from_vec(
@@ -445,6 +483,9 @@ impl PyEngine {
     fn map_actions<'py>(&self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let d = self.inner.act_dim();
         let shape: Vec<usize> = actions.getattr("shape").and_then(|s| s.extract()).map_err(|_| action_err("argument `actions`: expected a numpy array"))?;
+        if shape.is_empty() || shape.len() > 2 {
+            return Err(action_err(format!("argument `actions`: expected shape ({d},) or (N, {d}), got {shape:?}")));
+        }
         let rows = if shape.len() == 1 { 1 } else { shape[0] };
         let mut buf = Vec::new();
         read_matrix(actions, "actions", rows, d, &mut buf)?;
@@ -467,7 +508,11 @@ impl PyEngine {
     }
 
     #[pyo3(signature = (env, n = 256))]
-    fn path_points<'py>(&self, py: Python<'py>, env: usize, n: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn path_points<'py>(&self, py: Python<'py>, env: i64, n: i64) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        if env < 0 || n < 2 {
+            return Err(action_err(format!("arguments `env`, `n`: need 0 <= env < num_envs and n >= 2, got env={env}, n={n}")));
+        }
+        let (env, n) = (env as usize, n as usize);
         let pts = self.inner.path_points(env, n).py_err()?;
         let flat: Vec<f64> = pts.iter().flat_map(|p| [p[0], p[1]]).collect();
         PyArray1::from_vec(py, flat).reshape([n, 2])

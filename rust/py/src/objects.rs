@@ -61,13 +61,24 @@ pub struct PySuite {
     pub inner: Suite,
 }
 
+/// Deepest list nesting accepted in an override value.
+const MAX_DEPTH: usize = 8;
+
 /// Convert a Python value to TOML (bool, int, float, str, and lists/tuples of them).
 pub fn to_toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
+    to_toml_depth(key, v, 0)
+}
+
+fn to_toml_depth(key: &str, v: &Bound<'_, PyAny>, depth: usize) -> PyResult<toml::Value> {
+    if depth > MAX_DEPTH {
+        return Err(config_err(format!("<overrides>: field `{key}`: lists nested deeper than {MAX_DEPTH} levels")));
+    }
+    let int_err = || config_err(format!("<overrides>: field `{key}`: integer out of range"));
     if v.is_instance_of::<PyBool>() {
         return Ok(toml::Value::Boolean(v.extract()?));
     }
     if v.is_instance_of::<PyInt>() {
-        return Ok(toml::Value::Integer(v.extract().map_err(|_| config_err(format!("<overrides>: field `{key}`: integer out of range")))?));
+        return Ok(toml::Value::Integer(v.extract().map_err(|_| int_err())?));
     }
     if v.is_instance_of::<PyFloat>() {
         return Ok(toml::Value::Float(v.extract()?));
@@ -78,20 +89,20 @@ pub fn to_toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
     if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
         let mut out = Vec::new();
         for item in v.try_iter()? {
-            out.push(to_toml_value(key, &item?)?);
+            out.push(to_toml_depth(key, &item?, depth + 1)?);
         }
         return Ok(toml::Value::Array(out));
     }
     // numpy scalars and other numbers: via __index__ or __float__
     if v.hasattr("dtype")? {
         if let Ok(i) = v.call_method0("__index__") {
-            return Ok(toml::Value::Integer(i.extract()?));
+            return Ok(toml::Value::Integer(i.extract().map_err(|_| int_err())?));
         }
         if let Ok(f) = v.call_method0("__float__") {
             return Ok(toml::Value::Float(f.extract()?));
         }
         if let Ok(l) = v.call_method0("tolist") {
-            return to_toml_value(key, &l);
+            return to_toml_depth(key, &l, depth + 1);
         }
     }
     Err(config_err(format!("<overrides>: field `{key}`: unsupported value type {}", v.get_type().name()?)))
