@@ -226,7 +226,8 @@ rovtune/FuzzyPidTuning-v0:
 def _train_args(out: Path, hyperparams: Path, timesteps: int, resume: str | None = None):
     from rovtune import train
 
-    argv = ["--algo", "ppo", "--timesteps", str(timesteps), "--num-envs", "4", "--seed", "3",
+    argv = ["--init-gains", "paper", "--val-every", "800", "--val-episodes", "8"] if resume is None else []
+    argv += ["--algo", "ppo", "--timesteps", str(timesteps), "--num-envs", "4", "--seed", "3",
             "--out", str(out), "--eval-episodes", "8", "--no-progress", "--no-tensorboard",
             "--checkpoint-every", "800", "--threads", "1", "--hyperparams", str(hyperparams)]
     if resume:
@@ -245,12 +246,15 @@ def test_ppo_train_save_reload_resume(tmp_path):
         assert (out / name).is_file(), name
     log = json.loads((out / "train_log.json").read_text())
     assert 0 < log["env_time_fraction"] < 1 and log["num_timesteps"] >= 2000
+    assert len(log["validation"]["history"]) >= 2 and (out / "best_model.zip").is_file()
+    assert (out / "last_model.zip").is_file()  # model.zip is the best validated policy
     assert log["final_eval"]["n"] == 8
     assert (out / "command.txt").read_text().startswith("rovtune train")
 
     model, norm, config = train.load_policy(out)
     assert config["env"]["action_mode"] == "residual" and config["algo"] == "ppo"
     assert config["hyperparams"]["n_envs"] == 4
+    assert np.allclose(config["init_gains"]["gains"], rovtune.paper_gains())
     obs = RovtuneVecEnv("test", 8, seed=9).reset()
     a1, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
     model2, norm2, _ = train.load_policy(out / "model.zip")
@@ -264,6 +268,19 @@ def test_ppo_train_save_reload_resume(tmp_path):
     assert train.run(_train_args(out2, hyperparams, 800, resume=str(out / "model.zip"))) == 0
     resumed, _, _ = train.load_policy(out2)
     assert resumed.num_timesteps >= before + 800
+
+
+@pytest.mark.parametrize("mode", ["absolute", "residual", "extended"])
+def test_actions_for_gains_inverts_the_engine_mapping(mode):
+    from rovtune.train import actions_for_gains
+
+    engine = rovtune.Engine(rovtune.Suite.builtin("train"), 1, action_mode=mode)
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        target = engine.map_actions(rng.uniform(-0.9, 0.9, (1, engine.act_dim)))[0]
+        action = actions_for_gains(engine, target)
+        assert np.allclose(engine.map_actions(action[None].astype(np.float64))[0], target, rtol=1e-5, atol=1e-6)
+    engine.close()
 
 
 @pytest.mark.skipif(not (REPO / "agents" / "hyperparams" / "ppo.yml").is_file(), reason="no zoo file")

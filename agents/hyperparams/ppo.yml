@@ -2,13 +2,16 @@
 # Used by `rovtune train --algo ppo` (looked up here relative to the working directory) and by
 # `python -m rl_zoo3.train --gym-packages rovtune --env rovtune/FuzzyPidTuning-v0 --algo ppo
 #  -conf agents/hyperparams/ppo.yml`. `env_kwargs` are the environment's constructor arguments.
+# The shipped tuner (agents/models/ppo_fuzzy_tuner) was trained with this file plus
+#   --init-gains agents/hyperparams/ppo_init_gains.json --val-every 200000 --val-episodes 500
+# (see its command.txt and docs/agents.md for the measurements behind these choices).
 rovtune/FuzzyPidTuning-v0:
-  n_envs: 64
-  n_timesteps: !!float 6e5
+  n_envs: 256
+  n_timesteps: !!float 6e6
   policy: 'MlpPolicy'
   normalize: "dict(norm_obs=True, norm_reward=True)"
   n_steps: 100
-  batch_size: 800
+  batch_size: 3200
   n_epochs: 5
   gamma: 0.98
   gae_lambda: 0.92
@@ -20,5 +23,5 @@ rovtune/FuzzyPidTuning-v0:
   policy_kwargs: "dict(log_std_init=-1.0, ortho_init=True, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
   env_kwargs:
     suite: train
-    action_mode: residual
+    action_mode: absolute
     decision_periods: 10

@@ -20,14 +20,14 @@ import numpy as np
 
 import rovtune
 from rovtune.envs.options import resolve_suite
-from rovtune.train import evaluate_on_suite, load_policy, summarize_paired
+from rovtune.train import engine_args, evaluate_on_suite, load_policy, summarize_paired
 
 BINS = ((0.0, 0.1), (0.1, 0.2), (0.2, 0.3), (0.3, 0.4), (0.4, 0.5), (0.5, 10.0))
 
 
-def constant_metrics(suite: rovtune.Suite, n: int, gains: np.ndarray, engine_args: dict, threads) -> dict:
+def constant_metrics(suite: rovtune.Suite, n: int, gains: np.ndarray, kwargs: dict, threads) -> dict:
     """Metrics of fixed ``gains`` on episodes ``0..n-1`` of ``suite``."""
-    engine = rovtune.Engine(suite, n, threads=threads, autoreset="disabled", **engine_args)
+    engine = rovtune.Engine(suite, n, threads=threads, autoreset="disabled", **kwargs)
     engine.reset(seeds=np.arange(n, dtype=np.uint64) + np.uint64(suite.base_seed))
     engine.run_gains(np.tile(gains, (n, 1)))
     metrics, scenarios = engine.episode_metrics(), engine.scenarios()
@@ -57,13 +57,13 @@ def main(argv: list[str] | None = None) -> int:
     suite = resolve_suite(args.suite)
     result = evaluate_on_suite(model, norm, config, suite, args.episodes, threads=args.threads)
     n = result["episodes"]
-    engine_args = {k: v for k, v in config["env"].items() if k != "suite"}
-    paper = constant_metrics(suite, n, rovtune.paper_gains(), engine_args, args.threads)
+    kwargs = engine_args(config)
+    paper = constant_metrics(suite, n, rovtune.paper_gains(), kwargs, args.threads)
     baselines = {"paper": paper["metrics"]}
     if args.constant:
         with open(args.constant) as f:
             baselines["constant"] = constant_metrics(
-                suite, n, np.asarray(json.load(f)["gain_vector"], dtype=np.float64), engine_args, args.threads
+                suite, n, np.asarray(json.load(f)["gain_vector"], dtype=np.float64), kwargs, args.threads
             )["metrics"]
     current = paper["scenarios"]["current_speed"]
     report: dict = {"model": args.model, "suite": suite.name, "episodes": n, "vs": {}}

@@ -74,12 +74,12 @@ _ENV_DEFAULTS: dict[str, Any] = {
 #: Built-in hyperparameters (the same content as ``agents/hyperparams/{algo}.yml``).
 DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
     "ppo": {
-        "n_envs": 64,
-        "n_timesteps": 600000,
+        "n_envs": 256,
+        "n_timesteps": 6000000,
         "policy": "MlpPolicy",
         "normalize": "dict(norm_obs=True, norm_reward=True)",
         "n_steps": 100,
-        "batch_size": 800,
+        "batch_size": 3200,
         "n_epochs": 5,
         "gamma": 0.98,
         "gae_lambda": 0.92,
@@ -89,7 +89,7 @@ DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
         "vf_coef": 0.5,
         "max_grad_norm": 0.5,
         "policy_kwargs": "dict(log_std_init=-1.0, ortho_init=True, net_arch=dict(pi=[64, 64], vf=[64, 64]))",
-        "env_kwargs": {"suite": "train", "action_mode": "residual", "decision_periods": 10},
+        "env_kwargs": {"suite": "train", "action_mode": "absolute", "decision_periods": 10},
     },
     "sac": {
         "n_envs": 16,
@@ -270,10 +270,24 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, help="output folder (default: logs/{algo}_s{seed})")
     parser.add_argument("--resume", default=None, metavar="CHECKPOINT",
                         help="continue training from a model .zip (a checkpoint or a run's model.zip)")
+    parser.add_argument("--init-gains", default=None, metavar="paper|JSON",
+                        help="PPO only: start the policy's mean action at these gains ('paper' or a "
+                        "gains JSON with 'gain_vector', e.g. from rovtune tune)")
     parser.add_argument("--threads", type=int, default=None, help="engine worker threads (default: all cores)")
     parser.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (default: 1)")
     parser.add_argument("--checkpoint-every", type=int, default=100000,
                         help="environment steps between checkpoints (default: 100000; 0: none)")
+    parser.add_argument("--val-every", type=int, default=0,
+                        help="environment steps between validations on held-out training-suite "
+                        "episodes (default: 0, no validation)")
+    parser.add_argument("--val-episodes", type=int, default=200,
+                        help="validation episodes (default: 200)")
+    parser.add_argument("--val-seed", type=int, default=5000000,
+                        help="base seed of the validation episodes: the training suite with this "
+                        "base_seed (default: 5000000, disjoint from train and test seeds)")
+    parser.add_argument("--keep-last", action="store_true",
+                        help="with --val-every: save the last model as model.zip (default: the "
+                        "best validated one; the other is kept as last_model.zip / best_model.zip)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
     parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (default: 0)")
@@ -331,8 +345,8 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     suite = resolve_suite(env_kwargs["suite"])
-    engine_args = {k: env_kwargs[k] for k in ENV_KWARGS if k != "suite"}
-    venv = RovtuneVecEnv(suite, num_envs, threads=args.threads, **engine_args)
+    env_args = {k: env_kwargs[k] for k in ENV_KWARGS if k != "suite"}
+    venv = RovtuneVecEnv(suite, num_envs, threads=args.threads, **env_args)
     policy, algo_kwargs, norm_kwargs = prepare_hyperparams(args.algo, section, venv.engine.act_dim)
     config = {
         "algo": args.algo,
@@ -344,9 +358,10 @@ def run(args: argparse.Namespace) -> int:
         "hyperparams_source": source,
         "hyperparams": section,
         "normalize": norm_kwargs,
-        "env": {"suite": suite_label(env_kwargs["suite"]), **engine_args},
+        "env": {"suite": suite_label(env_kwargs["suite"]), **env_args},
         "suite_toml": suite.to_toml(),
         "eval_suite": args.eval_suite,
+        "init_gains": None,
         "resume": args.resume,
         "command": _command_line(args),
     }
@@ -378,6 +393,14 @@ def run(args: argparse.Namespace) -> int:
             env = VecNormalize(venv, **norm_kwargs)
         model = algo_cls(policy, env, seed=args.seed, verbose=args.verbose, device="cpu",
                          tensorboard_log=tb_dir, **algo_kwargs)
+        if args.init_gains:
+            gains = read_gains(args.init_gains)
+            action = actions_for_gains(venv.engine, gains)
+            init_policy_mean(model, action)
+            config["init_gains"] = {"source": args.init_gains, "gains": gains.tolist(),
+                                    "action": action.tolist()}
+            with open(out / "config.yaml", "w") as f:
+                yaml.safe_dump(config, f, sort_keys=False)
     # Training episodes: streams suite.base_seed + seed * num_envs + i (disjoint from the
     # held-out suites' seeds); a resumed run moves on to fresh streams.
     offset = model.num_timesteps if args.resume else 0
@@ -386,6 +409,16 @@ def run(args: argparse.Namespace) -> int:
     start_steps = model.num_timesteps
     metrics_callback = EpisodeMetricsCallback()
     callbacks: list[Any] = [metrics_callback]
+    validation = None
+    if args.val_every > 0:
+        val_suite = suite.with_overrides({"base_seed": int(args.val_seed), "episodes": int(args.val_episodes)})
+        validation = ValidationCallback(config, val_suite, int(args.val_every), out, threads=args.threads)
+        callbacks.append(validation)
+        config["validation"] = {"suite": suite_label(env_kwargs["suite"]), "base_seed": int(args.val_seed),
+                                "episodes": int(args.val_episodes), "every": int(args.val_every),
+                                "select": "last" if args.keep_last else "best"}
+        with open(out / "config.yaml", "w") as f:
+            yaml.safe_dump(config, f, sort_keys=False)
     if args.checkpoint_every > 0:
         callbacks.append(
             CheckpointCallback(
@@ -405,22 +438,40 @@ def run(args: argparse.Namespace) -> int:
         tb_log_name=args.algo,
     )
     train_time = time.perf_counter() - t0
+    trained_steps = int(model.num_timesteps)
+    if validation is not None:
+        validation.validate(model)  # the final policy competes too
     model.save(str(out / "model.zip"))
     if isinstance(env, VecNormalize):
         env.save(str(out / "vecnormalize.pkl"))
+    if validation is not None and not args.keep_last and validation.best_step is not None:
+        import shutil
+
+        shutil.move(str(out / "model.zip"), str(out / "last_model.zip"))
+        shutil.copyfile(str(out / "best_model.zip"), str(out / "model.zip"))
+        if isinstance(env, VecNormalize):
+            shutil.move(str(out / "vecnormalize.pkl"), str(out / "last_vecnormalize.pkl"))
+            shutil.copyfile(str(out / "best_vecnormalize.pkl"), str(out / "vecnormalize.pkl"))
+        model = algo_cls.load(str(out / "model.zip"), device="cpu")
+        if isinstance(env, VecNormalize):
+            env = VecNormalize.load(str(out / "vecnormalize.pkl"), venv)
     log: dict[str, Any] = {
         "algo": args.algo,
         "wall_time_s": train_time,
+        "validation_time_s": validation.time if validation is not None else 0.0,
         "env_time_s": venv.engine_time,
         "env_time_fraction": venv.engine_time / train_time if train_time > 0 else float("nan"),
-        "env_steps": int(model.num_timesteps - start_steps),
-        "num_timesteps": int(model.num_timesteps),
-        "steps_per_s": (model.num_timesteps - start_steps) / train_time if train_time > 0 else None,
+        "env_steps": trained_steps - int(start_steps),
+        "num_timesteps": trained_steps,
+        "steps_per_s": (trained_steps - start_steps) / train_time if train_time > 0 else None,
         "num_envs": num_envs,
         "torch_threads": int(args.torch_threads),
         "engine_threads": venv.engine.threads,
         "learning_curve": metrics_callback.history,
     }
+    if validation is not None:
+        log["validation"] = {"history": validation.history, "best_step": validation.best_step,
+                             "best_iae_cross_track": validation.best, "selected": config["validation"]["select"]}
     venv.close()
     episodes = args.eval_episodes
     if episodes is None or episodes > 0:
@@ -492,7 +543,160 @@ def EpisodeMetricsCallback() -> Any:  # noqa: N802 - factory named like the clas
     return _EpisodeMetrics()
 
 
+# ---------------------------------------------------------------------------- warm start
+def read_gains(source: str | os.PathLike[str]) -> np.ndarray:
+    """A gain vector (``rovtune.GAIN_NAMES`` order): ``"paper"`` or a JSON file holding
+    ``gain_vector`` (as written by ``rovtune tune``) or a ``gains`` dict by name."""
+    if str(source) == "paper":
+        return np.asarray(rovtune.paper_gains(), dtype=np.float64)
+    path = Path(source)
+    if not path.is_file():
+        raise rovtune.ConfigError(f"init_gains: {str(source)!r} is neither 'paper' nor a JSON file")
+    with open(path) as f:
+        data = json.load(f)
+    if "gain_vector" in data:
+        vector = np.asarray(data["gain_vector"], dtype=np.float64)
+    elif isinstance(data.get("gains"), dict):
+        base = np.asarray(rovtune.paper_gains(), dtype=np.float64)
+        for name, value in data["gains"].items():
+            if name not in rovtune.GAIN_NAMES:
+                raise rovtune.ConfigError(f"init_gains: {path}: unknown gain {name!r}")
+            base[rovtune.GAIN_NAMES.index(name)] = float(value)
+        vector = base
+    else:
+        raise rovtune.ConfigError(f"init_gains: {path}: no 'gain_vector' or 'gains'")
+    if vector.shape != (rovtune.NUM_GAINS,) or not np.isfinite(vector).all():
+        raise rovtune.ConfigError(f"init_gains: {path}: expected {rovtune.NUM_GAINS} finite gains")
+    return vector
+
+
+def actions_for_gains(engine: rovtune.Engine, gains: np.ndarray) -> np.ndarray:
+    """The action whose mapping (``engine.map_actions``) comes closest to ``gains``.
+
+    Each action entry moves one gain monotonically; it is found by bisection on the engine's
+    own mapping (so no mapping constant is duplicated here), clipped to [-1, 1] when the gain
+    lies outside the reachable range. Entries ``0 .. act_dim-1`` map to the first ``act_dim``
+    gains of :data:`rovtune.GAIN_NAMES`.
+    """
+    dim = engine.act_dim
+    action = np.zeros(dim, dtype=np.float64)
+
+    def gain(j: int, value: float) -> float:
+        probe = action.copy()
+        probe[j] = value
+        return float(engine.map_actions(probe[None, :])[0, j])
+
+    for j in range(dim):
+        lo, hi = -1.0, 1.0
+        g_lo, g_hi = gain(j, lo), gain(j, hi)
+        increasing = g_hi >= g_lo
+        target = float(gains[j])
+        if (target <= min(g_lo, g_hi)) or (target >= max(g_lo, g_hi)):
+            action[j] = lo if (target <= g_lo) == increasing else hi
+            continue
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if (gain(j, mid) < target) == increasing:
+                lo = mid
+            else:
+                hi = mid
+        action[j] = 0.5 * (lo + hi)
+    return action.astype(np.float32)
+
+
+def init_policy_mean(model: Any, action: np.ndarray) -> None:
+    """Set the bias of a PPO policy's action layer so that its initial mean is ``action``."""
+    import torch
+
+    net = getattr(getattr(model, "policy", None), "action_net", None)
+    if net is None or not hasattr(net, "bias") or net.bias is None or net.bias.shape[0] != len(action):
+        raise rovtune.ConfigError("init_gains: only PPO's Gaussian MlpPolicy supports a warm start")
+    with torch.no_grad():
+        net.bias.copy_(torch.as_tensor(action, dtype=net.bias.dtype))
+
+
+def ValidationCallback(  # noqa: N802 - factory named like the class it builds
+    config: dict[str, Any], suite: rovtune.Suite, every: int, out: Path, *, threads: int | None = None
+) -> Any:
+    """An SB3 callback that evaluates the deterministic policy every ``every`` steps on the
+    fixed validation episodes of ``suite`` and saves the best one (lowest mean
+    ``iae_cross_track``) as ``best_model.zip`` / ``best_vecnormalize.pkl`` in ``out``."""
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    class _Validation(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.history: list[list[float]] = []
+            self.best = float("inf")
+            self.best_step: int | None = None
+            self.time = 0.0
+            self._last = 0
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps - self._last >= every:
+                self._last = self.num_timesteps
+                self.validate(self.model)
+            return True
+
+        def validate(self, model: Any) -> float:
+            t0 = time.perf_counter()
+            env = model.get_env()
+            norm = env if isinstance(env, VecNormalize) else None
+            metrics = evaluate_learned(model, norm, config, suite, threads=threads)
+            iae = float(np.mean(metrics["iae_cross_track"]))
+            success = float(np.mean(metrics["success"]))
+            self.history.append([int(model.num_timesteps), iae, success])
+            if self.logger is not None:
+                self.logger.record("validation/iae_cross_track", iae)
+                self.logger.record("validation/success_rate", success)
+            if iae < self.best:
+                self.best, self.best_step = iae, int(model.num_timesteps)
+                model.save(str(out / "best_model.zip"))
+                if norm is not None:
+                    norm.save(str(out / "best_vecnormalize.pkl"))
+            self.time += time.perf_counter() - t0
+            return iae
+
+    return _Validation()
+
+
 # ---------------------------------------------------------------------------- evaluation
+def engine_args(config: dict[str, Any]) -> dict[str, Any]:
+    """The :class:`rovtune.Engine` keyword arguments of a run's ``config["env"]`` (no suite)."""
+    args = {k: v for k, v in config["env"].items() if k != "suite"}
+    if args.get("gain_ranges") is not None:
+        args["gain_ranges"] = {k: tuple(float(x) for x in v) for k, v in args["gain_ranges"].items()}
+    return args
+
+
+def evaluate_learned(
+    model: Any,
+    vecnormalize: Any,
+    config: dict[str, Any],
+    suite: rovtune.Suite,
+    episodes: int | None = None,
+    *,
+    threads: int | None = None,
+    deterministic: bool = True,
+) -> dict[str, np.ndarray]:
+    """Metrics (``rovtune.METRIC_NAMES`` arrays) of the policy on episodes ``0 .. n-1`` of
+    ``suite`` (episode ``i``: seed ``suite.base_seed + i``), all run as one batch."""
+    n = int(episodes or suite.episodes)
+    engine = rovtune.Engine(suite, n, threads=threads, autoreset="disabled", **engine_args(config))
+    try:
+        obs = engine.reset(seeds=np.arange(n, dtype=np.uint64) + np.uint64(suite.base_seed))
+        for _ in range(engine.max_decisions + 1):
+            if engine.done().all():
+                break
+            inputs = vecnormalize.normalize_obs(obs) if vecnormalize is not None else obs
+            actions, _ = model.predict(inputs, deterministic=deterministic)
+            obs, _, _, _ = engine.step(np.ascontiguousarray(actions, dtype=np.float32))
+        return engine.episode_metrics()
+    finally:
+        engine.close()
+
+
 def evaluate_on_suite(
     model: Any,
     vecnormalize: Any,
@@ -511,19 +715,11 @@ def evaluate_on_suite(
     """
     suite_obj = resolve_suite(suite)
     n = int(episodes or suite_obj.episodes)
-    engine_args = {k: v for k, v in config["env"].items() if k != "suite"}
-    engine = rovtune.Engine(suite_obj, n, threads=threads, autoreset="disabled", **engine_args)
+    learned = evaluate_learned(model, vecnormalize, config, suite_obj, n, threads=threads,
+                               deterministic=deterministic)
+    engine = rovtune.Engine(suite_obj, n, threads=threads, autoreset="disabled", **engine_args(config))
     try:
-        seeds = np.arange(n, dtype=np.uint64) + np.uint64(suite_obj.base_seed)
-        obs = engine.reset(seeds=seeds)
-        for _ in range(engine.max_decisions + 1):
-            if engine.done().all():
-                break
-            inputs = vecnormalize.normalize_obs(obs) if vecnormalize is not None else obs
-            actions, _ = model.predict(inputs, deterministic=deterministic)
-            obs, _, _, _ = engine.step(np.ascontiguousarray(actions, dtype=np.float32))
-        learned = engine.episode_metrics()
-        engine.reset(seeds=seeds)
+        engine.reset(seeds=np.arange(n, dtype=np.uint64) + np.uint64(suite_obj.base_seed))
         engine.run_gains(np.tile(rovtune.paper_gains(), (n, 1)))
         paper = engine.episode_metrics()
     finally:

@@ -41,22 +41,26 @@ _OBS_TABLE_MARK = "{observation_table}"
 def observation_table() -> str:
     """A markdown table of the observation entries, built from the native module's constants.
 
-    Columns come from :data:`rovtune.OBS_NAMES`; units, scales and descriptions are added when
-    the native module provides ``OBS_UNITS``, ``OBS_SCALES`` and ``OBS_DESCRIPTIONS``.
+    Rows come from :data:`rovtune.OBS_NAMES`; the unit, scale and description columns are
+    added when the native module provides ``OBS_UNITS``, ``OBS_SCALES`` and
+    ``OBS_DESCRIPTIONS`` (tuples parallel to ``OBS_NAMES``).
     """
     names = list(getattr(_core, "OBS_NAMES", ()))
-    units = list(getattr(_core, "OBS_UNITS", [""] * len(names)))
-    scales = list(getattr(_core, "OBS_SCALES", [""] * len(names)))
-    descriptions = list(getattr(_core, "OBS_DESCRIPTIONS", [""] * len(names)))
-    rows = ["    | Num | Name | Unit | Scale (entry = value / scale) | Description |",
-            "    |-----|------|------|-------------------------------|-------------|"]
-    for i, name in enumerate(names):
-        unit = units[i] if i < len(units) else ""
-        scale = scales[i] if i < len(scales) else ""
-        desc = descriptions[i] if i < len(descriptions) else ""
-        scale_text = f"{scale:g}" if isinstance(scale, (int, float)) else str(scale)
-        rows.append(f"    | {i} | `{name}` | {unit} | {scale_text} | {desc} |")
-    return "\n".join(rows)
+    columns = [("Num", [str(i) for i in range(len(names))]), ("Name", [f"`{n}`" for n in names])]
+    for attr, title in (("OBS_UNITS", "Unit"), ("OBS_SCALES", "Scale (entry = value / scale)"),
+                        ("OBS_DESCRIPTIONS", "Description")):
+        values = getattr(_core, attr, None)
+        if values is not None and len(values) == len(names):
+            columns.append((title, [f"{v:g}" if isinstance(v, float) else str(v) for v in values]))
+    rows = ["| " + " | ".join(title for title, _ in columns) + " |",
+            "|" + "|".join("---" for _ in columns) + "|"]
+    for i in range(len(names)):
+        rows.append("| " + " | ".join(col[i] for _, col in columns) + " |")
+    if len(columns) == 2:
+        rows.append("")
+        rows.append("Entries are scaled to order one and clamped to [-10, 10] by the engine; "
+                    "units and scales of each entry: `docs/envs.md`.")
+    return "\n".join("    " + row if row else "" for row in rows)
 
 
 def fill_doc(doc: str | None) -> str:
