@@ -662,7 +662,7 @@ impl Engine {
                 if b.vehicle[l] as usize >= snap.vehicles.len() || sc.path.pieces.is_empty() || b.piece[l] as usize >= sc.path.pieces.len() {
                     return Err(corrupt("lane references"));
                 }
-                if !(sc.path.length > 0.0) || !(b.n_total[l] >= 1.0) {
+                if sc.path.length.is_nan() || sc.path.length <= 0.0 || b.n_total[l].is_nan() || b.n_total[l] < 1.0 {
                     return Err(corrupt("path or clock"));
                 }
             }
