@@ -61,8 +61,10 @@ class RovtuneVecEnv(VecEnv):
     environments that ended in the previous step are cleared); observations, rewards and dones
     are fresh arrays every step. Copy an info dict to keep it beyond the next step.
 
-    Arguments are those of :class:`rovtune.envs.FuzzyPidTuningVectorEnv`, plus ``seed``
-    (applied at the first reset), ``monitor`` and ``render_mode``.
+    Arguments: ``suite``, ``num_envs`` and the engine arguments of
+    :class:`rovtune.envs.FuzzyPidTuningVectorEnv` (``decision_periods``, ``action_mode``,
+    ``gain_ranges``, ``residual_scale``, ``controller``, ``reward_weights``, ``threads``), plus
+    ``seed`` (applied at the first reset), ``monitor`` and ``render_mode``.
 
     ``get_attr``/``set_attr``/``env_method`` act on light per-environment views: shared
     attributes (``render_mode``, ``observation_space``, ``engine``, ...) come from this env;

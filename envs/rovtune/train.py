@@ -311,7 +311,7 @@ def _command_line(args: argparse.Namespace) -> str:
         if isinstance(action, argparse._StoreTrueAction):
             if value:
                 words.append(flag)
-        elif value is not None and value != action.default:
+        elif value is not None and (value != action.default or action.dest in ("algo", "seed")):
             words += [flag, str(value)]
     return shlex.join(words)
 

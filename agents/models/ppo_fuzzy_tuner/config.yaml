@@ -136,9 +136,9 @@ init_gains:
   - 0.830061674118042
   - 0.4150824546813965
 resume: null
-command: rovtune train --hyperparams agents/hyperparams/ppo.yml --out agents/models/ppo_fuzzy_tuner
-  --init-gains agents/hyperparams/ppo_init_gains.json --checkpoint-every 0 --val-every
-  200000 --val-episodes 500 --no-progress --no-tensorboard
+command: rovtune train --algo ppo --hyperparams agents/hyperparams/ppo.yml --seed
+  0 --out agents/models/ppo_fuzzy_tuner --init-gains agents/hyperparams/ppo_init_gains.json
+  --checkpoint-every 0 --val-every 200000 --val-episodes 500 --no-progress --no-tensorboard
 validation:
   suite: train
   base_seed: 5000000
