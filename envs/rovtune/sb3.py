@@ -30,7 +30,7 @@ from rovtune.envs.options import (
     resolve_suite,
     suite_label,
 )
-from rovtune.envs.tuning import RENDER_MODES, end_reason_names, engine_kwargs
+from rovtune.envs.tuning import check_batch_args, end_reason_names, engine_kwargs
 
 __all__ = ["RovtuneVecEnv"]
 
@@ -88,12 +88,7 @@ class RovtuneVecEnv(VecEnv):
         monitor: bool = True,
         render_mode: str | None = None,
     ) -> None:
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise rovtune.ConfigError(
-                f"render_mode: {render_mode!r} is not one of {list(RENDER_MODES)} or None"
-            )
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise rovtune.ConfigError(f"num_envs: expected a positive int, got {num_envs!r}")
+        check_batch_args(render_mode, num_envs)
         base = resolve_suite(suite)
         self._kwargs = engine_kwargs(
             decision_periods=decision_periods,

@@ -68,6 +68,17 @@ def fill_doc(doc: str | None) -> str:
     return (doc or "").replace(_OBS_TABLE_MARK, observation_table().lstrip())
 
 
+def check_batch_args(render_mode: str | None, num_envs: Any) -> int:
+    """Validate the ``render_mode`` and ``num_envs`` of a batched env; returns ``num_envs``."""
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise rovtune.ConfigError(
+            f"render_mode: {render_mode!r} is not one of {list(RENDER_MODES)} or None"
+        )
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise rovtune.ConfigError(f"num_envs: expected a positive int, got {num_envs!r}")
+    return int(num_envs)
+
+
 def engine_kwargs(
     *,
     decision_periods: int,

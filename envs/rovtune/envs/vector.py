@@ -30,7 +30,7 @@ from rovtune.envs.options import (
     seed_array,
     suite_label,
 )
-from rovtune.envs.tuning import RENDER_MODES, end_reason_names, engine_kwargs, fill_doc
+from rovtune.envs.tuning import RENDER_MODES, check_batch_args, end_reason_names, engine_kwargs, fill_doc
 
 
 class FuzzyPidTuningVectorEnv(VectorEnv):
@@ -136,12 +136,7 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
         render_mode: str | None = None,
         step_info: bool = False,
     ) -> None:
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise rovtune.ConfigError(
-                f"render_mode: {render_mode!r} is not one of {list(RENDER_MODES)} or None"
-            )
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise rovtune.ConfigError(f"num_envs: expected a positive int, got {num_envs!r}")
+        check_batch_args(render_mode, num_envs)
         base = resolve_suite(suite)
         self._kwargs = engine_kwargs(
             decision_periods=decision_periods,
