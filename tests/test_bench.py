@@ -27,12 +27,19 @@ def report(tmp_path_factory):
 
 def test_schema_top_level(report):
     assert report["schema"] == bench.SCHEMA
-    for key in ("rovtune_version", "config", "machine", "results", "ratios", "targets"):
+    for key in ("rovtune_version", "config", "machine", "results", "ratios", "targets", "targets_met", "skipped",
+                "notes"):
         assert key in report, key
     assert report["config"]["quick"] is True
     assert report["config"]["threads"] == 2
     assert report["targets"] == bench.TARGETS
     assert isinstance(report["machine"]["cpu_count"], int)
+    h = report["config"]["harness"]
+    assert h["suite"] == bench.HARNESS_SUITE and h["fixed_policy"] == "paper"
+    assert h["learned_policy"] == f"sb3:{bench.LEARNED_MODEL}"
+    assert h["episodes"] >= 1 and h["batch_size"] >= 1
+    assert isinstance(report["notes"], list) and all(isinstance(n, str) for n in report["notes"])
+    assert isinstance(report["skipped"], dict) and all(isinstance(v, str) and v for v in report["skipped"].values())
 
 
 def test_every_measurement_present(report):
@@ -43,6 +50,11 @@ def test_every_measurement_present(report):
             assert (name, n) in names, (name, n)
     assert any(r["name"] == "engine.run_gains" and r["threads"] == 1 for r in report["results"])
     assert any(r["name"] == "sync_vector_env" for r in report["results"])
+    assert ("numpy.per_vehicle", report["config"]["per_vehicle_loop_n"]) in names
+    assert any(r["name"] == "harness.fixed" for r in report["results"])
+    # the learned policy is measured, or skipped with a reason (never silently absent)
+    learned = [r for r in report["results"] if r["name"] == "harness.learned"]
+    assert len(learned) + ("harness.learned" in report["skipped"]) == 1
 
 
 def test_result_records(report):
@@ -54,19 +66,102 @@ def test_result_records(report):
         if r["name"] == "engine.run_gains":
             assert r["episodes"] == r["calls"] * r["num_envs"]
             assert r["episodes_per_s"] > 0
+        elif r["name"].startswith("harness."):
+            assert r["episodes"] >= 1 and r["episodes"] % report["config"]["harness"]["episodes"] == 0
+            assert r["episodes_per_s"] == pytest.approx(r["episodes"] / r["seconds"])
+            assert r["threads"] == 2
         else:
             assert r["episodes"] is None and r["episodes_per_s"] is None
     run = next(r for r in report["results"] if r["name"] == "engine.run_gains")
     samples = round(report["config"]["episode_duration"] / report["config"]["control_period"])
     assert run["control_steps"] <= run["calls"] * run["num_envs"] * samples
+    h = report["config"]["harness"]
+    h_samples = round(h["episode_duration"] / h["control_period"])
+    for r in report["results"]:
+        if r["name"].startswith("harness."):
+            assert r["num_envs"] == min(h["batch_size"], h["episodes"])
+            assert 1 <= r["control_steps"] <= r["episodes"] * h_samples
+            assert r["calls"] == (r["episodes"] // h["episodes"]) * -(-h["episodes"] // h["batch_size"])
 
 
 def test_ratios(report):
     ratios = report["ratios"]
     big = max(report["config"]["sizes"])
-    for key in (f"vector_env_over_engine_step@{big}", f"engine_per_core_over_numpy@{big}", f"engine_per_core_over_numpy_n1@{big}"):
+    loop_n = report["config"]["per_vehicle_loop_n"]
+    for key in (
+        f"vector_env_over_engine_step@{big}", f"engine_per_core_over_numpy@{big}",
+        f"vector_env_per_core_over_numpy@{big}", f"engine_per_core_over_vectorised_numpy@{big}",
+        f"vector_env_per_core_over_vectorised_numpy@{big}", f"vectorised_numpy_over_per_vehicle_numpy@{big}",
+        f"numpy_per_vehicle_loop_over_n1@{loop_n}", "harness_fixed_episodes_per_s",
+        "harness_fixed_control_steps_per_s",
+    ):  # fmt: skip
         assert key in ratios, key
-        assert ratios[key] is not None and ratios[key] > 0
+        assert ratios[key] is not None and math.isfinite(ratios[key]) and ratios[key] > 0, key
+    assert "harness_learned_episodes_per_s" in ratios
+    if "harness.learned" in report["skipped"]:
+        assert ratios["harness_learned_episodes_per_s"] is None
+    else:
+        assert ratios["harness_learned_episodes_per_s"] > 0
+    assert f"engine_per_core_over_numpy_n1@{big}" not in ratios  # schema 2: that is the headline now
+
+
+def test_headline_ratio_uses_the_per_vehicle_numpy_loop(report):
+    """The 1000x ratios divide by the straightforward (one vehicle at a time) NumPy loop, the faster
+    of numpy N=1 and numpy.per_vehicle; the vectorised figure is kept under its own name."""
+    res = report["results"]
+    big = max(report["config"]["sizes"])
+
+    def rate(name, n, threads="any"):
+        return next(r for r in res if r["name"] == name and r["num_envs"] == n
+                    and (threads == "any" or r["threads"] == threads))["control_steps_per_s"]  # fmt: skip
+
+    base = max(rate("numpy", 1), rate("numpy.per_vehicle", report["config"]["per_vehicle_loop_n"]))
+    engine = rate("engine.run_gains", big, threads=1)
+    venv = next(r for r in res if r["name"] == "vector_env" and r["num_envs"] == big)
+    r = report["ratios"]
+    assert r[f"engine_per_core_over_numpy@{big}"] == pytest.approx(engine / base)
+    assert r[f"vector_env_per_core_over_numpy@{big}"] == pytest.approx(venv["control_steps_per_s"] / venv["threads"] / base)
+    assert r[f"engine_per_core_over_vectorised_numpy@{big}"] == pytest.approx(engine / rate("numpy", big))
+    assert any("one vehicle at a time" in n for n in report["notes"])
+
+
+def test_targets(report):
+    assert bench.TARGETS["engine_per_core_over_numpy"] == 1000.0
+    assert bench.TARGETS["vector_env_per_core_over_numpy"] == 1000.0
+    assert bench.TARGETS["harness_fixed_episodes_per_s"] == 5000.0
+    assert "engine_per_core_over_vectorised_numpy" not in bench.TARGETS  # like-for-like: no target
+    met = report["targets_met"]
+    for key, value in report["ratios"].items():
+        base = key.split("@")[0]
+        if base in bench.TARGETS:
+            assert key in met, key
+            assert met[key] is (None if value is None else value >= bench.TARGETS[base]), key
+        else:
+            assert key not in met, key
+
+
+def test_report_prints_the_new_rows(report, capsys):
+    bench.print_report(report)
+    out = capsys.readouterr().out
+    for word in ("harness.fixed", "harness_fixed_episodes_per_s", "engine_per_core_over_vectorised_numpy",
+                 "numpy.per_vehicle", "one vehicle at a time"):
+        assert word in out, word
+
+
+@pytest.mark.parametrize(
+    "argv, name",
+    [
+        (["--min-time", "-1"], "--min-time"), (["--min-time", "nan"], "--min-time"),
+        (["--min-time", "soon"], "--min-time"), (["--threads", "0"], "--threads"),
+        (["--threads", "-2"], "--threads"), (["--threads", "two"], "--threads"),
+    ],
+)  # fmt: skip
+def test_bad_arguments_exit_2_naming_the_argument(argv, name, capsys):
+    with pytest.raises(SystemExit) as exc:
+        bench.main(["--quick", *argv])
+    assert exc.value.code == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if "error:" in line]
+    assert len(err) == 1 and f"argument {name}:" in err[0], err
 
 
 def test_add_parser_registers_bench():
@@ -97,3 +192,21 @@ def test_pure_env_spaces_match_native_env():
         assert pure.observation_space == native.observation_space
     finally:
         native.close()
+
+
+def test_learned_policy_skipped_with_a_reason(monkeypatch):
+    """No model folder, or no stable-baselines3: ``(None, reason)``, which ``run`` records in ``skipped``."""
+    import importlib.util
+
+    from rovtune import policies
+
+    monkeypatch.setattr(bench, "find_learned_model", lambda name=bench.LEARNED_MODEL: None)
+    pol, why = bench.load_learned_policy(policies)
+    if importlib.util.find_spec("stable_baselines3") is None:
+        assert pol is None and "stable_baselines3" in why
+    else:
+        assert pol is None and bench.LEARNED_MODEL in why
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "stable_baselines3" else real(name, *a))
+    pol, why = bench.load_learned_policy(policies)
+    assert pol is None and "stable_baselines3 is not importable" in why

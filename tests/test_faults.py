@@ -505,7 +505,7 @@ def _cases():
         ("train-negative-timesteps", ["train", "--timesteps", "-5", *TRAIN_FAST, "--out", "{o}"], ["timesteps"],
          NEG_BUG.format(what="train --timesteps (e.g. -5; also 0; likewise --eval-episodes -1) trains nothing and")),
         ("bench-negative-min-time", ["bench", "--quick", "--min-time", "-1", "--out", "{o}"], ["min-time", "min_time"],
-         NEG_BUG.format(what="bench --min-time")),
+         None),
     ]
     suite_cmds = {
         "evaluate": ["evaluate", "--policy", "paper", "--out", "{o}"],

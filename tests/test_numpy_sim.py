@@ -70,6 +70,28 @@ def test_numpy_sim_large_batch_is_finite():
     assert np.all(np.isfinite(out["iae_cross_track"]))
 
 
+def test_per_vehicle_loop_matches_vectorised():
+    """``simulate_per_vehicle`` (the straightforward loop, the bench's 1000x baseline) simulates
+    the same episodes as the vectorised ``simulate``, one vehicle at a time."""
+    cols = list(zip(*CASES))
+    kw = dict(
+        duration=20.0, radius=cols[0], direction=cols[1], u_cmd=cols[2], lateral_offset=cols[3],
+        heading_error=cols[4], paper_force=cols[5], current_speed=cols[6], current_direction=cols[7],
+        along_offset=-5.0, paper_mode=False, record=True,
+    )  # fmt: skip
+    vec = numpy_sim.simulate(len(CASES), **kw)
+    loop = numpy_sim.simulate_per_vehicle(len(CASES), **kw)
+    assert loop["control_steps"] == vec["control_steps"] == 200 * len(CASES)
+    for key in numpy_sim.METRIC_KEYS:
+        assert loop[key].shape == (len(CASES),)
+        np.testing.assert_allclose(loop[key], vec[key], rtol=1e-9, atol=1e-12, err_msg=key)
+    for key in numpy_sim.TRACE_KEYS:
+        assert loop["trace"][key].shape == vec["trace"][key].shape == (200, len(CASES))
+        np.testing.assert_allclose(loop["trace"][key], vec["trace"][key], rtol=0, atol=1e-9, err_msg=key)
+    one = numpy_sim.simulate_per_vehicle(2, duration=1.0)  # scalar scenario arguments broadcast
+    assert one["control_steps"] == 20 and one["iae_cross_track"].shape == (2,) and "trace" not in one
+
+
 # --- the pure-Python single env (envs/rovtune/pure_env.py) ------------------------------------
 _PPATH = _PATH.with_name("pure_env.py")
 _pspec = importlib.util.spec_from_file_location("rovtune_pure_env_under_test", _PPATH)
