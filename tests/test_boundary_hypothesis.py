@@ -662,8 +662,9 @@ OPTIONS = st.one_of(
                     st.one_of(OVERRIDES, VALUES), max_size=2),
     st.fixed_dictionaries({"scenario": st.one_of(OVERRIDES, valid_overrides())}),
 )
-ENV_SEEDS = st.one_of(st.none(), st.none(), st.integers(0, 2**64 - 1), st.integers(), st.floats(), st.booleans(), st.text(max_size=2))
-# KNOWN BUG: numpy integer seeds (test_env_reset_accepts_numpy_integer_seed) are left out.
+ENV_SEEDS = st.one_of(st.none(), st.none(), st.integers(0, 2**64 - 1), st.integers(), st.floats(), st.booleans(), st.text(max_size=2),
+                     st.integers(-(2**63), 2**63 - 1).map(np.int64), st.integers(0, 2**64 - 1).map(np.uint64),
+                     st.integers(-(2**31), 2**31 - 1).map(np.int32), st.booleans().map(np.bool_))
 
 
 @SETTINGS
@@ -714,7 +715,8 @@ def test_env_step_arbitrary_actions(action):
 
 
 # --------------------------------------------------------------------------- known bugs
-# Each test below reproduces one bug these properties found; they fail today (xfail, strict).
+# Each test below reproduces one bug these properties found. All of them are fixed now (no xfail
+# left); they stay as regression tests.
 def test_map_actions_zero_dim_array_is_an_action_error():
     e, _ = engine("map_actions")
     outcome(lambda: e.map_actions(np.array(0.5)), rt.ActionError)
@@ -803,13 +805,36 @@ def test_corrupted_snapshot_is_never_a_panic():
             outcome(lambda: x.step(np.zeros((1, ACT))), (rt.ActionError, rt.StateError))
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="BUG (env layer): reset(seed=np.int64(5)) passes rovtune's seed check "
-                   "but Gymnasium's Env.reset then raises gymnasium.error.Error (not converted to int)")
-def test_env_reset_accepts_numpy_integer_seed():
+@pytest.mark.parametrize("seed", [np.int64(5), np.uint64(5), np.int32(5), np.uint8(5)], ids=lambda s: type(s).__name__)
+def test_env_reset_accepts_numpy_integer_seed(seed):
+    """Fixed (env layer): a numpy integer seed is converted to int before Gymnasium's Env.reset."""
     a, b = gym.make(ENV_ID), gym.make(ENV_ID)
     try:
-        ok, res = outcome(lambda: a.reset(seed=np.int64(5)), rt.ConfigError)
+        ok, res = outcome(lambda: a.reset(seed=seed), rt.ConfigError)
+        assert ok and same_bits(res[0], b.reset(seed=5)[0])
+        assert same_bits(a.unwrapped.np_random.random(3), b.unwrapped.np_random.random(3))
+    finally:
+        a.close()
+        b.close()
+
+
+@pytest.mark.parametrize("seed", [np.int64(5), [np.int64(5), np.uint64(6)]], ids=["scalar", "list"])
+def test_vector_env_reset_accepts_numpy_integer_seed(seed):
+    a, b = gym.make_vec(ENV_ID, num_envs=2), gym.make_vec(ENV_ID, num_envs=2)
+    try:
+        ok, res = outcome(lambda: a.reset(seed=seed), rt.ConfigError)
         assert ok and same_bits(res[0], b.reset(seed=5)[0])
     finally:
         a.close()
         b.close()
+
+
+@pytest.mark.parametrize("seed", [-1, np.int64(-1), 1.5, np.float64(2.0), True, np.bool_(False), "0", 2**64])
+@pytest.mark.parametrize("kind", ["single", "vector"])
+def test_bad_env_seed_is_a_config_error_naming_seed(seed, kind):
+    env = gym.make(ENV_ID) if kind == "single" else gym.make_vec(ENV_ID, num_envs=2)
+    try:
+        with pytest.raises(rt.ConfigError, match="^seed: "):
+            env.reset(seed=seed)
+    finally:
+        env.close()

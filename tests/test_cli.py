@@ -154,3 +154,69 @@ def test_demo_quick(tmp_path):
     for f in ("reproduce/metrics.json", "tune/cma/gains.json", "tune/optuna/gains.json", "tune/convergence.png",
               "compare/comparison.md", "demo.md"):
         assert (tmp_path / f).exists(), f
+
+
+# --------------------------------------------------------------------------- shared argument types
+def test_argtypes_numbers():
+    import argparse
+
+    from rovtune import argtypes as A
+
+    assert A.positive_int("3") == 3 and A.non_negative_int("0") == 0
+    assert A.positive_float("0.5") == 0.5 and A.non_negative_float("0") == 0.0
+    for fn, bad in [(A.positive_int, "0"), (A.positive_int, "-5"), (A.positive_int, "1.5"), (A.positive_int, "x"),
+                    (A.non_negative_int, "-1"), (A.non_negative_int, ""), (A.positive_float, "0"),
+                    (A.positive_float, "nan"), (A.positive_float, "inf"), (A.non_negative_float, "-1e-9"),
+                    (A.non_negative_float, "x")]:
+        with pytest.raises(argparse.ArgumentTypeError, match="^expected "):
+            fn(bad)
+    from rovtune import harness
+
+    assert harness.positive_int is A.positive_int  # one validator, re-exported for old imports
+
+
+def test_output_dir(tmp_path):
+    import argparse
+    import os
+
+    from rovtune.argtypes import output_dir
+
+    f = tmp_path / "file"
+    f.write_text("x")
+    assert output_dir(str(tmp_path)) == str(tmp_path)
+    assert output_dir(str(tmp_path / "a" / "b")) == str(tmp_path / "a" / "b")
+    assert not (tmp_path / "a").exists()  # checked, not created
+    with pytest.raises(argparse.ArgumentTypeError, match="not a directory"):
+        output_dir(str(f / "x"))
+    with pytest.raises(argparse.ArgumentTypeError, match="exists and is not a directory"):
+        output_dir(str(f))
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        if os.access(ro, os.W_OK):  # root: the directory is writable after all
+            assert output_dir(str(ro / "x")) == str(ro / "x")
+        else:
+            with pytest.raises(argparse.ArgumentTypeError, match="permission denied"):
+                output_dir(str(ro / "x"))
+            with pytest.raises(argparse.ArgumentTypeError, match="permission denied"):
+                output_dir(str(ro))
+    finally:
+        ro.chmod(0o700)
+
+
+def test_one_line_joins_native_multi_line_messages():
+    toml_error = ('s.toml: TOML parse error at line 1, column 21\n  |\n1 | name = "unterminated\n'
+                  '  |                     ^\ninvalid basic string, expected `"`\n')
+    assert cli.one_line(toml_error) == 's.toml: TOML parse error at line 1, column 21: invalid basic string, expected `"`'
+    serde_error = "s.toml: invalid type: integer `3`, expected a string\nin `name`\n"
+    assert cli.one_line(serde_error) == "s.toml: invalid type: integer `3`, expected a string in `name`"
+    assert cli.one_line("plain") == "plain"
+
+
+def test_suite_error_is_one_line_in_process(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x\n')
+    assert cli.main(["evaluate", "--suite", str(bad), "--policy", "paper", "--out", str(tmp_path / "o")]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and err[0].startswith("rovtune evaluate: error: ") and "bad.toml" in err[0], err

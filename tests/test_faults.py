@@ -209,11 +209,8 @@ def test_reward_is_finite_when_a_vehicle_diverges(case, blowup_vehicle, tmp_path
     assert np.isfinite(reward).all(), reward
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
-    "BUG: with autoreset='same_step' the reason an episode ended is lost (Engine.info()['end_reason'] "
-    "already shows the new episode); rovtune.sb3.RovtuneVecEnv then reports end_reason 'diverged', "
-    "which is not one of END_REASONS, for both corridor and non-finite ends"))
 def test_same_step_autoreset_keeps_the_end_reason():
+    """RovtuneVecEnv (same-step autoreset) reports why the episode that just ended ended."""
     from rovtune.sb3 import RovtuneVecEnv
 
     venv = RovtuneVecEnv(BASE.with_overrides({"corridor": 0.05}), num_envs=2, threads=1, seed=0)
@@ -474,10 +471,8 @@ def test_envs_close_twice_and_calls_after_close():
 # --------------------------------------------------------------------------- (e) CLI
 SUBCOMMANDS = ("reproduce", "evaluate", "compare", "tune", "train", "bench", "demo")
 TRAIN_FAST = ["--eval-episodes", "1", "--no-progress", "--no-tensorboard"]
-ONE_LINE_BUG = ("BUG: the ConfigError message of this suite file spans several lines (the TOML/serde "
-                "error text keeps its newlines), so the CLI error is not one line")
-NEG_BUG = "BUG: a negative {what} is accepted (exit 0) instead of exit code 2"
-OUT_BUG = "BUG: an --out that cannot be created ends in a traceback (NotADirectoryError, exit 1), not exit 2"
+BENCH_OUT_BUG = ("BUG (envs/rovtune/bench.py): bench --out is type=Path, not rovtune.argtypes.output_dir, so an --out "
+                 "that cannot be created ends in a traceback (NotADirectoryError, exit 1), not exit 2")
 
 
 def _cases():
@@ -502,8 +497,16 @@ def _cases():
                                         "--out", "{o}"], ["--episodes"], None),
         ("compare-negative-episodes", ["compare", "--suite", "test", "--policies", "paper,pid", "--episodes", "-1",
                                        "--out", "{o}"], ["--episodes"], None),
-        ("train-negative-timesteps", ["train", "--timesteps", "-5", *TRAIN_FAST, "--out", "{o}"], ["timesteps"],
-         NEG_BUG.format(what="train --timesteps (e.g. -5; also 0; likewise --eval-episodes -1) trains nothing and")),
+        ("train-negative-timesteps", ["train", "--timesteps", "-5", *TRAIN_FAST, "--out", "{o}"], ["--timesteps"], None),
+        ("train-zero-timesteps", ["train", "--timesteps", "0", *TRAIN_FAST, "--out", "{o}"], ["--timesteps"], None),
+        ("train-negative-eval-episodes", ["train", "--timesteps", "64", "--no-progress", "--no-tensorboard",
+                                          "--eval-episodes", "-1", "--out", "{o}"], ["--eval-episodes"], None),
+        ("train-negative-num-envs", ["train", "--num-envs", "-1", *TRAIN_FAST, "--out", "{o}"], ["--num-envs"], None),
+        ("train-negative-seed", ["train", "--seed", "-1", *TRAIN_FAST, "--out", "{o}"], ["--seed"], None),
+        ("tune-negative-validate", ["tune", "--method", "cma", "--budget", "50", "--validate", "-1", "--out", "{o}"],
+         ["--validate"], None),
+        ("tune-zero-sigma0", ["tune", "--method", "cma", "--budget", "50", "--sigma0", "0", "--out", "{o}"],
+         ["--sigma0"], None),
         ("bench-negative-min-time", ["bench", "--quick", "--min-time", "-1", "--out", "{o}"], ["min-time", "min_time"],
          None),
     ]
@@ -519,15 +522,22 @@ def _cases():
         c.append((f"{cmd}-invalid-suite-file", [*argv, "--suite", "{tmp}/bad_range.toml"], ["episodes"], None))
     c += [
         ("evaluate-suite-missing-field", [*suite_cmds["evaluate"], "--suite", "{tmp}/missing_field.toml"], ["base_seed"], None),
-        ("evaluate-suite-wrong-type", [*suite_cmds["evaluate"], "--suite", "{tmp}/bad_type.toml"], ["name"], ONE_LINE_BUG),
+        ("evaluate-suite-wrong-type", [*suite_cmds["evaluate"], "--suite", "{tmp}/bad_type.toml"], ["name"], None),
         ("evaluate-suite-syntax-error", [*suite_cmds["evaluate"], "--suite", "{tmp}/bad_syntax.toml"], ["bad_syntax.toml"],
-         ONE_LINE_BUG),
-        ("reproduce-out-not-a-directory", ["reproduce", "--out", "/dev/null/x"], ["--out", "/dev/null/x"], OUT_BUG),
-        ("evaluate-out-not-a-directory", ["evaluate", "--suite", "test", "--policy", "paper", "--episodes", "2",
-                                          "--out", "/dev/null/x"], ["--out", "/dev/null/x"], OUT_BUG),
-        ("tune-out-not-a-directory", ["tune", "--method", "cma", "--budget", "50", "--episodes", "2",
-                                      "--out", "/dev/null/x"], ["--out", "/dev/null/x"], OUT_BUG),
+         None),
+        ("train-suite-syntax-error", [*suite_cmds["train"], "--suite", "{tmp}/bad_syntax.toml"], ["bad_syntax.toml"],
+         None),
     ]
+    for cmd, argv in [("reproduce", ["reproduce"]),
+                      ("evaluate", ["evaluate", "--suite", "test", "--policy", "paper", "--episodes", "2"]),
+                      ("compare", ["compare", "--suite", "test", "--policies", "paper,pid", "--episodes", "2"]),
+                      ("tune", ["tune", "--method", "cma", "--budget", "50", "--episodes", "2"]),
+                      ("train", ["train", *TRAIN_FAST, "--timesteps", "64"]),
+                      ("demo", ["demo", "--quick"])]:
+        c.append((f"{cmd}-out-not-a-directory", [*argv, "--out", "/dev/null/x"], ["--out"], None))
+    c.append(("bench-out-not-a-directory", ["bench", "--quick", "--out", "/dev/null/x"], ["--out"], BENCH_OUT_BUG))
+    c.append(("evaluate-out-is-a-file", ["evaluate", "--suite", "test", "--policy", "paper", "--episodes", "2",
+                                         "--out", "{tmp}/bad_range.toml"], ["--out"], None))
     return c
 
 

@@ -64,7 +64,8 @@ def _sb3_sequences(env: RovtuneVecEnv, table: np.ndarray, steps: int):
                                 not truncated, truncated))
                 seqs[i].append(("reset", obs[i].copy()))
                 assert set(info["metrics"]) == set(rovtune.METRIC_NAMES)
-                assert info["end_reason"] in (*rovtune.END_REASONS, "diverged")
+                assert info["end_reason"] in rovtune.END_REASONS[1:]  # not "running"
+                assert (info["end_reason"] == "time_limit") == truncated
                 assert info["episode"]["l"] >= 1
             else:
                 seqs[i].append(("step", obs[i].copy(), float(rew[i]), False, False))

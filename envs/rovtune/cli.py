@@ -10,8 +10,11 @@ Subcommands::
     rovtune bench     --out DIR
     rovtune demo      --out results              everything above in under 10 minutes
 
-``rovtune COMMAND --help`` explains each. Bad arguments exit with code 2 and a message
-naming the argument; a command whose optional dependencies are missing says which.
+``rovtune COMMAND --help`` explains each. Bad arguments exit with code 2 and a one-line
+message naming the argument (``rovtune COMMAND: error: ...``; argparse's checks, with the
+shared argument types of :mod:`rovtune.argtypes`, come first); multi-line messages of the
+native module, e.g. a TOML parse error with its source excerpt, are joined into that one
+line by :func:`one_line`. A command whose optional dependencies are missing says which.
 Subcommand modules are imported only when their command runs (``train`` and ``bench``
 only then), so ``rovtune --help`` is quick and works without stable-baselines3.
 """
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 from typing import Sequence
 
@@ -39,6 +43,27 @@ OPTIONAL = ("train", "bench")
 
 class UsageError(Exception):
     """A bad argument found after parsing; printed with the command name, exit code 2."""
+
+
+#: A line of a TOML parse error's source excerpt (``  |``, ``1 | name = "x``, ``  |   ^``).
+_EXCERPT_LINE = re.compile(r"^\s*\d*\s*\|")
+
+
+def one_line(message: object) -> str:
+    """``message`` on one line: blank lines and source-excerpt lines dropped, the rest joined
+    with ``": "`` (serde's ``in `field``` continuation with a space)."""
+    out = ""
+    for line in str(message).splitlines():
+        line = line.strip()
+        if not line or _EXCERPT_LINE.match(line):
+            continue
+        if not out:
+            out = line
+        elif line.startswith("in `"):
+            out += " " + line
+        else:
+            out += ": " + line
+    return out
 
 
 def _selected(argv: Sequence[str]) -> str | None:
@@ -116,7 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code = args.func(args)
     except errors as exc:
-        print(f"rovtune {args.command}: error: {exc}", file=sys.stderr)
+        print(f"rovtune {args.command}: error: {one_line(exc) or type(exc).__name__}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"rovtune {args.command}: interrupted", file=sys.stderr)

@@ -202,6 +202,8 @@ def compare(
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
+    from rovtune.argtypes import output_dir
+
     p = sub.add_parser(
         "compare", help="evaluate several policies on the same episodes and compare them paired",
         description=__doc__ + "\nPolicy specs: see `rovtune evaluate --help`.",
@@ -211,7 +213,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--policies", required=True, metavar="P1,P2,...",
                    help="comma-separated policy specs, each optionally LABEL=SPEC, e.g. "
                         "'paper,pid,tuned=optimized:results/tune/gains.json,oracle'")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", required=True, type=output_dir, metavar="DIR", help="output folder")
     p.add_argument("--reference", default="paper", help="label of the reference policy (default paper)")
     p.add_argument("--metric", default="iae_cross_track", help="metric of the table (default iae_cross_track)")
     _common_eval_args(p)
@@ -220,7 +222,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 
 def _common_eval_args(p) -> None:
-    from rovtune.harness import DEFAULT_BATCH, positive_int
+    from rovtune.argtypes import positive_int
+    from rovtune.harness import DEFAULT_BATCH
 
     p.add_argument("--episodes", type=positive_int, default=None, metavar="N",
                    help="override the suite's episode count")

@@ -161,11 +161,11 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    from rovtune.harness import positive_int
+    from rovtune.argtypes import output_dir, positive_int
 
     p = sub.add_parser("demo", help="reproduce, tune, train and compare in under 10 minutes (make demo)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", default="results", metavar="DIR", help="output folder (default results)")
+    p.add_argument("--out", default="results", type=output_dir, metavar="DIR", help="output folder (default results)")
     p.add_argument("--quick", action="store_true", help="tiny budgets: a smoke test of the whole pipeline")
     p.add_argument("--episodes", type=positive_int, default=None,
                    help="test-suite episodes of the comparison (default: all 500)")

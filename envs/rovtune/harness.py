@@ -37,6 +37,9 @@ from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
+# The argparse type used to live here; it is now in rovtune.argtypes with the others.
+from rovtune.argtypes import positive_int  # noqa: F401  (re-exported)
+
 FORMAT_VERSION = 1
 DEFAULT_BATCH = 256
 #: Width of the current-speed bins of the summaries and box plots (m/s).
@@ -47,19 +50,6 @@ DELAY_ENV = "ROVTUNE_HARNESS_BATCH_DELAY"
 
 class HarnessError(ValueError):
     """Bad harness input (suite, output folder, resume mismatch); the message says what."""
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
-    return v
 
 
 # --------------------------------------------------------------------------- suites
@@ -617,13 +607,14 @@ Policy specs:
 def add_parser(sub):
     import argparse
 
+    from rovtune.argtypes import output_dir
     from rovtune.compare import _common_eval_args
 
     p = sub.add_parser("evaluate", help="evaluate one policy on a suite (episodes.csv, summary.json, plots)",
                        description=_EVAL_DOC, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--suite", required=True, help="built-in suite name (paper, train, test, stress) or TOML file")
     p.add_argument("--policy", required=True, metavar="SPEC", help="policy spec (see above)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", required=True, type=output_dir, metavar="DIR", help="output folder")
     p.add_argument("--trajectories", type=int, choices=range(0, 17), default=4, metavar="K",
                    help="episodes drawn in trajectories.png (default 4; 0: none)")
     _common_eval_args(p)

@@ -97,13 +97,15 @@ def reproduce(out: str | os.PathLike, *, plots: bool = True) -> dict:
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
+    from rovtune.argtypes import output_dir
+
     p = sub.add_parser(
         "reproduce",
         help="the paper scenario (SPEC section 7): PID vs hybrid fuzzy P+ID, metrics and figs 2-5",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
+    p.add_argument("--out", required=True, type=output_dir, metavar="DIR", help="output folder (created if missing)")
     p.add_argument("--no-plots", action="store_true", help="write metrics.json only")
     p.set_defaults(func=run)
     return p

@@ -23,14 +23,8 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
 import rovtune
-from rovtune.envs.options import (
-    SINGLE_ENV_OPTIONS,
-    ScenarioOverrides,
-    parse_options,
-    resolve_suite,
-    suite_label,
-)
-from rovtune.envs.tuning import check_batch_args, end_reason_names, engine_kwargs
+from rovtune.envs.options import SINGLE_ENV_OPTIONS, ScenarioOverrides, parse_options, suite_label
+from rovtune.envs.tuning import build_engine, check_batch_args, end_reason_names
 
 __all__ = ["RovtuneVecEnv"]
 
@@ -53,9 +47,10 @@ class RovtuneVecEnv(VecEnv):
     ``VecMonitor`` works but SB3 warns that the statistics are overwritten; pass
     ``monitor=False`` to leave the bookkeeping to ``VecMonitor``.
     ``infos[i]["metrics"]`` (SPEC section 8 metrics of the episode), ``["end_reason"]`` and
-    ``["is_success"]`` are always added at the end of an episode. ``end_reason`` is a name of
-    :data:`rovtune.END_REASONS`, or ``"diverged"`` (corridor or non-finite state) when the
-    engine no longer reports which after its same-step reset.
+    ``["is_success"]`` are always added at the end of an episode. ``end_reason`` is the name
+    in :data:`rovtune.END_REASONS` of why the episode ended (``"time_limit"``, ``"corridor"``
+    or ``"non_finite"``; from the engine's ``info()["last_end_reason"]``, which survives the
+    same-step reset).
 
     Buffers: the ``infos`` list and its dicts are reused from step to step (the dicts of the
     environments that ended in the previous step are cleared); observations, rewards and dones
@@ -89,17 +84,17 @@ class RovtuneVecEnv(VecEnv):
         render_mode: str | None = None,
     ) -> None:
         check_batch_args(render_mode, num_envs)
-        base = resolve_suite(suite)
-        self._kwargs = engine_kwargs(
+        base, self._kwargs, self.engine = build_engine(
+            suite,
+            num_envs,
+            threads=threads,
+            autoreset="same_step",
             decision_periods=decision_periods,
             action_mode=action_mode,
             gain_ranges=gain_ranges,
             residual_scale=residual_scale,
             controller=controller,
             reward_weights=reward_weights,
-        )
-        self.engine = rovtune.Engine(
-            base, int(num_envs), threads=threads, autoreset="same_step", **self._kwargs
         )
         self.suite_name = suite_label(suite)
         self.num_envs = int(num_envs)  # needed by get_attr inside super().__init__
@@ -140,9 +135,9 @@ class RovtuneVecEnv(VecEnv):
         seeds_list = self._seeds
         has_seed = np.array([s is not None for s in seeds_list], dtype=np.bool_)
         if has_seed.any():
-            bad = [s for s in seeds_list if s is not None and (not isinstance(s, (int, np.integer)) or s < 0)]
+            bad = [s for s in seeds_list if s is not None and not _valid_seed(s)]
             if bad:
-                raise rovtune.ConfigError(f"seed: expected non-negative ints, got {bad[0]!r}")
+                raise rovtune.ConfigError(f"seed: expected ints in [0, 2**64), got {bad[0]!r}")
         self._scenario.commit(self.engine, suite, overrides)
         t0 = time.perf_counter()
         if has_seed.all():
@@ -257,11 +252,9 @@ class RovtuneVecEnv(VecEnv):
         metrics = self.engine.episode_metrics()
         names = list(metrics)
         columns = np.stack([metrics[k][idx] for k in names], axis=1).tolist()
-        codes = self.engine.info()["end_reason"][idx]
-        reasons = end_reason_names(codes)
-        for j, i in enumerate(idx.tolist()):
-            if codes[j] == 0:  # the same-step reset already cleared the reason of the ended episode
-                reasons[j] = "time_limit" if truncated[i] and not terminated[i] else "diverged"
+        # The same-step reset already started the next episode (its ``end_reason`` is
+        # "running"); ``last_end_reason`` is why the episode that just ended ended.
+        reasons = end_reason_names(self.engine.info()["last_end_reason"][idx])
         success = metrics.get("success")
         now = round(time.time() - self._t_start, 6)
         infos = self._infos
@@ -296,6 +289,13 @@ class RovtuneVecEnv(VecEnv):
         pose.append(state["x"][i], state["y"][i], state["psi"][i])
         title = f"{self.suite_name} env {i}  t = {float(state['time'][i]):.1f} s"
         return self._renderer.render(self.engine.path_points(i), pose, title)
+
+
+def _valid_seed(seed: Any) -> bool:
+    """A Python or numpy integer (not a bool) in [0, 2**64)."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        return False
+    return 0 <= int(seed) < 2**64
 
 
 class _EnvView:

@@ -250,39 +250,41 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def _add_arguments(parser: argparse.ArgumentParser) -> None:
+    from rovtune.argtypes import non_negative_int, output_dir, positive_int
+
     parser.add_argument("--algo", choices=ALGOS, default="ppo", help="algorithm (default: ppo)")
     parser.add_argument("--hyperparams", default=None, metavar="YAML",
                         help="rl-zoo3-style hyperparameter file (default: agents/hyperparams/{algo}.yml "
                         "if it exists, else built-in defaults)")
-    parser.add_argument("--timesteps", type=int, default=None,
+    parser.add_argument("--timesteps", type=positive_int, default=None,
                         help="environment steps to train (default: n_timesteps of the YAML; "
                         "with --resume: steps to add)")
-    parser.add_argument("--num-envs", type=int, default=None, help="parallel environments (default: n_envs)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed of agent and training episodes")
+    parser.add_argument("--num-envs", type=positive_int, default=None, help="parallel environments (default: n_envs)")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="random seed of agent and training episodes")
     parser.add_argument("--suite", default=None, help="training suite: builtin name or TOML path (default: train)")
     parser.add_argument("--eval-suite", default="test", help="held-out evaluation suite (default: test)")
-    parser.add_argument("--eval-episodes", type=int, default=None,
+    parser.add_argument("--eval-episodes", type=non_negative_int, default=None,
                         help="episodes of the final evaluation (default: all of the eval suite; 0: skip)")
     parser.add_argument("--action-mode", choices=("absolute", "residual", "extended"), default=None,
                         help="action mapping (default: env_kwargs of the YAML)")
-    parser.add_argument("--decision-periods", type=int, default=None,
+    parser.add_argument("--decision-periods", type=positive_int, default=None,
                         help="control periods per decision step (default: env_kwargs of the YAML)")
-    parser.add_argument("--out", default=None, help="output folder (default: logs/{algo}_s{seed})")
+    parser.add_argument("--out", default=None, type=output_dir, help="output folder (default: logs/{algo}_s{seed})")
     parser.add_argument("--resume", default=None, metavar="CHECKPOINT",
                         help="continue training from a model .zip (a checkpoint or a run's model.zip)")
     parser.add_argument("--init-gains", default=None, metavar="paper|JSON",
                         help="PPO only: start the policy's mean action at these gains ('paper' or a "
                         "gains JSON with 'gain_vector', e.g. from rovtune tune)")
-    parser.add_argument("--threads", type=int, default=None, help="engine worker threads (default: all cores)")
-    parser.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (default: 1)")
-    parser.add_argument("--checkpoint-every", type=int, default=100000,
+    parser.add_argument("--threads", type=positive_int, default=None, help="engine worker threads (default: all cores)")
+    parser.add_argument("--torch-threads", type=positive_int, default=1, help="torch CPU threads (default: 1)")
+    parser.add_argument("--checkpoint-every", type=non_negative_int, default=100000,
                         help="environment steps between checkpoints (default: 100000; 0: none)")
-    parser.add_argument("--val-every", type=int, default=0,
+    parser.add_argument("--val-every", type=non_negative_int, default=0,
                         help="environment steps between validations on held-out training-suite "
                         "episodes (default: 0, no validation)")
-    parser.add_argument("--val-episodes", type=int, default=200,
+    parser.add_argument("--val-episodes", type=positive_int, default=200,
                         help="validation episodes (default: 200)")
-    parser.add_argument("--val-seed", type=int, default=5000000,
+    parser.add_argument("--val-seed", type=non_negative_int, default=5000000,
                         help="base seed of the validation episodes: the training suite with this "
                         "base_seed (default: 5000000, disjoint from train and test seeds)")
     parser.add_argument("--keep-last", action="store_true",
@@ -290,7 +292,7 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
                         "best validated one; the other is kept as last_model.zip / best_model.zip)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
-    parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (default: 0)")
+    parser.add_argument("--verbose", type=non_negative_int, default=0, help="SB3 verbosity (default: 0)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -339,6 +341,8 @@ def run(args: argparse.Namespace) -> int:
         env_kwargs["decision_periods"] = args.decision_periods
     num_envs = int(args.num_envs if args.num_envs is not None else section.get("n_envs", 16))
     timesteps = int(float(args.timesteps if args.timesteps is not None else section.get("n_timesteps", 100000)))
+    if timesteps < 1:  # --timesteps is checked by argparse; this is the YAML's n_timesteps
+        raise rovtune.ConfigError(f"hyperparams: n_timesteps: expected a positive integer, got {timesteps}")
     section["n_envs"], section["n_timesteps"] = num_envs, timesteps
     section["env_kwargs"] = {k: env_kwargs[k] for k in ENV_KWARGS}
     out = Path(args.out or f"logs/{args.algo}_s{args.seed}")

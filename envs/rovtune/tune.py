@@ -408,7 +408,7 @@ def summary_text(rec: dict) -> str:
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    from rovtune.harness import positive_int
+    from rovtune.argtypes import non_negative_int, output_dir, positive_float, positive_int
 
     p = sub.add_parser(
         "tune", help="optimise fixed fuzzy gains (or a gain schedule) offline with CMA-ES or Optuna TPE",
@@ -418,10 +418,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--suite", default="train", help="built-in suite name or TOML file (default: train)")
     p.add_argument("--budget", type=positive_int, required=True, metavar="N",
                    help="episode simulations to spend (candidates x tuning episodes)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--out", required=True, type=output_dir, metavar="DIR", help="output folder")
     p.add_argument("--episodes", type=positive_int, default=DEFAULT_EPISODES, metavar="M",
                    help=f"tuning episodes: the first M of the suite (default {DEFAULT_EPISODES})")
-    p.add_argument("--validate", type=int, default=DEFAULT_VALIDATE, metavar="V",
+    p.add_argument("--validate", type=non_negative_int, default=DEFAULT_VALIDATE, metavar="V",
                    help=f"held-out validation episodes after the tuning ones (default {DEFAULT_VALIDATE}; 0: none)")
     p.add_argument("--schedule", action="store_true",
                    help="optimise a (u_cmd, current speed) gain table instead of constant gains")
@@ -429,8 +429,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--init", metavar="GAINS.json", help="start from these gains instead of the paper's")
     p.add_argument("--popsize", type=positive_int, default=DEFAULT_POPSIZE,
                    help=f"CMA-ES population / TPE batch size (default {DEFAULT_POPSIZE})")
-    p.add_argument("--sigma0", type=float, default=0.2, help="CMA-ES initial step in unit coordinates (default 0.2)")
-    p.add_argument("--seed", type=int, default=0, help="optimiser seed (default 0)")
+    p.add_argument("--sigma0", type=positive_float, default=0.2, help="CMA-ES initial step in unit coordinates (default 0.2)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="optimiser seed (default 0)")
     p.add_argument("--threads", type=positive_int, default=None, help="engine threads (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)

@@ -6,6 +6,11 @@ decision interval, computes reward, termination, truncation and the observation.
 adds Gymnasium's conventions (seeding through ``reset``, Python scalars, info dicts), reset
 options (:mod:`rovtune.envs.options`) and ``rgb_array`` rendering (:mod:`rovtune.envs.render`).
 
+It also holds the helpers shared with :class:`~rovtune.envs.vector.FuzzyPidTuningVectorEnv` and
+:class:`rovtune.sb3.RovtuneVecEnv`: :func:`build_engine` (the one place where an environment
+resolves its suite and creates its engine), :func:`check_render_mode`, :func:`check_batch_args`
+and :func:`end_reason_names`.
+
 The documentation tables (observation entries) are generated from the engine's own constants
 (:data:`rovtune.OBS_NAMES` and friends) when this module is imported, so they cannot drift from
 the native code.
@@ -15,7 +20,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
-from typing import Any, SupportsFloat
+from typing import Any, NamedTuple, SupportsFloat
 
 import gymnasium
 import numpy as np
@@ -68,28 +73,55 @@ def fill_doc(doc: str | None) -> str:
     return (doc or "").replace(_OBS_TABLE_MARK, observation_table().lstrip())
 
 
-def check_batch_args(render_mode: str | None, num_envs: Any) -> int:
-    """Validate the ``render_mode`` and ``num_envs`` of a batched env; returns ``num_envs``."""
+def check_render_mode(render_mode: str | None) -> None:
+    """Raise :class:`rovtune.ConfigError` unless ``render_mode`` is ``None`` or in :data:`RENDER_MODES`."""
     if render_mode is not None and render_mode not in RENDER_MODES:
         raise rovtune.ConfigError(
             f"render_mode: {render_mode!r} is not one of {list(RENDER_MODES)} or None"
         )
+
+
+def check_batch_args(render_mode: str | None, num_envs: Any) -> int:
+    """Validate the ``render_mode`` and ``num_envs`` of a batched env; returns ``num_envs``."""
+    check_render_mode(render_mode)
     if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
         raise rovtune.ConfigError(f"num_envs: expected a positive int, got {num_envs!r}")
     return int(num_envs)
 
 
-def engine_kwargs(
+class EngineSetup(NamedTuple):
+    """What :func:`build_engine` returns."""
+
+    #: The resolved ``suite`` argument: the environment's base suite.
+    base: rovtune.Suite
+    #: The engine keyword arguments besides ``threads`` and ``autoreset``, kept for ``config()``.
+    kwargs: dict[str, Any]
+    #: The engine holding all of the environment's sub-environments.
+    engine: rovtune.Engine
+
+
+def build_engine(
+    suite: str | os.PathLike[str] | rovtune.Suite,
+    num_envs: int,
     *,
+    threads: int | None,
+    autoreset: str,
     decision_periods: int,
     action_mode: str,
     gain_ranges: Mapping[str, Sequence[float]] | None,
     residual_scale: float,
     controller: str,
     reward_weights: Mapping[str, float] | None,
-) -> dict[str, Any]:
-    """The keyword arguments the environments pass on to :class:`rovtune.Engine`."""
-    return {
+) -> EngineSetup:
+    """Resolve ``suite`` and create the :class:`rovtune.Engine` of a rovtune environment.
+
+    The one place where :class:`FuzzyPidTuningEnv` (1 env, ``autoreset="disabled"``),
+    :class:`~rovtune.envs.vector.FuzzyPidTuningVectorEnv` (``"next_step"``) and
+    :class:`rovtune.sb3.RovtuneVecEnv` (``"same_step"``) build their engine.
+    Raises :class:`rovtune.ConfigError` for a bad suite or engine argument.
+    """
+    base = resolve_suite(suite)
+    kwargs = {  # copies of the caller's mappings (the environment's config() must not alias them)
         "decision_periods": decision_periods,
         "action_mode": action_mode,
         "gain_ranges": None if gain_ranges is None else {k: tuple(v) for k, v in gain_ranges.items()},
@@ -97,6 +129,8 @@ def engine_kwargs(
         "controller": controller,
         "reward_weights": None if reward_weights is None else dict(reward_weights),
     }
+    engine = rovtune.Engine(base, int(num_envs), threads=threads, autoreset=autoreset, **kwargs)
+    return EngineSetup(base, kwargs, engine)
 
 
 def end_reason_names(codes: np.ndarray) -> list[str]:
@@ -231,12 +265,12 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         reward_weights: Mapping[str, float] | None = None,
         render_mode: str | None = None,
     ) -> None:
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise rovtune.ConfigError(
-                f"render_mode: {render_mode!r} is not one of {list(RENDER_MODES)} or None"
-            )
-        base = resolve_suite(suite)
-        self._kwargs = engine_kwargs(
+        check_render_mode(render_mode)
+        base, self._kwargs, self.engine = build_engine(
+            suite,
+            1,
+            threads=1,
+            autoreset="disabled",
             decision_periods=decision_periods,
             action_mode=action_mode,
             gain_ranges=gain_ranges,
@@ -244,7 +278,6 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             controller=controller,
             reward_weights=reward_weights,
         )
-        self.engine = rovtune.Engine(base, 1, threads=1, autoreset="disabled", **self._kwargs)
         self.suite_name = suite_label(suite)
         self.render_mode = render_mode
         self._scenario = ScenarioOverrides(base)
@@ -275,7 +308,8 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         seeds = None
         if seed is not None or not self._seeded:
             seeds = seed_array(seed, 1, self.np_random)  # validates the seed
-        super().reset(seed=seed)
+        # Gymnasium accepts only Python ints; numpy integers passed the check above.
+        super().reset(seed=None if seed is None else int(seed))
         self._scenario.commit(self.engine, suite, overrides)
         obs = self.engine.reset(seeds=seeds)
         self._seeded = True

@@ -26,11 +26,10 @@ from rovtune.envs.options import (
     ScenarioOverrides,
     check_reset_mask,
     parse_options,
-    resolve_suite,
     seed_array,
     suite_label,
 )
-from rovtune.envs.tuning import RENDER_MODES, check_batch_args, end_reason_names, engine_kwargs, fill_doc
+from rovtune.envs.tuning import RENDER_MODES, build_engine, check_batch_args, end_reason_names, fill_doc
 
 
 class FuzzyPidTuningVectorEnv(VectorEnv):
@@ -137,17 +136,17 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
         step_info: bool = False,
     ) -> None:
         check_batch_args(render_mode, num_envs)
-        base = resolve_suite(suite)
-        self._kwargs = engine_kwargs(
+        base, self._kwargs, self.engine = build_engine(
+            suite,
+            num_envs,
+            threads=threads,
+            autoreset="next_step",
             decision_periods=decision_periods,
             action_mode=action_mode,
             gain_ranges=gain_ranges,
             residual_scale=residual_scale,
             controller=controller,
             reward_weights=reward_weights,
-        )
-        self.engine = rovtune.Engine(
-            base, int(num_envs), threads=threads, autoreset="next_step", **self._kwargs
         )
         self.num_envs = int(num_envs)
         self.suite_name = suite_label(suite)
@@ -188,8 +187,10 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
         if mask is not None and self._needs_reset:
             raise rovtune.StateError("reset(): options['reset_mask'] needs a full reset() first")
         suite = self._scenario.prepare(overrides)  # may raise: nothing changed yet
-        seeds = self._seeds(seed)
-        super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
+        seeds = self._seeds(seed)  # validates the seed(s)
+        # Gymnasium accepts only Python ints (numpy integers passed the check above); a list
+        # of seeds leaves the vector env's own generator alone.
+        super().reset(seed=int(seed) if _is_int(seed) else None)
         self._scenario.commit(self.engine, suite, overrides)
         obs = self.engine.reset(seeds=seeds, mask=mask)
         self._seeded = True
@@ -274,15 +275,20 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
     def _seeds(self, seed: int | Sequence[int] | None) -> np.ndarray | None:
         if seed is None:
             return None if self._seeded else seed_array(None, self.num_envs, self.np_random)
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+        if _is_int(seed):
             return seed_array(int(seed), self.num_envs, self.np_random)
-        seeds = list(seed)  # type: ignore[arg-type]
+        try:
+            seeds = list(seed)
+        except TypeError:  # a float, a bool, ...
+            raise rovtune.ConfigError(
+                f"seed: expected a non-negative int or {self.num_envs} of them, got {seed!r}"
+            ) from None
         if len(seeds) != self.num_envs:
             raise rovtune.ConfigError(
                 f"seed: expected an int or {self.num_envs} seeds, got {len(seeds)} seeds"
             )
         for s in seeds:
-            if isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer)) or s < 0:
+            if not _is_int(s) or s < 0:
                 raise rovtune.ConfigError(f"seed: expected non-negative ints, got {s!r}")
         return np.asarray(seeds, dtype=np.uint64)
 
@@ -346,6 +352,11 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
+
+
+def _is_int(value: Any) -> bool:
+    """A Python or numpy integer, not a bool."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
 FuzzyPidTuningVectorEnv.__doc__ = fill_doc(FuzzyPidTuningVectorEnv.__doc__)
