@@ -471,9 +471,6 @@ def test_envs_close_twice_and_calls_after_close():
 # --------------------------------------------------------------------------- (e) CLI
 SUBCOMMANDS = ("reproduce", "evaluate", "compare", "tune", "train", "bench", "demo")
 TRAIN_FAST = ["--eval-episodes", "1", "--no-progress", "--no-tensorboard"]
-BENCH_OUT_BUG = ("BUG (envs/rovtune/bench.py): bench --out is type=Path, not rovtune.argtypes.output_dir, so an --out "
-                 "that cannot be created ends in a traceback (NotADirectoryError, exit 1), not exit 2")
-
 
 def _cases():
     """(id, argv with {tmp}/{o} placeholders, words one of which the error line must contain, xfail)."""
@@ -535,7 +532,7 @@ def _cases():
                       ("train", ["train", *TRAIN_FAST, "--timesteps", "64"]),
                       ("demo", ["demo", "--quick"])]:
         c.append((f"{cmd}-out-not-a-directory", [*argv, "--out", "/dev/null/x"], ["--out"], None))
-    c.append(("bench-out-not-a-directory", ["bench", "--quick", "--out", "/dev/null/x"], ["--out"], BENCH_OUT_BUG))
+    c.append(("bench-out-not-a-directory", ["bench", "--quick", "--out", "/dev/null/x"], ["--out"], None))
     c.append(("evaluate-out-is-a-file", ["evaluate", "--suite", "test", "--policy", "paper", "--episodes", "2",
                                          "--out", "{tmp}/bad_range.toml"], ["--out"], None))
     return c

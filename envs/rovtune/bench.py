@@ -97,6 +97,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from rovtune.argtypes import non_negative_float, output_dir, positive_int
+
 SCHEMA = "rovtune-bench/2"
 TARGETS = {
     "vector_env_over_engine_step": 0.9,
@@ -127,39 +129,17 @@ INTERPRETATION = (
 )
 
 
-def _positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
-    return v
-
-
-def _seconds(text: str) -> float:
-    """argparse type: a finite number >= 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative number of seconds, got {text!r}") from None
-    if not math.isfinite(v) or v < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative number of seconds, got {text!r}")
-    return v
-
-
 # --------------------------------------------------------------------------------- CLI glue
 def _add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="tiny sizes and durations (for tests)")
-    p.add_argument("--threads", type=_positive_int, default=None, help="engine worker threads (default: all cores)")
-    p.add_argument("--out", type=Path, default=None, help="directory to write bench.json into")
+    p.add_argument("--threads", type=positive_int, default=None, help="engine worker threads (default: all cores)")
+    p.add_argument("--out", type=output_dir, default=None, help="directory to write bench.json into")
     p.add_argument("--suite", default="train", help="builtin suite name or suite TOML (default: train)")
     p.add_argument(
         "--all-paths", action="store_true", help="keep the suite's path kinds (default: circles only, like numpy)"
     )
     p.add_argument(
-        "--min-time", type=_seconds, default=None, metavar="SECONDS",
+        "--min-time", type=non_negative_float, default=None, metavar="SECONDS",
         help="seconds to repeat each measurement for (>= 0; default 1, 0 with --quick)",
     )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
