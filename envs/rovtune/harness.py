@@ -41,7 +41,7 @@ import numpy as np
 from rovtune.argtypes import positive_int  # noqa: F401  (re-exported)
 
 FORMAT_VERSION = 1
-DEFAULT_BATCH = 256
+DEFAULT_BATCH = 1024
 #: Width of the current-speed bins of the summaries and box plots (m/s).
 CURRENT_BIN_WIDTH = 0.1
 #: Test aid: seconds to sleep after each finished batch (used by the kill-and-resume test).
@@ -151,14 +151,18 @@ def run_batch(suite, policy, episodes: Sequence[int], threads: int | None = None
         mets = eng.episode_metrics()
     finally:
         eng.close()
-    lines = []
-    for j, ep in enumerate(episodes):
-        cells = [str(ep), str(int(seeds[j])), _path_name(scen["path_kind"][j])]
-        cells += [fmt(scen[k][j]) for k in rt.SCENARIO_NAMES]
-        cells += [fmt(mets[k][j]) for k in rt.METRIC_NAMES]
-        cells += [fmt(v) for v in used[j]]
-        lines.append(",".join(cells) + "\n")
-    return lines
+    # formatted column by column (same text as fmt() per cell, without a call per cell)
+    cols = [[str(ep) for ep in episodes], [str(int(s)) for s in seeds],
+            [_path_name(k) for k in np.asarray(scen["path_kind"], dtype=np.float64).tolist()]]
+    cols += [_fmt_column(scen[k]) for k in rt.SCENARIO_NAMES]
+    cols += [_fmt_column(mets[k]) for k in rt.METRIC_NAMES]
+    cols += [_fmt_column(used[:, g]) for g in range(used.shape[1])]
+    return [",".join(row) + "\n" for row in zip(*cols)]
+
+
+def _fmt_column(values) -> list[str]:
+    """:func:`fmt` of every entry of a 1-d array."""
+    return [repr(v) if v == v else "" for v in np.asarray(values, dtype=np.float64).tolist()]
 
 
 def _decision_loop(eng, policy, obs) -> np.ndarray:

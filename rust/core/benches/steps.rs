@@ -13,7 +13,11 @@ use rovtune_core::{Engine, EngineConfig, Suite};
 const PERIODS: u32 = 50;
 
 fn bench(c: &mut Criterion) {
-    println!("state bytes per environment: {}", Engine::state_bytes_per_env());
+    println!(
+        "state bytes per environment: {} (updated every period; plus a {} B scenario record read once per call, and the path)",
+        Engine::state_bytes_per_env(),
+        Engine::scenario_bytes_per_env()
+    );
     let quick = std::env::var("ROVTUNE_BENCH_QUICK").is_ok();
     let mut g = c.benchmark_group("control_steps");
     if quick {

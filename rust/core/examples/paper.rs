@@ -14,7 +14,7 @@ fn main() -> Result<(), rovtune_core::Error> {
         let mut obs = vec![0f32; OBS_DIM];
         e.reset(Some(&[0]), None, &mut obs)?;
         e.run_gains(&PAPER_GAINS)?;
-        rows.push(e.visit(|_, b, l, _| b.last_metrics.iter().map(|m| m[l]).collect::<Vec<_>>()).remove(0));
+        rows.push(e.last_metrics()[0].to_vec());
     }
     for (i, name) in METRIC_NAMES.iter().enumerate() {
         println!("{:<22}{:>14.6}{:>14.6}", name, rows[0][i], rows[1][i]);

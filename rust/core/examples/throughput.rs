@@ -22,5 +22,10 @@ fn main() {
         e.step(Input::Gains(&gains), out).unwrap();
     }
     let dt = t0.elapsed().as_secs_f64();
-    println!("{:.3} M control steps/s", (n * steps * periods as usize) as f64 / dt / 1e6);
+    println!(
+        "{:.3} M control steps/s ({} B state/env, {} B scenario record/env)",
+        (n * steps * periods as usize) as f64 / dt / 1e6,
+        Engine::state_bytes_per_env(),
+        Engine::scenario_bytes_per_env()
+    );
 }

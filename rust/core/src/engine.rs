@@ -220,14 +220,10 @@ impl Engine {
             None
         };
         let nb = n.div_ceil(W);
-        let ctx = Ctx { t: suite.control_period, n_sub: suite.substeps, controller: cfg.controller };
+        let ctx = Ctx::new(suite.control_period, suite.substeps, cfg.controller);
         let vehicles = vec![suite.vehicle.clone()];
-        let mut blocks = vec![Block::default(); nb];
-        for b in blocks.iter_mut() {
-            for i in 0..NUM_GAINS {
-                b.gains_unit[i] = [map.paper_unit[i]; W];
-            }
-        }
+        let blocks = vec![Block::default(); nb];
+        let fresh = Scenario { last_metrics: [Real::NAN; kernel::NUM_METRICS], ..Scenario::default() };
         Ok(Engine {
             cfg,
             map,
@@ -236,7 +232,7 @@ impl Engine {
             suite_vehicle: 0,
             n,
             blocks,
-            scen: vec![Scenario::default(); nb * W],
+            scen: vec![fresh; nb * W],
             pool,
             pool_pid: std::process::id(),
             threads,
@@ -282,9 +278,23 @@ impl Engine {
     pub fn max_decisions(&self) -> u32 {
         self.suite.samples().div_ceil(self.cfg.decision_periods)
     }
-    /// Bytes of simulation state per environment (the block, without the path).
+    /// Bytes of simulation state per environment that the kernel updates every control
+    /// period (the [`Block`] share of one env). The per-episode constants, the last episode's
+    /// metrics and the path live beside it in the env's [`Scenario`]
+    /// ([`Engine::scenario_bytes_per_env`] plus the path's pieces).
     pub fn state_bytes_per_env() -> usize {
         std::mem::size_of::<Block>() / W
+    }
+    /// Fixed bytes of an env's [`Scenario`] record (read once per block call, not every
+    /// period), without the path's heap-allocated pieces (40 bytes each).
+    pub fn scenario_bytes_per_env() -> usize {
+        std::mem::size_of::<Scenario>()
+    }
+    /// Metrics of each env's last ended episode ([`kernel::METRIC_NAMES`] order; NaN before
+    /// any episode ended).
+    pub fn last_metrics(&self) -> Vec<[Real; kernel::NUM_METRICS]> {
+        let t = self.ctx.t;
+        self.visit(|_, b, l, sc| kernel::last_metrics(b, l, sc, t))
     }
     /// Use `suite` for episodes started from now on. The control period and substeps must
     /// match the engine's.
@@ -499,11 +509,11 @@ impl Engine {
                 for l in 0..W {
                     let i = base + l;
                     if i < sh.n && !b.done[l] {
-                        set_gains(b, l, &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], &sh, None);
+                        set_gains(b, l, &sc[l], &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], &sh);
                         running[l] = true;
                     }
                 }
-                let c = Coeffs::gather(sh.vehicles, &b.vehicle);
+                let c = Coeffs::gather(sh.vehicles, &b.vehicle, sc);
                 run_block(b, sc, &c, &sh.ctx, &mut running);
             }
         });
@@ -546,9 +556,10 @@ impl Engine {
         let mut out = Vec::with_capacity(self.n);
         for (bi, b) in self.blocks.iter().enumerate() {
             let mut bb = b.clone();
-            let c = Coeffs::gather(sh.vehicles, &bb.vehicle);
+            let sc = &self.scen[bi * W..bi * W + W];
+            let c = Coeffs::gather(sh.vehicles, &bb.vehicle, sc);
             let mut smp = Sample::default();
-            kernel::path_pass(&mut bb, &self.scen[bi * W..bi * W + W], &[true; W], &mut smp);
+            kernel::path_pass(&mut bb, sc, &c, &[true; W], &mut smp);
             let _ = kernel::guidance_pass(&bb, &c, &sh.ctx, &mut smp);
             for l in 0..W {
                 if bi * W + l < self.n {
@@ -582,13 +593,13 @@ impl Engine {
         let (bi, l) = (env / W, env % W);
         let (sh, _, blocks, scen) = self.parts();
         let b = &mut blocks[bi];
-        set_gains(b, l, gains, &sh, None);
         let sc = &scen[bi * W..bi * W + W];
-        let c = Coeffs::gather(sh.vehicles, &b.vehicle);
+        set_gains(b, l, &sc[l], gains, &sh);
+        let c = Coeffs::gather(sh.vehicles, &b.vehicle, sc);
         let mut running = [false; W];
         running[l] = !b.done[l];
         let mut smp = Sample::default();
-        let mut rows = Vec::with_capacity(b.n_total[l] as usize);
+        let mut rows = Vec::with_capacity(sc[l].consts.n_total.min(1e7) as usize);
         while running[l] {
             let before = b.clone();
             kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
@@ -662,7 +673,7 @@ impl Engine {
                 if b.vehicle[l] as usize >= snap.vehicles.len() || sc.path.pieces.is_empty() || b.piece[l] as usize >= sc.path.pieces.len() {
                     return Err(corrupt("lane references"));
                 }
-                if sc.path.length.is_nan() || sc.path.length <= 0.0 || b.n_total[l].is_nan() || b.n_total[l] < 1.0 {
+                if sc.path.length.is_nan() || sc.path.length <= 0.0 || sc.consts.n_total.is_nan() || sc.consts.n_total < 1.0 {
                     return Err(corrupt("path or clock"));
                 }
             }
@@ -700,23 +711,19 @@ struct BlockResult {
     reset_now: [bool; W],
 }
 
-/// Set lane `l`'s gains (and their normalised coordinates `unit`, computed when not given),
-/// and certify them unless nothing changed.
-fn set_gains(b: &mut Block, l: usize, g: &[Real], sh: &Shared, unit: Option<&[Real; NUM_GAINS]>) {
+/// Set lane `l`'s gains (episode `sc`) and certify them unless nothing changed.
+fn set_gains(b: &mut Block, l: usize, sc: &Scenario, g: &[Real], sh: &Shared) {
     let mut gv = [0.0; NUM_GAINS];
     gv.copy_from_slice(&g[..NUM_GAINS]);
     for i in 0..NUM_GAINS {
         b.gains[i][l] = gv[i];
-        b.gains_unit[i][l] = match unit {
-            Some(z) => z[i],
-            None => sh.map.to_unit(i, gv[i]),
-        };
     }
+    let (u_cmd, u_after) = (sc.consts.u_cmd, sc.consts.u_cmd_after);
     let veh = &sh.vehicles[b.vehicle[l] as usize];
     let c = sh.cfg.controller;
     // FNV-1a over the bits of everything the certificate depends on
     let mut key: u64 = 0xcbf2_9ce4_8422_2325;
-    for x in gv.iter().chain([b.u_cmd[l], b.u_cmd_after[l], b.vehicle[l] as Real].iter()) {
+    for x in gv.iter().chain([u_cmd, u_after, b.vehicle[l] as Real].iter()) {
         key = (key ^ x.to_bits()).wrapping_mul(0x0000_0100_0000_01b3);
     }
     let key = key | 1; // 0 means "none yet"
@@ -725,8 +732,8 @@ fn set_gains(b: &mut Block, l: usize, g: &[Real], sh: &Shared, unit: Option<&[Re
     }
     b.cert_key[l] = key;
     let cert = |u: Real| if certify::certified(veh, u, &gv, c) { 1.0 } else { 0.0 };
-    b.certified[l] = cert(b.u_cmd[l]);
-    b.certified_after[l] = if b.u_cmd_after[l] == b.u_cmd[l] { b.certified[l] } else { cert(b.u_cmd_after[l]) };
+    b.certified[l] = cert(u_cmd);
+    b.certified_after[l] = if u_after == u_cmd { b.certified[l] } else { cert(u_after) };
 }
 
 /// Move `g` towards the paper gains (in normalised coordinates) until it is certified at
@@ -753,12 +760,13 @@ fn project(g: &mut [Real; NUM_GAINS], veh: &Vehicle, u: Real, sh: &Shared) {
 }
 
 fn reset_one(b: &mut Block, l: usize, sc: &mut Scenario, sh: &Shared, seed: u64, episode: u64) {
+    sc.last_metrics = kernel::last_metrics(b, l, sc, sh.ctx.t);
     let mut rng = crate::suite::episode_rng(seed, episode);
     sh.suite.sample_into(&mut rng, sc);
     kernel::reset_lane(b, l, sc, sh.suite, sh.suite_vehicle, rng);
     b.seed[l] = seed;
     b.episode[l] = episode;
-    set_gains(b, l, &PAPER_GAINS, sh, Some(&sh.map.paper_unit));
+    set_gains(b, l, sc, &PAPER_GAINS, sh);
 }
 
 /// Which instruction set the block kernels run with, detected once.
@@ -903,23 +911,20 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
             continue;
         }
         let mut g = [0.0; NUM_GAINS];
-        let mut z = [0.0; NUM_GAINS];
-        let mut known_unit = false;
         match input {
             Input::Actions(a) => {
+                let mut z = [0.0; NUM_GAINS];
                 sh.map.map_unit(&a[i * act_dim..(i + 1) * act_dim], &mut g, &mut z);
-                known_unit = true;
                 if sh.cfg.project_certified {
                     let t_now = b.k[l] * sh.ctx.t;
-                    let u = if t_now >= b.step_time[l] { b.u_cmd_after[l] } else { b.u_cmd[l] };
-                    let before = g;
+                    let k = &sc[l].consts;
+                    let u = if t_now >= k.step_time { k.u_cmd_after } else { k.u_cmd };
                     project(&mut g, &sh.vehicles[b.vehicle[l] as usize], u, sh);
-                    known_unit = g == before;
                 }
             }
             Input::Gains(gs) => g.copy_from_slice(&gs[i * NUM_GAINS..(i + 1) * NUM_GAINS]),
         }
-        set_gains(b, l, &g, sh, if known_unit { Some(&z) } else { None });
+        set_gains(b, l, &sc[l], &g, sh);
         b.i_ct[l] = 0.0;
         b.i_e2[l] = 0.0;
         b.i_d2[l] = 0.0;
@@ -929,7 +934,7 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
     }
     let stepped = running;
     if running.iter().any(|r| *r) {
-        let c = Coeffs::gather(sh.vehicles, &b.vehicle);
+        let c = Coeffs::gather(sh.vehicles, &b.vehicle, sc);
         let mut smp = Sample::default();
         for _ in 0..sh.cfg.decision_periods {
             kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
@@ -953,8 +958,8 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
         if b.done[l] {
             let diverged = matches!(b.end_reason[l], kernel::END_CORRIDOR | kernel::END_NON_FINITE);
             if diverged {
-                let remaining = (b.n_total[l] - b.k[l]).max(0.0) * t;
-                r -= w.divergence * b.corridor[l] * remaining / denom;
+                let remaining = (sc[l].consts.n_total - b.k[l]).max(0.0) * t;
+                r -= w.divergence * sc[l].consts.corridor * remaining / denom;
             }
             res.term[l] = diverged;
             res.trunc[l] = !diverged;
@@ -990,10 +995,10 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
 /// Observations of the lanes of a block at their current state (see [`OBS_NAMES`]).
 #[inline(always)]
 fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared) -> [[f32; OBS_DIM]; W] {
-    let c = Coeffs::gather(sh.vehicles, &b.vehicle);
+    let c = Coeffs::gather(sh.vehicles, &b.vehicle, sc);
     let mut smp = Sample::default();
     let all = [true; W];
-    kernel::path_pass(b, sc, &all, &mut smp);
+    kernel::path_pass(b, sc, &c, &all, &mut smp);
     let _ = kernel::guidance_pass(b, &c, &sh.ctx, &mut smp);
     let t = sh.ctx.t;
     let mut rows = [[0.0f32; OBS_DIM]; W];
@@ -1012,24 +1017,24 @@ fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared) -> [[f32; OBS_DIM]
             b.v[l] / 0.5,
             smp.vt[l] / 2.0,
             10.0 * smp.kappa[l],
-            10.0 * path.kappa_at(b.s[l] + 10.0),
-            10.0 * path.kappa_at(b.s[l] + 25.0),
+            10.0 * path.kappa_near(b.s[l] + 10.0, b.piece[l] as usize),
+            10.0 * path.kappa_near(b.s[l] + 25.0, b.piece[l] as usize),
             (smp.vcx[l] * cs + smp.vcy[l] * ss) / 0.5,
             (-smp.vcx[l] * ss + smp.vcy[l] * cs) / 0.5,
             if n_i > 0.0 { b.i_ct[l] / (n_i * t) / 10.0 } else { 0.0 },
             if n_i > 0.0 { b.i_sat[l] / n_i } else { 0.0 },
             b.gains[G_KI][l] * b.integ[l] / c.dmax[l],
-            b.k[l] / b.n_total[l].max(1.0),
-            b.gains_unit[0][l],
-            b.gains_unit[1][l],
-            b.gains_unit[2][l],
-            b.gains_unit[3][l],
-            b.gains_unit[4][l],
-            b.gains_unit[5][l],
-            b.gains_unit[6][l],
-            b.gains_unit[7][l],
-            b.gains_unit[8][l],
-            if b.k[l] * t >= b.step_time[l] { b.certified_after[l] } else { b.certified[l] },
+            b.k[l] / sc[l].consts.n_total.max(1.0),
+            sh.map.to_unit(0, b.gains[0][l]),
+            sh.map.to_unit(1, b.gains[1][l]),
+            sh.map.to_unit(2, b.gains[2][l]),
+            sh.map.to_unit(3, b.gains[3][l]),
+            sh.map.to_unit(4, b.gains[4][l]),
+            sh.map.to_unit(5, b.gains[5][l]),
+            sh.map.to_unit(6, b.gains[6][l]),
+            sh.map.to_unit(7, b.gains[7][l]),
+            sh.map.to_unit(8, b.gains[8][l]),
+            if b.k[l] * t >= sc[l].consts.step_time { b.certified_after[l] } else { b.certified[l] },
         ];
         for (j, v) in vals.iter().enumerate() {
             // observations are finite and of order one whatever the state

@@ -15,7 +15,7 @@ use rand_xoshiro::rand_core::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::control::*;
-use crate::math::{self, atan2, floor, ln_pos, sigmoid_pm, sincos, wrap};
+use crate::math::{self, atan2, floor, ln_pos, sigmoid_pm, sincos, sincos_add, wrap};
 use crate::path::Piece;
 use crate::simd::{unit_open0, Flt, Mk, Xoshiro8, V};
 use crate::suite::Scenario;
@@ -61,7 +61,67 @@ pub const METRIC_NAMES: [&str; 13] = [
 /// Number of metrics.
 pub const NUM_METRICS: usize = METRIC_NAMES.len();
 
-/// Vehicle coefficients gathered per lane for one block call.
+/// What the kernel reads of a lane's episode: constant during the episode, set at reset
+/// ([`reset_lane`]), stored per environment beside its [`Scenario`] and gathered into
+/// [`Coeffs`] once per block call, so the per-period state ([`Block`]) stays small.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[allow(missing_docs)]
+pub struct EpisodeConsts {
+    /// Samples per episode (integer as f64).
+    pub n_total: Real,
+    /// Path length (m).
+    pub path_len: Real,
+    /// 1.0 for closed paths.
+    pub path_closed: Real,
+    /// 1.0 with anti-windup, 0.0 in paper mode.
+    pub anti_windup: Real,
+    pub u_cmd: Real,
+    pub u_cmd_after: Real,
+    pub step_time: Real,
+    pub k_u: Real,
+    /// Gauss-Markov current: means, rate, noise intensities, speed bound.
+    pub cur_vmean: Real,
+    pub cur_chimean: Real,
+    pub cur_mu: Real,
+    pub cur_sv: Real,
+    pub cur_schi: Real,
+    pub cur_vmax: Real,
+    /// Paper force scale.
+    pub f_paper: Real,
+    /// 1.0 when the random force is on.
+    pub rf_on: Real,
+    /// `(cos w T, sin w T)` of each random-force term.
+    pub rf_rot: [[Real; 2]; 6],
+    pub corridor: Real,
+}
+
+impl Default for EpisodeConsts {
+    fn default() -> Self {
+        EpisodeConsts {
+            n_total: 1.0,
+            path_len: 1.0,
+            path_closed: 0.0,
+            anti_windup: 1.0,
+            u_cmd: 0.0,
+            u_cmd_after: 0.0,
+            step_time: Real::INFINITY,
+            k_u: 0.0,
+            cur_vmean: 0.0,
+            cur_chimean: 0.0,
+            cur_mu: 0.0,
+            cur_sv: 0.0,
+            cur_schi: 0.0,
+            cur_vmax: 0.0,
+            f_paper: 0.0,
+            rf_on: 0.0,
+            rf_rot: [[1.0, 0.0]; 6],
+            corridor: 1.0,
+        }
+    }
+}
+
+/// Vehicle coefficients and episode constants ([`EpisodeConsts`]) gathered per lane for one
+/// block call.
 #[allow(missing_docs)]
 #[derive(Clone, Copy)]
 pub struct Coeffs {
@@ -92,13 +152,51 @@ pub struct Coeffs {
     pub dmax: Lane,
     pub sign: Lane,
     pub taumax: Lane,
+    pub n_total: Lane,
+    pub path_len: Lane,
+    pub path_closed: Lane,
+    pub anti_windup: Lane,
+    pub u_cmd: Lane,
+    pub u_cmd_after: Lane,
+    pub step_time: Lane,
+    pub k_u: Lane,
+    pub cur_vmean: Lane,
+    pub cur_chimean: Lane,
+    pub cur_mu: Lane,
+    pub cur_sv: Lane,
+    pub cur_schi: Lane,
+    pub cur_vmax: Lane,
+    pub f_paper: Lane,
+    pub rf_on: Lane,
+    pub rf_rot: [[Lane; 2]; 6],
+    pub corridor: Lane,
 }
 
 impl Coeffs {
-    /// Gather the coefficients of each lane's vehicle.
+    /// Gather the coefficients of each lane's vehicle and the constants of its episode
+    /// (`scen`: the block's [`W`] scenarios).
     #[inline(always)]
-    pub fn gather(vehicles: &[Vehicle], idx: &[u16; W]) -> Coeffs {
+    pub fn gather(vehicles: &[Vehicle], idx: &[u16; W], scen: &[Scenario]) -> Coeffs {
+        let z = [0.0; W];
         let mut c = Coeffs {
+            n_total: z,
+            path_len: z,
+            path_closed: z,
+            anti_windup: z,
+            u_cmd: z,
+            u_cmd_after: z,
+            step_time: z,
+            k_u: z,
+            cur_vmean: z,
+            cur_chimean: z,
+            cur_mu: z,
+            cur_sv: z,
+            cur_schi: z,
+            cur_vmax: z,
+            f_paper: z,
+            rf_on: z,
+            rf_rot: [[z; 2]; 6],
+            corridor: z,
             inv_m11: [0.0; W],
             a11: [0.0; W],
             a12: [0.0; W],
@@ -156,6 +254,28 @@ impl Coeffs {
             c.dmax[l] = v.yaw_input_limit;
             c.sign[l] = v.rudder_sign;
             c.taumax[l] = v.surge_force_limit;
+            let k = &scen[l].consts;
+            c.n_total[l] = k.n_total;
+            c.path_len[l] = k.path_len;
+            c.path_closed[l] = k.path_closed;
+            c.anti_windup[l] = k.anti_windup;
+            c.u_cmd[l] = k.u_cmd;
+            c.u_cmd_after[l] = k.u_cmd_after;
+            c.step_time[l] = k.step_time;
+            c.k_u[l] = k.k_u;
+            c.cur_vmean[l] = k.cur_vmean;
+            c.cur_chimean[l] = k.cur_chimean;
+            c.cur_mu[l] = k.cur_mu;
+            c.cur_sv[l] = k.cur_sv;
+            c.cur_schi[l] = k.cur_schi;
+            c.cur_vmax[l] = k.cur_vmax;
+            c.f_paper[l] = k.f_paper;
+            c.rf_on[l] = k.rf_on;
+            c.corridor[l] = k.corridor;
+            for j in 0..6 {
+                c.rf_rot[j][0][l] = k.rf_rot[j][0];
+                c.rf_rot[j][1][l] = k.rf_rot[j][1];
+            }
         }
         c
     }
@@ -178,41 +298,21 @@ pub struct Block {
     pub piece: [u32; W],
     /// Index of the next sample (an integer stored as f64).
     pub k: Lane,
-    /// Samples per episode (integer as f64).
-    pub n_total: Lane,
-    /// Path length (m) and closedness (1.0 closed, 0.0 open).
-    pub path_len: Lane,
-    /// 1.0 for closed paths.
-    pub path_closed: Lane,
     // controller memory
     pub e_prev: Lane,
     pub integ: Lane,
     pub d_prev: Lane,
     pub gains: [Lane; NUM_GAINS],
-    /// Normalised coordinates of the gains (observations).
-    pub gains_unit: [Lane; NUM_GAINS],
-    /// 1.0 with anti-windup, 0.0 in paper mode.
-    pub anti_windup: Lane,
-    // commanded speed
-    pub u_cmd: Lane,
-    pub u_cmd_after: Lane,
-    pub step_time: Lane,
-    pub k_u: Lane,
     // current processes
     pub cur_v: Lane,
     pub cur_chi: Lane,
-    pub cur_vmean: Lane,
-    pub cur_chimean: Lane,
-    pub cur_mu: Lane,
-    pub cur_sv: Lane,
-    pub cur_schi: Lane,
-    pub cur_vmax: Lane,
     // disturbance force
-    pub f_paper: Lane,
-    pub rf: [[Lane; 3]; 6],
-    /// 1.0 when the random force is on.
-    pub rf_on: Lane,
-    pub corridor: Lane,
+    /// Phasor `(sin, cos)` of `0.05 t` (the paper force's base angle), advanced by exact
+    /// rotations each period instead of evaluating `sincos` (see [`Ctx::pf_rot`]).
+    pub pf: [Lane; 2],
+    /// Random-force terms `a sin(w t + phi)` and `a cos(w t + phi)`, advanced by rotation.
+    pub rf_s: [Lane; 6],
+    pub rf_c: [Lane; 6],
     /// Index of the lane's vehicle in the engine's vehicle table.
     pub vehicle: [u16; W],
     // metrics accumulators
@@ -251,8 +351,6 @@ pub struct Block {
     pub episode: [u64; W],
     /// Noise generators of the current processes.
     pub rng: Xoshiro8,
-    /// Metrics of the last ended episode.
-    pub last_metrics: [Lane; NUM_METRICS],
 }
 
 impl Default for Block {
@@ -268,31 +366,15 @@ impl Default for Block {
             s: z,
             piece: [0; W],
             k: z,
-            n_total: [1.0; W],
-            path_len: [1.0; W],
-            path_closed: z,
             e_prev: z,
             integ: z,
             d_prev: z,
             gains: std::array::from_fn(|i| [PAPER_GAINS[i]; W]),
-            gains_unit: [z; NUM_GAINS],
-            anti_windup: [1.0; W],
-            u_cmd: z,
-            u_cmd_after: z,
-            step_time: [Real::INFINITY; W],
-            k_u: z,
             cur_v: z,
             cur_chi: z,
-            cur_vmean: z,
-            cur_chimean: z,
-            cur_mu: z,
-            cur_sv: z,
-            cur_schi: z,
-            cur_vmax: z,
-            f_paper: z,
-            rf: [[z; 3]; 6],
-            rf_on: z,
-            corridor: [1.0; W],
+            pf: [z, [1.0; W]],
+            rf_s: [z; 6],
+            rf_c: [z; 6],
             vehicle: [0; W],
             m_iae_ct: z,
             m_ss_ct: z,
@@ -319,7 +401,6 @@ impl Default for Block {
             seed: [0; W],
             episode: [0; W],
             rng: Xoshiro8::default(),
-            last_metrics: [[Real::NAN; W]; NUM_METRICS],
         }
     }
 }
@@ -333,6 +414,16 @@ pub struct Ctx {
     pub n_sub: u32,
     /// Controller kind.
     pub controller: Controller,
+    /// `(cos 0.05 T, sin 0.05 T)`: one period's rotation of [`Block::pf`].
+    pub pf_rot: (Real, Real),
+}
+
+impl Ctx {
+    /// The context of control period `t` with `n_sub` RK4 substeps.
+    pub fn new(t: Real, n_sub: u32, controller: Controller) -> Ctx {
+        let (s, c) = sincos(0.05 * t);
+        Ctx { t, n_sub, controller, pf_rot: (c, s) }
+    }
 }
 
 /// Values of one sample (pass B), kept for traces and observations.
@@ -371,11 +462,11 @@ fn v(a: &Lane) -> V {
 /// Path geometry of the virtual target of each lane (pass A): the piece lookup per lane, the
 /// arc evaluation on all lanes (see [`crate::path::eval_piece`], the same formula).
 #[inline(always)]
-pub fn path_pass(b: &mut Block, scen: &[Scenario], active: &[bool; W], smp: &mut Sample) {
+pub fn path_pass(b: &mut Block, scen: &[Scenario], c: &Coeffs, active: &[bool; W], smp: &mut Sample) {
     // wrap s on closed paths (also done after every update; here for externally set s)
     let s = v(&b.s);
-    let len = v(&b.path_len);
-    let closed = v(&b.path_closed).gt(V::splat(0.5));
+    let len = v(&c.path_len);
+    let closed = v(&c.path_closed).gt(V::splat(0.5));
     let sw = s - len * floor(s / len);
     let sw = V::select(sw.ge(len), V::splat(0.0), sw);
     let s = V::select(closed, sw, s);
@@ -446,14 +537,14 @@ pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, 
     let integ_try = v(&b.integ) + e * t_per;
     let o_trial = p_term + g(G_KI) * integ_try - g(G_KD) * r;
     let dmax = v(&c.dmax);
-    let hold = V::and(V::and(v(&b.anti_windup).gt(V::splat(0.5)), o_trial.abs().gt(dmax)), (e * o_trial).gt(zero));
+    let hold = V::and(V::and(v(&c.anti_windup).gt(V::splat(0.5)), o_trial.abs().gt(dmax)), (e * o_trial).gt(zero));
     let integ = V::select(hold, v(&b.integ), integ_try);
     let o = p_term + g(G_KI) * integ - g(G_KD) * r;
     let d_raw = v(&c.sign) * o;
     let d = d_raw.clamp_to(-dmax, dmax);
     let t_now = v(&b.k) * t_per;
-    let u_cmd = V::select(t_now.ge(v(&b.step_time)), v(&b.u_cmd_after), v(&b.u_cmd));
-    let tau = v(&c.m11) * v(&b.k_u) * (u_cmd - u) - v(&c.xuu) * u * u.abs() - v(&c.xu) * u;
+    let u_cmd = V::select(t_now.ge(v(&c.step_time)), v(&c.u_cmd_after), v(&c.u_cmd));
+    let tau = v(&c.m11) * v(&c.k_u) * (u_cmd - u) - v(&c.xuu) * u * u.abs() - v(&c.xu) * u;
     let taumax = v(&c.taumax);
     let tau_x = tau.clamp_to(-taumax, taumax);
     smp.l_t = l_t.0;
@@ -506,6 +597,14 @@ fn deriv(c: &Coeffs, (sp, cp): (V, V), u: V, vv: V, r: V, inp: &[V; 7]) -> [V; 6
     [xdot, ydot, r, v(&c.inv_m11) * fxx, v(&c.a11) * fyy + v(&c.a12) * fnn, v(&c.a21) * fyy + v(&c.a22) * fnn]
 }
 
+/// Advance the phasor `(s, co)` by the rotation `r = (cos, sin)` on the lanes of `m`.
+#[inline(always)]
+fn rotate(s: &mut Lane, co: &mut Lane, r: &[Lane; 2], m: Mk) {
+    let (sj, cj, rc, rs) = (v(s), v(co), v(&r[0]), v(&r[1]));
+    *s = V::select(m, sj * rc + cj * rs, sj).0;
+    *co = V::select(m, cj * rc - sj * rs, cj).0;
+}
+
 /// One control period of every running lane; returns the number of lanes that ended.
 ///
 /// `running[l]` selects the lanes that advance; the others are left exactly as they are.
@@ -516,30 +615,27 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     let zero = V::splat(0.0);
     let one = V::splat(1.0);
     let run_m = Mk::from_bools(running);
-    path_pass(b, scen, running, smp);
+    path_pass(b, scen, c, running, smp);
     let (integ, sat, sc_psi) = guidance_pass(b, c, ctx, smp);
 
-    // disturbance force at t_k: the paper's three sinusoids from one sincos
+    // disturbance force at t_k: the paper's three sinusoids from the phasor of 0.05 t; the
+    // random sum of sinusoids from its phasors (both advanced by rotation below)
     let t_now = v(&b.k) * tv;
-    let (s1, c1) = sincos(V::splat(0.05) * t_now);
+    let (s1, c1) = (v(&b.pf[0]), v(&b.pf[1]));
     let s2 = V::splat(2.0) * s1 * c1;
     let c2 = c1 * c1 - s1 * s1;
     let sin_01 = s2 * V::splat(0.540_302_305_868_139_8) + c2 * V::splat(0.841_470_984_807_896_5); // sin(0.1 t + 1)
     let sin_015 = s1 * (V::splat(3.0) - V::splat(4.0) * s1 * s1); // sin(0.15 t)
     let sin_02 = V::splat(2.0) * s2 * c2; // sin(0.2 t)
-    let fp = v(&b.f_paper);
+    let fp = v(&c.f_paper);
     let mut fx = fp * V::splat(2.0) * sin_02;
     let mut fy = fp * V::splat(3.0) * sin_01;
     let mut fz = fp * sin_015;
-    if V::and(run_m, v(&b.rf_on).gt(V::splat(0.5))).any() {
-        let mut f = [zero; 3];
-        for (j, comp) in b.rf.iter().enumerate() {
-            let (s, _) = sincos(v(&comp[1]) * t_now + v(&comp[2]));
-            f[j / 2] = f[j / 2] + v(&comp[0]) * s;
-        }
-        fx = fx + f[0];
-        fy = fy + f[1];
-        fz = fz + f[2];
+    let rf_any = V::and(run_m, v(&c.rf_on).gt(V::splat(0.5))).any();
+    if rf_any {
+        fx = fx + (v(&b.rf_s[0]) + v(&b.rf_s[1]));
+        fy = fy + (v(&b.rf_s[2]) + v(&b.rf_s[3]));
+        fz = fz + (v(&b.rf_s[4]) + v(&b.rf_s[5]));
     }
 
     // record the sample (a state already non-finite ends the episode unrecorded); corridor
@@ -564,7 +660,7 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     add(&mut b.m_effort, d * d * tv);
     add(&mut b.m_var, V::select(k.eq(zero), zero, (d - v(&b.d_prev)).abs()));
     add(&mut b.m_sat, satf);
-    add(&mut b.m_cert, V::select(t_now.ge(v(&b.step_time)), v(&b.certified_after), v(&b.certified)));
+    add(&mut b.m_cert, V::select(t_now.ge(v(&c.step_time)), v(&b.certified_after), v(&b.certified)));
     b.m_last_bad = V::select(V::and(rec, ln_abs.ge(V::splat(CONVERGED))), k, v(&b.m_last_bad)).0;
     add(&mut b.i_ct, ln_abs * tv);
     add(&mut b.i_e2, e * e * tv);
@@ -573,7 +669,7 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     add(&mut b.i_n, one);
     // ending codes as floats: 0 running, 2 corridor, 3 non-finite (1, time limit, set below)
     let mut ending = zero;
-    ending = V::select(V::and(rec, !ln_abs.le(v(&b.corridor))), V::splat(END_CORRIDOR as Real), ending);
+    ending = V::select(V::and(rec, !ln_abs.le(v(&c.corridor))), V::splat(END_CORRIDOR as Real), ending);
     ending = V::select(V::and(run_m, !finite), V::splat(END_NON_FINITE as Real), ending);
 
     // RK4 with inputs held, then the virtual target
@@ -585,10 +681,12 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     let (mut nx, mut ny, mut npsi, mut nu, mut nv, mut nr) = (x, y, psi, u, vv, r);
     for sub in 0..ctx.n_sub {
         // the first stage of the first substep is at the sampled heading: reuse its sincos
-        let k1 = deriv(c, if sub == 0 { sc_psi } else { sincos(npsi) }, nu, nv, nr, &inp);
-        let k2 = deriv(c, sincos(npsi + half * k1[2]), nu + half * k1[3], nv + half * k1[4], nr + half * k1[5], &inp);
-        let k3 = deriv(c, sincos(npsi + half * k2[2]), nu + half * k2[3], nv + half * k2[4], nr + half * k2[5], &inp);
-        let k4 = deriv(c, sincos(npsi + h * k3[2]), nu + h * k3[3], nv + h * k3[4], nr + h * k3[5], &inp);
+        // and the later stages are small turns from it (angle addition, see sincos_add)
+        let scn = if sub == 0 { sc_psi } else { sincos(npsi) };
+        let k1 = deriv(c, scn, nu, nv, nr, &inp);
+        let k2 = deriv(c, sincos_add(npsi, scn, half * k1[2]), nu + half * k1[3], nv + half * k1[4], nr + half * k1[5], &inp);
+        let k3 = deriv(c, sincos_add(npsi, scn, half * k2[2]), nu + half * k2[3], nv + half * k2[4], nr + half * k2[5], &inp);
+        let k4 = deriv(c, sincos_add(npsi, scn, h * k3[2]), nu + h * k3[3], nv + h * k3[4], nr + h * k3[5], &inp);
         let step = |i: usize| w6 * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
         nx = nx + step(0);
         ny = ny + step(1);
@@ -598,10 +696,10 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
         nr = nr + step(5);
     }
     let s_new = s + tv * (v(&smp.along) + V::splat(K_S) * v(&smp.l_t));
-    let len = v(&b.path_len);
+    let len = v(&c.path_len);
     let sw = s_new - len * floor(s_new / len);
     let sw = V::select(sw.ge(len), zero, sw);
-    let s_new = V::select(v(&b.path_closed).gt(V::splat(0.5)), sw, s_new);
+    let s_new = V::select(v(&c.path_closed).gt(V::splat(0.5)), sw, s_new);
     let new_finite = V::and(
         V::and(V::and(nx.finite(), ny.finite()), V::and(npsi.finite(), nu.finite())),
         V::and(V::and(nv.finite(), nr.finite()), s_new.finite()),
@@ -621,7 +719,7 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
 
     // current processes: Gauss-Markov speed and direction with Box-Muller noise; a lane draws
     // noise only when its process is noisy, so its stream never depends on other lanes
-    let noisy = V::and(adv, V::or(v(&b.cur_sv).gt(zero), v(&b.cur_schi).gt(zero)));
+    let noisy = V::and(adv, V::or(v(&c.cur_sv).gt(zero), v(&c.cur_schi).gt(zero)));
     let (w1, w2) = if noisy.any() {
         let u1 = unit_open0(b.rng.next_masked(noisy));
         let u2 = unit_open0(b.rng.next_masked(noisy));
@@ -632,18 +730,31 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
         (zero, zero)
     };
     let sqrt_t = V::splat(t_per.sqrt());
-    let mu = v(&b.cur_mu);
+    let mu = v(&c.cur_mu);
     let cv = v(&b.cur_v);
-    let cv_new = (cv + tv * mu * (v(&b.cur_vmean) - cv) + v(&b.cur_sv) * sqrt_t * w1).clamp_to(zero, v(&b.cur_vmax));
+    let cv_new = (cv + tv * mu * (v(&c.cur_vmean) - cv) + v(&c.cur_sv) * sqrt_t * w1).clamp_to(zero, v(&c.cur_vmax));
     let chi = v(&b.cur_chi);
-    let chi_new = wrap(chi + tv * mu * wrap(v(&b.cur_chimean) - chi) + v(&b.cur_schi) * sqrt_t * w2);
+    let chi_new = wrap(chi + tv * mu * wrap(v(&c.cur_chimean) - chi) + v(&c.cur_schi) * sqrt_t * w2);
     b.cur_v = V::select(adv, cv_new, cv).0;
     b.cur_chi = V::select(adv, chi_new, chi).0;
 
-    // clocks and episode ends
+    // clocks, disturbance phasors and episode ends
     let k_new = k + one;
     b.k = V::select(run_m, k_new, k).0;
-    ending = V::select(V::and(V::and(run_m, ending.eq(zero)), k_new.ge(v(&b.n_total))), V::splat(END_TIME as Real), ending);
+    let (pc, ps) = (V::splat(ctx.pf_rot.0), V::splat(ctx.pf_rot.1));
+    b.pf = [V::select(run_m, s1 * pc + c1 * ps, s1).0, V::select(run_m, c1 * pc - s1 * ps, c1).0];
+    if rf_any {
+        // one call per term, written out: a loop over the terms gets vectorised across the
+        // terms (gathers and scatters) instead of across the lanes
+        let ([s0, s1, s2, s3, s4, s5], [c0, c1, c2, c3, c4, c5]) = (&mut b.rf_s, &mut b.rf_c);
+        rotate(s0, c0, &c.rf_rot[0], run_m);
+        rotate(s1, c1, &c.rf_rot[1], run_m);
+        rotate(s2, c2, &c.rf_rot[2], run_m);
+        rotate(s3, c3, &c.rf_rot[3], run_m);
+        rotate(s4, c4, &c.rf_rot[4], run_m);
+        rotate(s5, c5, &c.rf_rot[5], run_m);
+    }
+    ending = V::select(V::and(V::and(run_m, ending.eq(zero)), k_new.ge(v(&c.n_total))), V::splat(END_TIME as Real), ending);
     let ended = V::and(run_m, ending.gt(zero));
     let mut count = 0;
     if ended.any() {
@@ -652,7 +763,6 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
                 b.done[l] = true;
                 b.end_reason[l] = ending.0[l] as u8;
                 b.last_end_reason[l] = ending.0[l] as u8;
-                finish_metrics(b, l, t_per);
                 count += 1;
             }
         }
@@ -690,16 +800,19 @@ pub fn metrics_of(b: &Block, l: usize, t_per: Real) -> [Real; NUM_METRICS] {
     ]
 }
 
-fn finish_metrics(b: &mut Block, l: usize, t_per: Real) {
-    let m = metrics_of(b, l, t_per);
-    for (i, v) in m.iter().enumerate() {
-        b.last_metrics[i][l] = *v;
+/// Metrics of the last ended episode of lane `l` (NaN before any ended): the lane's own
+/// accumulators while it is done, else those its scenario saved when the next episode began.
+pub fn last_metrics(b: &Block, l: usize, sc: &Scenario, t_per: Real) -> [Real; NUM_METRICS] {
+    if b.done[l] && b.k[l] > 0.0 {
+        metrics_of(b, l, t_per)
+    } else {
+        sc.last_metrics
     }
 }
 
 /// Put lane `l` at the start of the episode described by `sc`; `rng` (already advanced past
 /// the scenario draws) seeds the lane's noise generator.
-pub fn reset_lane(b: &mut Block, l: usize, sc: &Scenario, suite: &crate::suite::Suite, vehicle: u16, mut rng: Xoshiro256PlusPlus) {
+pub fn reset_lane(b: &mut Block, l: usize, sc: &mut Scenario, suite: &crate::suite::Suite, vehicle: u16, mut rng: Xoshiro256PlusPlus) {
     let mut hint = 0;
     let p0 = sc.path.eval(0.0, &mut hint);
     b.x[l] = p0.x + p0.cos * sc.along_offset - p0.sin * sc.lateral_offset;
@@ -711,33 +824,41 @@ pub fn reset_lane(b: &mut Block, l: usize, sc: &Scenario, suite: &crate::suite::
     b.s[l] = 0.0;
     b.piece[l] = 0;
     b.k[l] = 0.0;
-    b.n_total[l] = suite.samples() as Real;
-    b.path_len[l] = sc.path.length;
-    b.path_closed[l] = if sc.path.closed { 1.0 } else { 0.0 };
     b.e_prev[l] = 0.0;
     b.integ[l] = 0.0;
     b.d_prev[l] = 0.0;
-    b.anti_windup[l] = if suite.paper_mode { 0.0 } else { 1.0 };
-    b.u_cmd[l] = sc.u_cmd;
-    b.u_cmd_after[l] = sc.u_cmd_after;
-    b.step_time[l] = sc.step_time;
-    b.k_u[l] = suite.k_u;
     b.cur_v[l] = sc.current_speed;
     b.cur_chi[l] = wrap(sc.current_direction);
-    b.cur_vmean[l] = sc.current_speed;
-    b.cur_chimean[l] = wrap(sc.current_direction);
-    b.cur_mu[l] = suite.current_mu;
-    b.cur_sv[l] = suite.sigma_speed;
-    b.cur_schi[l] = suite.sigma_direction;
-    b.cur_vmax[l] = suite.max_speed;
-    b.f_paper[l] = sc.paper_force;
-    for (j, comp) in sc.rf.iter().enumerate() {
-        for q in 0..3 {
-            b.rf[j][q][l] = comp[q];
-        }
+    b.pf[0][l] = 0.0;
+    b.pf[1][l] = 1.0;
+    let mut rf_rot = [[1.0, 0.0]; 6];
+    for (j, &[a, w, phi]) in sc.rf.iter().enumerate() {
+        let (sp, cp) = sincos(phi);
+        let (sw, cw) = sincos(w * suite.control_period);
+        b.rf_s[j][l] = a * sp;
+        b.rf_c[j][l] = a * cp;
+        rf_rot[j] = [cw, sw];
     }
-    b.rf_on[l] = if sc.random_force > 0.0 { 1.0 } else { 0.0 };
-    b.corridor[l] = suite.corridor;
+    sc.consts = EpisodeConsts {
+        n_total: suite.samples() as Real,
+        path_len: sc.path.length,
+        path_closed: if sc.path.closed { 1.0 } else { 0.0 },
+        anti_windup: if suite.paper_mode { 0.0 } else { 1.0 },
+        u_cmd: sc.u_cmd,
+        u_cmd_after: sc.u_cmd_after,
+        step_time: sc.step_time,
+        k_u: suite.k_u,
+        cur_vmean: sc.current_speed,
+        cur_chimean: wrap(sc.current_direction),
+        cur_mu: suite.current_mu,
+        cur_sv: suite.sigma_speed,
+        cur_schi: suite.sigma_direction,
+        cur_vmax: suite.max_speed,
+        f_paper: sc.paper_force,
+        rf_on: if sc.random_force > 0.0 { 1.0 } else { 0.0 },
+        rf_rot,
+        corridor: suite.corridor,
+    };
     b.vehicle[l] = vehicle;
     for acc in [
         &mut b.m_iae_ct,

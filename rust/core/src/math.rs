@@ -76,6 +76,35 @@ pub fn sincos<T: Flt>(x: T) -> (T, T) {
     (sx, cx)
 }
 
+/// `(sin(x + d), cos(x + d))` from `sc = (sin x, cos x)` and a small increment `d`: the
+/// angle-addition formulas with Taylor polynomials of `sin d` and `cos d` (|d| <= 0.25:
+/// truncation below 1e-17). Lanes with a larger (or non-finite) `|d|` get `sincos(x + d)`,
+/// evaluated only when such a lane exists; each lane's result depends on that lane alone.
+#[inline(always)]
+pub fn sincos_add<T: Flt>(x: T, (s, co): (T, T), d: T) -> (T, T) {
+    let z = d * d;
+    let sd = d * (c::<T>(1.0) - z * c::<T>(1.0 / 6.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 20.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 42.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 72.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 110.0))))));
+    let cd = c::<T>(1.0) - z * c::<T>(0.5) * (c::<T>(1.0) - z * c::<T>(1.0 / 12.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 30.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 56.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 90.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 132.0))))));
+    let sn = s * cd + co * sd;
+    let cn = co * cd - s * sd;
+    let small = d.abs().le(c(0.25));
+    let large = T::select(small, c(0.0), c(1.0)).gt(c(0.5));
+    if T::any(large) {
+        let (fs, fc) = sincos_cold(x + d);
+        (T::select(small, sn, fs), T::select(small, cn, fc))
+    } else {
+        (sn, cn)
+    }
+}
+
+/// [`sincos`] out of line, for rare fallbacks (keeps the hot code straight; the same
+/// arithmetic, so the same bits).
+#[cold]
+#[inline(never)]
+fn sincos_cold<T: Flt>(x: T) -> (T, T) {
+    sincos(x)
+}
+
 /// `e^x`, for x clamped to [-700, 700].
 #[inline(always)]
 pub fn exp<T: Flt>(x: T) -> T {
@@ -208,6 +237,21 @@ mod tests {
             worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
         }
         assert!(worst < 4e-16, "worst sincos error {worst:e}");
+    }
+
+    #[test]
+    fn sincos_add_matches_std() {
+        let mut worst: f64 = 0.0;
+        for x in grid(-20.0, 20.0, 2_001) {
+            for d in grid(-0.3, 0.3, 601).chain([1.0, -2.5, 40.0]) {
+                let (s, c) = sincos_add(x, sincos(x), d);
+                // the reference rounds x + d first: allow that rounding (half an ulp of x)
+                let err = (s - (x + d).sin()).abs().max((c - (x + d).cos()).abs());
+                worst = worst.max(err / (6e-16 + 1.2e-16 * x.abs()));
+            }
+        }
+        assert!(worst < 1.0, "worst sincos_add error {worst:e} of the tolerance");
+        assert!(sincos_add(0.0, (0.0, 1.0), f64::NAN).0.is_nan());
     }
 
     #[test]

@@ -204,6 +204,13 @@ impl Path {
         self.pieces[i].kappa
     }
 
+    /// [`Path::kappa_at`] searching from piece `hint` (the same result, found in a few steps
+    /// when `s` is near that piece).
+    #[inline]
+    pub fn kappa_near(&self, s: Real, hint: usize) -> Real {
+        self.pieces[self.locate(self.wrap_s(s), hint)].kappa
+    }
+
     /// `n` points along the path from `s = 0` to its length.
     pub fn points(&self, n: usize) -> Vec<[Real; 2]> {
         let mut hint = 0;
@@ -327,6 +334,19 @@ fn biarc_spline(knots: &[([Real; 2], Real)]) -> Path {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn kappa_near_equals_kappa_at() {
+        for path in [Path::circle(24.0, true), Path::lawnmower(100.0, 20.0, true, 900.0), Path::sinusoid(20.0, 120.0, false, 900.0)] {
+            let n = path.pieces.len();
+            for i in 0..2000 {
+                let s = i as f64 * 0.731 - 40.0;
+                for hint in [0, n / 3, n.saturating_sub(1), 7 * i % n.max(1)] {
+                    assert_eq!(path.kappa_near(s, hint).to_bits(), path.kappa_at(s).to_bits(), "s {s} hint {hint}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn circle_geometry() {

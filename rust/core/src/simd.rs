@@ -48,6 +48,8 @@ pub trait Flt: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Sel
     fn frexp1(self) -> (Self, Self);
     /// Whether the lane is finite.
     fn finite(self) -> Self::Mask;
+    /// Whether any lane of the mask is set.
+    fn any(m: Self::Mask) -> bool;
     /// Clamp to `[lo, hi]`.
     #[inline(always)]
     fn clamp_to(self, lo: Self, hi: Self) -> Self {
@@ -134,6 +136,10 @@ impl Flt for f64 {
     #[inline(always)]
     fn finite(self) -> bool {
         self.is_finite()
+    }
+    #[inline(always)]
+    fn any(m: bool) -> bool {
+        m
     }
 }
 
@@ -360,6 +366,10 @@ impl Flt for V {
             r[l] = if (self.0[l].to_bits() & 0x7ff0_0000_0000_0000) != 0x7ff0_0000_0000_0000 { !0 } else { 0 };
         }
         Mk(r)
+    }
+    #[inline(always)]
+    fn any(m: Mk) -> bool {
+        m.any()
     }
 }
 

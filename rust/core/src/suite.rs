@@ -277,6 +277,12 @@ pub struct Scenario {
     pub rf: [[Real; 3]; 6],
     /// The path.
     pub path: Path,
+    /// What the kernel reads of this episode, set when a lane starts it (the cold half of
+    /// the environment's state; see [`crate::kernel::EpisodeConsts`]).
+    pub consts: crate::kernel::EpisodeConsts,
+    /// Metrics of the environment's last ended episode, saved when a new episode replaced it
+    /// (see [`crate::kernel::last_metrics`]).
+    pub last_metrics: [Real; crate::kernel::NUM_METRICS],
 }
 
 /// Names of the scenario parameters reported per episode (same order as [`Scenario::values`]).

@@ -43,7 +43,7 @@ fn paper_metrics(controller: Controller) -> Vec<f64> {
     let cfg = EngineConfig { threads: Some(1), controller, autoreset: Autoreset::Disabled, ..Default::default() };
     let mut r = Run::new(Suite::builtin("paper").unwrap(), 1, cfg, &[0]);
     r.engine.run_gains(&PAPER_GAINS).unwrap();
-    r.engine.visit(|_, b, l, _| b.last_metrics.iter().map(|m| m[l]).collect::<Vec<_>>()).remove(0)
+    r.engine.last_metrics()[0].to_vec()
 }
 
 #[test]
@@ -136,7 +136,7 @@ fn non_finite_vehicle_is_isolated() {
     assert!(b.term[9]);
     let reasons = b.engine.visit(|_, blk, l, _| blk.end_reason[l]);
     assert_eq!(reasons[9], END_NON_FINITE);
-    let diverged = b.engine.visit(|_, blk, l, _| blk.last_metrics[10][l]);
+    let diverged: Vec<f64> = b.engine.last_metrics().iter().map(|m| m[10]).collect();
     assert_eq!(diverged[9], 1.0);
     for i in (0..20).filter(|i| *i != 9) {
         assert_eq!(a.obs[i * OBS_DIM..(i + 1) * OBS_DIM], b.obs[i * OBS_DIM..(i + 1) * OBS_DIM], "env {i} affected");

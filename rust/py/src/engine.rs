@@ -402,8 +402,9 @@ impl PyEngine {
     fn episode_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let n = self.inner.num_envs();
+        let rows = self.inner.last_metrics();
         for (j, name) in METRIC_NAMES.iter().enumerate() {
-            dict_f64(&d, name, self.inner.visit(|_, b, l, _| b.last_metrics[j][l]), n, 1)?;
+            dict_f64(&d, name, rows.iter().map(|r| r[j]).collect(), n, 1)?;
         }
         Ok(d)
     }
@@ -443,7 +444,7 @@ impl PyEngine {
             "certified",
             PyArray1::from_vec(
                 py,
-                self.inner.visit(|_, b, l, _| if b.k[l] * t >= b.step_time[l] { b.certified_after[l] > 0.5 } else { b.certified[l] > 0.5 }),
+                self.inner.visit(|_, b, l, sc| if b.k[l] * t >= sc.consts.step_time { b.certified_after[l] > 0.5 } else { b.certified[l] > 0.5 }),
             ),
         )?;
         d.set_item("gains", self.gains(py)?)?;

@@ -115,7 +115,7 @@ fn trace_episode<'py>(
         d.set_item(*name, PyArray1::from_vec(py, c))?;
     }
     let m = PyDict::new(py);
-    let metrics = eng.visit(|_, b, lane, _| b.last_metrics.iter().map(|r| r[lane]).collect::<Vec<f64>>());
+    let metrics = eng.last_metrics();
     for (name, v) in METRIC_NAMES.iter().zip(&metrics[0]) {
         m.set_item(*name, *v)?;
     }
