@@ -26,11 +26,11 @@ generator. A ``pyo3_runtime.PanicException`` (or any other error type) fails the
 Every test is deterministic (``derandomize=True``, no example database) and small enough
 that the whole file runs in well under 40 s on a loaded 2-core machine.
 
-Known native bugs found by these tests are pinned by the ``xfail(strict=True)`` tests at
-the end of the file (each with its exact reproduction); the strategies above them leave out
-exactly those inputs (marked ``KNOWN BUG`` below) so that the properties keep guarding
-everything else. When a bug is fixed its xfail test starts to pass (strict: the suite then
-fails) and the matching exclusion should be removed.
+The native bugs these tests found are pinned by the regression tests at the end of the file
+(each with its exact reproduction). All of them are fixed, and the strategies no longer leave
+out the inputs that triggered them (Fortran-ordered and 0-d arrays, numpy uint64 above
+2**63 - 1, unbounded gains, overflowing log-scaled gain ranges, huge reward weights, exploding
+vehicles): the properties cover those inputs again.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, event, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
 from hypothesis.extra import numpy as hnp
@@ -111,21 +111,9 @@ def same_bits(a, b) -> bool:
     return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
 
 
-def f_only(a) -> bool:
-    """KNOWN BUG (test_fortran_order_arrays_are_read_in_memory_order): Fortran-ordered
-    arrays that are not also C-contiguous are accepted and read in memory order."""
-    return isinstance(a, np.ndarray) and a.flags.f_contiguous and not a.flags.c_contiguous
-
-
 def c_float64(a) -> np.ndarray:
     """The C-contiguous float64 copy an accepted array must be equivalent to."""
     return np.ascontiguousarray(np.asarray(a), dtype=np.float64)
-
-
-def bounded(a) -> bool:
-    """No magnitude outside {0} U [1e-150, 1e150]: products of two gains cannot overflow."""
-    x = np.abs(c_float64(a))
-    return bool(np.all((x == 0) | ((x >= 1e-150) & (x <= 1e150))))
 
 
 _ENGINES: dict[str, tuple[rt.Engine, tuple]] = {}
@@ -177,6 +165,8 @@ def views(draw, arr: np.ndarray) -> np.ndarray:
         kinds += ["strided", "reversed"]
         if arr.shape[0] >= 1:
             kinds.append("broadcast")
+    if arr.ndim >= 2:
+        kinds.append("fortran")
     if arr.dtype.kind in "fiuc" and arr.dtype.itemsize > 1:
         kinds.append("swapped")
     kind = draw(st.sampled_from(kinds))
@@ -193,6 +183,8 @@ def views(draw, arr: np.ndarray) -> np.ndarray:
         out = np.broadcast_to(arr[:1], arr.shape)
     elif kind == "swapped":
         out = arr.astype(arr.dtype.newbyteorder())
+    elif kind == "fortran":
+        out = np.asfortranarray(arr)
     else:
         out = arr
     return out
@@ -266,7 +258,7 @@ NP_SCALARS = st.one_of(
     st.floats(-1e3, 1e3).map(np.float64),
     st.floats(0, 10, width=32).map(np.float32),
     st.integers(-(2**31), 2**31).map(np.int64),
-    st.integers(0, 2**63 - 1).map(np.uint64),  # KNOWN BUG: > 2**63 - 1 gives OverflowError
+    st.integers(0, 2**64 - 1).map(np.uint64),
     st.booleans().map(np.bool_),
 )
 SCALARS = st.one_of(
@@ -301,7 +293,6 @@ def valid_overrides():
 @SETTINGS
 @given(arr=arrays_for([(N, ACT), (N, ACT), (ACT,), (1, ACT)]))
 def test_step_arbitrary_arrays(arr):
-    assume(not f_only(arr))
     e, bufs = engine("step")
     before, bufs_before, ref = state_bytes(e), [b.copy() for b in bufs], clone(e)
     ok, res = outcome(lambda: e.step(arr), rt.ActionError)
@@ -320,7 +311,6 @@ def test_step_arbitrary_arrays(arr):
 @SETTINGS
 @given(g=gain_arrays())
 def test_step_gains_arbitrary_arrays(g):
-    assume(not f_only(g))
     e, bufs = engine("step_gains")
     before, bufs_before, ref = state_bytes(e), [b.copy() for b in bufs], clone(e)
     ok, res = outcome(lambda: e.step_gains(g), rt.ActionError)
@@ -331,15 +321,12 @@ def test_step_gains_arbitrary_arrays(g):
     want = ref.step_gains(c_float64(g))
     assert all(same_bits(a, b) for a, b in zip(res, want))
     assert state_bytes(e) == state_bytes(ref)
-    assert np.isfinite(res[0]).all()
-    if bounded(g):  # KNOWN BUG: unbounded valid gains can give a NaN reward (test_faults.py)
-        assert np.isfinite(res[1]).all()
+    assert np.isfinite(res[0]).all() and np.isfinite(res[1]).all()
 
 
 @FEW
 @given(g=gain_arrays())
 def test_run_gains_arbitrary_arrays(g):
-    assume(not f_only(g))
     e, _ = engine("run_gains", SHORT_SUITE, autoreset="disabled")
     e.reset(seeds=np.arange(N, dtype=np.uint64))
     before, ref = state_bytes(e), clone(e)
@@ -351,9 +338,8 @@ def test_run_gains_arbitrary_arrays(g):
     assert state_bytes(e) == state_bytes(ref)
     assert e.done().all()
     assert np.isfinite(e.observe()).all()
-    if bounded(g):
-        m = e.episode_metrics()
-        assert all(np.isfinite(v).all() for k, v in m.items() if k != "converge_time"), m
+    m = e.episode_metrics()
+    assert all(np.isfinite(v).all() for k, v in m.items() if k != "converge_time"), m
 
 
 SEEDS = st.one_of(
@@ -398,8 +384,6 @@ def test_reset_arbitrary_seeds_and_mask(seeds, mask):
 @SETTINGS
 @given(arr=arrays_for([(ACT,), (1, ACT), (N, ACT), (0, ACT)]))
 def test_map_actions_arbitrary_arrays(arr):
-    assume(not f_only(arr))
-    assume(not (isinstance(arr, np.ndarray) and arr.ndim == 0))  # KNOWN BUG: 0-d arrays panic
     e, _ = engine("map_actions")
     before = state_bytes(e)
     ok, gains = outcome(lambda: e.map_actions(arr), rt.ActionError)
@@ -436,7 +420,6 @@ def test_with_overrides_arbitrary_dicts(ov):
 
 
 GAIN_NAMES = list(rt.GAIN_NAMES)
-LOG_GAINS = {g for g in GAIN_NAMES if g not in ("lambda", "psi_l")}
 RANGE_FLOATS = st.one_of(st.floats(), st.floats(0, 20), st.sampled_from([0.0, 1.0, 1e-300, 1e300, -1.0]))
 KWARGS = {
     "threads": st.one_of(st.none(), st.integers(-2, 3), st.just(2**70), st.floats(), st.text(max_size=2), st.booleans()),
@@ -463,29 +446,9 @@ ENGINE_KWARGS = st.fixed_dictionaries({}, optional=KWARGS).flatmap(
 )
 
 
-def _overflowing_log_range(kw) -> bool:
-    """KNOWN BUG (test_log_range_whose_span_overflows_gives_nan_gains)."""
-    gr = kw.get("gain_ranges")
-    if not isinstance(gr, dict):
-        return False
-    for name, r in gr.items():
-        if name in LOG_GAINS and isinstance(r, tuple) and len(r) == 2 and all(isinstance(x, float) for x in r):
-            lo, hi = r
-            if math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi and math.isinf(hi / lo):
-                return True
-    return False
-
-
-def _huge_weight(kw) -> bool:
-    """KNOWN BUG (test_large_reward_weight_gives_infinite_reward)."""
-    rw = kw.get("reward_weights")
-    return isinstance(rw, dict) and any(isinstance(v, (int, float)) and abs(v) > 1e30 for v in rw.values())
-
-
 @SETTINGS
 @given(kw=ENGINE_KWARGS)
 def test_engine_constructor_arbitrary_kwargs(kw):
-    assume(not _overflowing_log_range(kw))
     ok, e = outcome(lambda: rt.Engine(SHORT_SUITE, 2, **kw), rt.ConfigError)
     if not ok:
         return
@@ -494,8 +457,7 @@ def test_engine_constructor_arbitrary_kwargs(kw):
         obs = e.reset(seeds=np.arange(2, dtype=np.uint64))
         o, r, t, u = e.step(np.zeros((2, e.act_dim), np.float32))
         assert np.isfinite(obs).all() and np.isfinite(o).all()
-        if not _huge_weight(kw):
-            assert np.isfinite(r).all(), r
+        assert np.isfinite(r).all(), r
         assert clone(e).config() == e.config()
     finally:
         e.close()
@@ -632,9 +594,7 @@ def test_vehicle_from_toml_arbitrary_text(text, vehicle_dir):
     for _ in range(3):
         o, r, _, _ = e.step(np.zeros((2, ACT), np.float32))
         assert np.isfinite(o).all() and np.isfinite(e.final_obs()).all()
-        # KNOWN BUG (test_faults.py::test_reward_is_finite_when_a_vehicle_diverges): an
-        # exploding vehicle can give a -inf reward; NaN is never acceptable.
-        assert not np.isnan(r).any(), r
+        assert np.isfinite(r).all(), r  # an exploding vehicle is terminated with a finite reward
     e.close()
 
 
@@ -701,7 +661,6 @@ def test_env_step_arbitrary_actions(action):
         with pytest.raises(type(exc)):
             env.step(action)
         return
-    assume(not f_only(as_array))
     before, ref = env_state(env), clone(env.unwrapped.engine)
     ok, res = outcome(lambda: env.step(action), rt.ActionError)
     if not ok:
