@@ -242,6 +242,8 @@ pub struct Suite {
     pub table: toml::Table,
     /// Directory relative vehicle paths are resolved against.
     pub base_dir: Option<PathBuf>,
+    /// [`Suite::max_pieces`], computed on first use.
+    pub max_pieces: std::sync::OnceLock<usize>,
 }
 
 /// One episode's scenario.
@@ -476,6 +478,7 @@ impl Suite {
             random_force: rf,
             table,
             base_dir,
+            max_pieces: std::sync::OnceLock::new(),
         })
     }
 
@@ -558,11 +561,30 @@ impl Suite {
             c[1] = 0.05 + 0.45 * uniform(rng);
             c[2] = crate::math::TAU * uniform(rng);
         }
-        // path last: its draws depend on the kind
-        let size = sc.path_size;
+        // path last: its draws depend on the kind. The new path's pieces go into the env's
+        // existing buffer, sized for the suite's longest path: long-lived allocations stay put
+        // (resident memory stays flat over millions of episodes), and the builder's temporary
+        // is freed at once
+        let mut pieces = std::mem::take(&mut sc.path.pieces);
+        let path = self.make_path(kind, sc.path_size, cw, rng);
+        pieces.clear();
+        let most = self.max_pieces();
+        if pieces.capacity() < most {
+            // allocate and touch the whole buffer now (at the env's first reset), so that later
+            // episodes neither grow it nor fault in new pages
+            pieces.reserve_exact(most - pieces.len());
+            pieces.resize(most, crate::path::Piece { s0: 0.0, x0: 0.0, y0: 0.0, psi0: 0.0, kappa: 0.0 });
+            pieces.clear();
+        }
+        pieces.extend_from_slice(&path.pieces);
+        sc.path = Path { pieces, ..path };
+    }
+
+    /// The path of one episode (kind, size, direction; splines draw their turns from `rng`).
+    fn make_path(&self, kind: PathKind, size: Real, cw: bool, rng: &mut Xoshiro256PlusPlus) -> Path {
         let u_max = self.u_cmd.hi.max(self.u_cmd_after.hi) + self.max_speed;
         let min_len = u_max * self.duration * 1.5 + 100.0;
-        sc.path = match kind {
+        match kind {
             PathKind::Circle => Path::circle(size, cw),
             PathKind::Line => Path::line(min_len),
             PathKind::Lawnmower => Path::lawnmower(3.0 * size, size, cw, min_len),
@@ -585,7 +607,16 @@ impl Suite {
                 }
                 Path::spline(&pts)
             }
-        };
+        }
+    }
+
+    /// The most path pieces an episode of this suite can have (its path kinds at the smallest
+    /// size: the piece count grows as the size shrinks and does not depend on the draws).
+    pub fn max_pieces(&self) -> usize {
+        *self.max_pieces.get_or_init(|| {
+            let mut rng = episode_rng(0, 0);
+            self.path_kinds.iter().map(|k| self.make_path(*k, self.path_size.lo, true, &mut rng).pieces.len()).max().unwrap_or(1)
+        })
     }
 }
 
