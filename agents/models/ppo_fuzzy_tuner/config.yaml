@@ -3,24 +3,24 @@ env_id: rovtune/FuzzyPidTuning-v0
 rovtune_version: 0.1.0
 seed: 0
 num_envs: 256
-timesteps: 6000000
+timesteps: 12000000
 hyperparams_source: agents/hyperparams/ppo.yml
 hyperparams:
   n_envs: 256
-  n_timesteps: 6000000
+  n_timesteps: 12000000
   policy: MlpPolicy
   normalize: dict(norm_obs=True, norm_reward=True)
   n_steps: 100
   batch_size: 3200
   n_epochs: 5
-  gamma: 0.98
+  gamma: 0.99
   gae_lambda: 0.92
   learning_rate: lin_5e-4
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  policy_kwargs: dict(log_std_init=-1.0, ortho_init=True, net_arch=dict(pi=[64, 64],
+  policy_kwargs: dict(log_std_init=-2.0, ortho_init=True, net_arch=dict(pi=[64, 64],
     vf=[64, 64]))
   env_kwargs:
     suite: train
@@ -33,7 +33,7 @@ hyperparams:
 normalize:
   norm_obs: true
   norm_reward: true
-  gamma: 0.98
+  gamma: 0.99
 env:
   suite: train
   decision_periods: 10
@@ -138,10 +138,11 @@ init_gains:
 resume: null
 command: rovtune train --algo ppo --hyperparams agents/hyperparams/ppo.yml --seed
   0 --out agents/models/ppo_fuzzy_tuner --init-gains agents/hyperparams/ppo_init_gains.json
-  --checkpoint-every 0 --val-every 200000 --val-episodes 500 --no-progress --no-tensorboard
+  --threads 1 --checkpoint-every 0 --val-every 200000 --val-episodes 2000 --no-progress
+  --no-tensorboard
 validation:
   suite: train
   base_seed: 5000000
-  episodes: 500
+  episodes: 2000
   every: 200000
   select: best
