@@ -75,20 +75,20 @@ _ENV_DEFAULTS: dict[str, Any] = {
 DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
     "ppo": {
         "n_envs": 256,
-        "n_timesteps": 6000000,
+        "n_timesteps": 12000000,
         "policy": "MlpPolicy",
         "normalize": "dict(norm_obs=True, norm_reward=True)",
         "n_steps": 100,
         "batch_size": 3200,
         "n_epochs": 5,
-        "gamma": 0.98,
+        "gamma": 0.99,
         "gae_lambda": 0.92,
         "learning_rate": "lin_5e-4",
         "clip_range": 0.2,
         "ent_coef": 0.0,
         "vf_coef": 0.5,
         "max_grad_norm": 0.5,
-        "policy_kwargs": "dict(log_std_init=-1.0, ortho_init=True, net_arch=dict(pi=[64, 64], vf=[64, 64]))",
+        "policy_kwargs": "dict(log_std_init=-2.0, ortho_init=True, net_arch=dict(pi=[64, 64], vf=[64, 64]))",
         "env_kwargs": {"suite": "train", "action_mode": "absolute", "decision_periods": 10},
     },
     "sac": {
