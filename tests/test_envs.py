@@ -309,3 +309,28 @@ def test_docstring_lists_every_observation():
     doc = FuzzyPidTuningEnv.__doc__
     for name in rovtune.OBS_NAMES:
         assert f"`{name}`" in doc
+
+
+def test_observation_units_and_scales_match_the_engine():
+    """OBS_UNITS / OBS_SCALES / OBS_DESCRIPTIONS are parallel to OBS_NAMES, and the scales are
+    the ones the engine applies (entry * scale = the raw value of the state)."""
+    import numpy as np
+    import rovtune as rt
+
+    n = len(rt.OBS_NAMES)
+    assert len(rt.OBS_UNITS) == len(rt.OBS_SCALES) == len(rt.OBS_DESCRIPTIONS) == n
+    assert all(isinstance(s, float) and s > 0 for s in rt.OBS_SCALES)
+    eng = rt.Engine(rt.Suite.builtin("test"), 16, threads=1)
+    try:
+        obs = eng.reset(np.arange(16, dtype=np.uint64))
+        for _ in range(3):
+            obs = eng.step(np.zeros((16, eng.act_dim), np.float32))[0]
+        st = eng.state()
+        col = {name: i for i, name in enumerate(rt.OBS_NAMES)}
+        for name, raw in [("cross_track", st["l_n"]), ("along_track", st["l_t"]), ("yaw_rate", st["r"]),
+                          ("sway_speed", st["v"]), ("u_cmd", st["u_cmd"])]:
+            j = col[name]
+            want = np.clip(np.asarray(raw) / rt.OBS_SCALES[j], -10, 10).astype(np.float32)
+            np.testing.assert_allclose(obs[:, j], want, rtol=1e-6, atol=1e-6, err_msg=name)
+    finally:
+        eng.close()

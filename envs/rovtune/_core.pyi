@@ -41,6 +41,12 @@ SCENARIO_NAMES: tuple[str, ...]
 PATH_KINDS: tuple[str, ...]
 #: Names of the observation entries (see the environment docstring for units/scales).
 OBS_NAMES: tuple[str, ...]
+#: Unit of each observation entry's value before scaling (parallel to :data:`OBS_NAMES`).
+OBS_UNITS: tuple[str, ...]
+#: Scale of each observation entry: entry = value / scale, then clamped to [-10, 10].
+OBS_SCALES: tuple[float, ...]
+#: What each observation entry is (parallel to :data:`OBS_NAMES`).
+OBS_DESCRIPTIONS: tuple[str, ...]
 #: Keys of the per-sample trace returned by :func:`trace_episode`.
 TRACE_NAMES: tuple[str, ...]
 #: Reasons an episode ended, index = code in ``Engine.info()["end_reason"]``:

@@ -12,7 +12,7 @@ use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rovtune_core::control::{GAIN_NAMES, NUM_GAINS, PAPER_GAINS};
-use rovtune_core::engine::OBS_NAMES;
+use rovtune_core::engine::{OBS_DESCRIPTIONS, OBS_NAMES, OBS_SCALES, OBS_UNITS};
 use rovtune_core::kernel::{END_REASONS, METRIC_NAMES, W};
 use rovtune_core::math::wrap;
 use rovtune_core::path::PATH_KIND_NAMES;
@@ -133,6 +133,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SCENARIO_NAMES", SCENARIO_NAMES.to_vec())?;
     m.add("PATH_KINDS", PATH_KIND_NAMES.to_vec())?;
     m.add("OBS_NAMES", OBS_NAMES.to_vec())?;
+    m.add("OBS_UNITS", OBS_UNITS.to_vec())?;
+    m.add("OBS_SCALES", OBS_SCALES.to_vec())?;
+    m.add("OBS_DESCRIPTIONS", OBS_DESCRIPTIONS.to_vec())?;
     m.add("TRACE_NAMES", TRACE_NAMES.to_vec())?;
     m.add("END_REASONS", END_REASONS.to_vec())?;
     m.add_class::<objects::PyVehicle>()?;
@@ -146,7 +149,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(objects::_suite_from_toml, m)?)?;
     m.add_function(wrap_pyfunction!(engine::_engine_from_state, m)?)?;
     // tuples, as the stub documents
-    for name in ["GAIN_NAMES", "METRIC_NAMES", "SCENARIO_NAMES", "PATH_KINDS", "OBS_NAMES", "TRACE_NAMES", "END_REASONS"] {
+    for name in ["GAIN_NAMES", "METRIC_NAMES", "SCENARIO_NAMES", "PATH_KINDS", "OBS_NAMES", "OBS_UNITS", "OBS_SCALES", "OBS_DESCRIPTIONS", "TRACE_NAMES", "END_REASONS"] {
         let l = m.getattr(name)?;
         let t = m.py().import("builtins")?.getattr("tuple")?.call1((l,))?;
         m.add(name, t)?;
