@@ -1007,8 +1007,7 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
         let mut g = [0.0; NUM_GAINS];
         match input {
             Input::Actions(a) => {
-                let mut z = [0.0; NUM_GAINS];
-                sh.map.map_unit(&a[i * act_dim..(i + 1) * act_dim], &mut g, &mut z);
+                sh.map.map(&a[i * act_dim..(i + 1) * act_dim], &mut g);
                 if sh.cfg.project_certified {
                     let t_now = b.k[l] * sh.ctx.t;
                     let k = &sc[l].consts;

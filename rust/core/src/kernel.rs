@@ -741,8 +741,8 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     // clocks, disturbance phasors and episode ends
     let k_new = k + one;
     b.k = V::select(run_m, k_new, k).0;
-    let (pc, ps) = (V::splat(ctx.pf_rot.0), V::splat(ctx.pf_rot.1));
-    b.pf = [V::select(run_m, s1 * pc + c1 * ps, s1).0, V::select(run_m, c1 * pc - s1 * ps, c1).0];
+    let [p0, p1] = &mut b.pf;
+    rotate(p0, p1, &[[ctx.pf_rot.0; W], [ctx.pf_rot.1; W]], run_m);
     if rf_any {
         // one call per term, written out: a loop over the terms gets vectorised across the
         // terms (gathers and scatters) instead of across the lanes

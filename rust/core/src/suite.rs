@@ -243,7 +243,7 @@ pub struct Suite {
     /// Directory relative vehicle paths are resolved against.
     pub base_dir: Option<PathBuf>,
     /// [`Suite::max_pieces`], computed on first use.
-    pub max_pieces: std::sync::OnceLock<usize>,
+    pub(crate) max_pieces: std::sync::OnceLock<usize>,
 }
 
 /// One episode's scenario.
@@ -572,7 +572,7 @@ impl Suite {
         if pieces.capacity() < most {
             // allocate and touch the whole buffer now (at the env's first reset), so that later
             // episodes neither grow it nor fault in new pages
-            pieces.reserve_exact(most - pieces.len());
+            pieces.reserve_exact(most);
             pieces.resize(most, crate::path::Piece { s0: 0.0, x0: 0.0, y0: 0.0, psi0: 0.0, kappa: 0.0 });
             pieces.clear();
         }
