@@ -23,7 +23,7 @@ use crate::vehicle::Vehicle;
 use crate::Real;
 
 /// Blocks per parallel task.
-pub const CHUNK_BLOCKS: usize = 8;
+pub const CHUNK_BLOCKS: usize = 64 / W;
 
 /// Observation entries (names; see the environment docs for scales).
 pub const OBS_NAMES: [&str; 28] = [
@@ -500,7 +500,7 @@ impl Engine {
                     let (seed, episode) = match seeds {
                         Some(s) => (s[i], 0),
                         None if first => (i as u64, 0),
-                        None => (b.seed[l], b.episode[l] + 1),
+                        None => (scen[bi * W + l].seed, scen[bi * W + l].episode + 1),
                     };
                     reset_one(b, l, &mut scen[bi * W + l], &sh, seed, episode);
                 }
@@ -653,7 +653,7 @@ impl Engine {
             let sc = &self.scen[bi * W..bi * W + W];
             let c = Coeffs::gather(sh.vehicles, &bb.vehicle, sc);
             let mut smp = Sample::default();
-            kernel::path_pass(&mut bb, sc, &c, &[true; W], &mut smp);
+            kernel::path_pass(&mut bb, sc, &[true; W], &mut smp);
             let _ = kernel::guidance_pass(&bb, &c, &sh.ctx, &mut smp);
             for l in 0..W {
                 if bi * W + l < self.n {
@@ -858,8 +858,8 @@ fn reset_one(b: &mut Block, l: usize, sc: &mut Scenario, sh: &Shared, seed: u64,
     let mut rng = crate::suite::episode_rng(seed, episode);
     sh.suite.sample_into(&mut rng, sc);
     kernel::reset_lane(b, l, sc, sh.suite, sh.suite_vehicle, rng);
-    b.seed[l] = seed;
-    b.episode[l] = episode;
+    sc.seed = seed;
+    sc.episode = episode;
     set_gains(b, l, sc, &PAPER_GAINS, sh);
 }
 
@@ -994,7 +994,8 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
         if b.done[l] {
             match sh.cfg.autoreset {
                 Autoreset::NextStep => {
-                    reset_one(b, l, &mut sc[l], sh, b.seed[l], b.episode[l] + 1);
+                    let (seed, episode) = (sc[l].seed, sc[l].episode + 1);
+                    reset_one(b, l, &mut sc[l], sh, seed, episode);
                     skipped[l] = true;
                 }
                 _ => {
@@ -1069,7 +1070,8 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
             if stepped[l] && b.done[l] {
                 res.final_obs[l] = res.obs[l];
                 res.reset_now[l] = true;
-                reset_one(b, l, &mut sc[l], sh, b.seed[l], b.episode[l] + 1);
+                let (seed, episode) = (sc[l].seed, sc[l].episode + 1);
+                reset_one(b, l, &mut sc[l], sh, seed, episode);
                 any = true;
             }
         }
@@ -1091,7 +1093,7 @@ fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared) -> [[f32; OBS_DIM]
     let c = Coeffs::gather(sh.vehicles, &b.vehicle, sc);
     let mut smp = Sample::default();
     let all = [true; W];
-    kernel::path_pass(b, sc, &c, &all, &mut smp);
+    kernel::path_pass(b, sc, &all, &mut smp);
     let _ = kernel::guidance_pass(b, &c, &sh.ctx, &mut smp);
     let t = sh.ctx.t;
     let mut rows = [[0.0f32; OBS_DIM]; W];

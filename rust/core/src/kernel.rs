@@ -15,7 +15,7 @@ use rand_xoshiro::rand_core::Rng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::control::*;
-use crate::math::{self, atan2, floor, ln_pos, sigmoid_pm, sincos, sincos_add, wrap};
+use crate::math::{atan2, floor, ln_pos, sigmoid_pm, sincos, sincos_add, sincos_uniform, wrap};
 use crate::path::Piece;
 use crate::simd::{unit_open0, Flt, Mk, Xoshiro8, V};
 use crate::suite::Scenario;
@@ -122,33 +122,32 @@ impl Default for EpisodeConsts {
 
 /// Vehicle coefficients and episode constants ([`EpisodeConsts`]) gathered per lane for one
 /// block call.
+///
+/// The accelerations are kept in the form the RK4 stages evaluate them: the inverse mass
+/// matrix is multiplied into the hydrodynamic coefficients once here, so a stage computes
+/// `u' = cu . [u|u|, u, v r, r^2] + const`, `v' = cv . m + const`, `r' = cr . m + const`
+/// with the monomials `m = [v|v|, v, r, r|r|, u v, u r, u^2 delta]` (SPEC section 2's model,
+/// regrouped; the constant parts hold the period's inputs, see [`Held`]).
 #[allow(missing_docs)]
 #[derive(Clone, Copy)]
 pub struct Coeffs {
     pub inv_m11: Lane,
+    /// `inv_m11 * [X_uu, X_u, X_vr + m, X_rr]`.
+    pub cu: [Lane; 4],
+    /// Sway row of `M^-1` times `[Y_vv, Y_v, N_r, Y_rr, Y_uv, Y_ur - m, Y_uudr]` and `N_...`.
+    pub cv: [Lane; 7],
+    /// Yaw row, likewise.
+    pub cr: [Lane; 7],
+    /// Rows of `M^-1` (sway-yaw block) for the held inputs.
     pub a11: Lane,
     pub a12: Lane,
     pub a21: Lane,
     pub a22: Lane,
+    pub yd: Lane,
+    pub nd: Lane,
     pub m11: Lane,
     pub xuu: Lane,
     pub xu: Lane,
-    pub xvr: Lane,
-    pub xrr: Lane,
-    pub yvv: Lane,
-    pub yv: Lane,
-    pub yrr: Lane,
-    pub yuv: Lane,
-    pub yur: Lane,
-    pub yuudr: Lane,
-    pub yd: Lane,
-    pub nvv: Lane,
-    pub nr: Lane,
-    pub nrr: Lane,
-    pub nuv: Lane,
-    pub nur: Lane,
-    pub nuudr: Lane,
-    pub nd: Lane,
     pub dmax: Lane,
     pub sign: Lane,
     pub taumax: Lane,
@@ -179,6 +178,22 @@ impl Coeffs {
     pub fn gather(vehicles: &[Vehicle], idx: &[u16; W], scen: &[Scenario]) -> Coeffs {
         let z = [0.0; W];
         let mut c = Coeffs {
+            inv_m11: z,
+            cu: [z; 4],
+            cv: [z; 7],
+            cr: [z; 7],
+            a11: z,
+            a12: z,
+            a21: z,
+            a22: z,
+            yd: z,
+            nd: z,
+            m11: z,
+            xuu: z,
+            xu: z,
+            dmax: z,
+            sign: z,
+            taumax: z,
             n_total: z,
             path_len: z,
             path_closed: z,
@@ -197,60 +212,30 @@ impl Coeffs {
             rf_on: z,
             rf_rot: [[z; 2]; 6],
             corridor: z,
-            inv_m11: [0.0; W],
-            a11: [0.0; W],
-            a12: [0.0; W],
-            a21: [0.0; W],
-            a22: [0.0; W],
-            m11: [0.0; W],
-            xuu: [0.0; W],
-            xu: [0.0; W],
-            xvr: [0.0; W],
-            xrr: [0.0; W],
-            yvv: [0.0; W],
-            yv: [0.0; W],
-            yrr: [0.0; W],
-            yuv: [0.0; W],
-            yur: [0.0; W],
-            yuudr: [0.0; W],
-            yd: [0.0; W],
-            nvv: [0.0; W],
-            nr: [0.0; W],
-            nrr: [0.0; W],
-            nuv: [0.0; W],
-            nur: [0.0; W],
-            nuudr: [0.0; W],
-            nd: [0.0; W],
-            dmax: [0.0; W],
-            sign: [0.0; W],
-            taumax: [0.0; W],
         };
         for l in 0..W {
             let v = &vehicles[idx[l] as usize];
-            c.inv_m11[l] = v.inv_m11;
-            c.a11[l] = v.inv_m2[0];
-            c.a12[l] = v.inv_m2[1];
-            c.a21[l] = v.inv_m2[2];
-            c.a22[l] = v.inv_m2[3];
+            let [a11, a12, a21, a22] = v.inv_m2;
+            let im = v.inv_m11;
+            c.inv_m11[l] = im;
+            for (j, x) in [v.X_uu, v.X_u, v.X_vr + v.m, v.X_rr].into_iter().enumerate() {
+                c.cu[j][l] = im * x;
+            }
+            let ys = [v.Y_vv, v.Y_v, 0.0, v.Y_rr, v.Y_uv, v.Y_ur - v.m, v.Y_uudr];
+            let ns = [v.N_vv, 0.0, v.N_r, v.N_rr, v.N_uv, v.N_ur, v.N_uudr];
+            for j in 0..7 {
+                c.cv[j][l] = a11 * ys[j] + a12 * ns[j];
+                c.cr[j][l] = a21 * ys[j] + a22 * ns[j];
+            }
+            c.a11[l] = a11;
+            c.a12[l] = a12;
+            c.a21[l] = a21;
+            c.a22[l] = a22;
+            c.yd[l] = v.Y_d;
+            c.nd[l] = v.N_d;
             c.m11[l] = v.m - v.X_udot;
             c.xuu[l] = v.X_uu;
             c.xu[l] = v.X_u;
-            c.xvr[l] = v.X_vr + v.m;
-            c.xrr[l] = v.X_rr;
-            c.yvv[l] = v.Y_vv;
-            c.yv[l] = v.Y_v;
-            c.yrr[l] = v.Y_rr;
-            c.yuv[l] = v.Y_uv;
-            c.yur[l] = v.Y_ur - v.m;
-            c.yuudr[l] = v.Y_uudr;
-            c.yd[l] = v.Y_d;
-            c.nvv[l] = v.N_vv;
-            c.nr[l] = v.N_r;
-            c.nrr[l] = v.N_rr;
-            c.nuv[l] = v.N_uv;
-            c.nur[l] = v.N_ur;
-            c.nuudr[l] = v.N_uudr;
-            c.nd[l] = v.N_d;
             c.dmax[l] = v.yaw_input_limit;
             c.sign[l] = v.rudder_sign;
             c.taumax[l] = v.surge_force_limit;
@@ -289,6 +274,10 @@ pub struct Block {
     pub x: Lane,
     pub y: Lane,
     pub psi: Lane,
+    /// `(sin psi, cos psi)`, carried: computed in full at reset, then advanced by the RK4
+    /// heading increment each period with the small-angle addition ([`sincos_add`]), so no
+    /// period evaluates a full `sincos` of the heading (rounding drift ~1e-16 per period).
+    pub sc_psi: [Lane; 2],
     pub u: Lane,
     pub v: Lane,
     pub r: Lane,
@@ -306,6 +295,8 @@ pub struct Block {
     // current processes
     pub cur_v: Lane,
     pub cur_chi: Lane,
+    /// `(sin, cos)` of `cur_chi`, carried like [`Block::sc_psi`].
+    pub sc_chi: [Lane; 2],
     // disturbance force
     /// Phasor `(sin, cos)` of `0.05 t` (the paper force's base angle), advanced by exact
     /// rotations each period instead of evaluating `sincos` (see [`Ctx::pf_rot`]).
@@ -346,9 +337,7 @@ pub struct Block {
     /// inputs are not certified again).
     pub cert_key: [u64; W],
     pub decision: [u32; W],
-    // streams
-    pub seed: [u64; W],
-    pub episode: [u64; W],
+    // streams (the stream ids live in the scenario record)
     /// Noise generators of the current processes.
     pub rng: Xoshiro8,
 }
@@ -360,6 +349,7 @@ impl Default for Block {
             x: z,
             y: z,
             psi: z,
+            sc_psi: [z, [1.0; W]],
             u: z,
             v: z,
             r: z,
@@ -372,6 +362,7 @@ impl Default for Block {
             gains: std::array::from_fn(|i| [PAPER_GAINS[i]; W]),
             cur_v: z,
             cur_chi: z,
+            sc_chi: [z, [1.0; W]],
             pf: [z, [1.0; W]],
             rf_s: [z; 6],
             rf_c: [z; 6],
@@ -398,8 +389,6 @@ impl Default for Block {
             certified_after: z,
             cert_key: [0; W],
             decision: [0; W],
-            seed: [0; W],
-            episode: [0; W],
             rng: Xoshiro8::default(),
         }
     }
@@ -416,13 +405,15 @@ pub struct Ctx {
     pub controller: Controller,
     /// `(cos 0.05 T, sin 0.05 T)`: one period's rotation of [`Block::pf`].
     pub pf_rot: (Real, Real),
+    /// `1 / T` (the controller's difference quotient multiplies by it).
+    pub inv_t: Real,
 }
 
 impl Ctx {
     /// The context of control period `t` with `n_sub` RK4 substeps.
     pub fn new(t: Real, n_sub: u32, controller: Controller) -> Ctx {
         let (s, c) = sincos(0.05 * t);
-        Ctx { t, n_sub, controller, pf_rot: (c, s) }
+        Ctx { t, n_sub, controller, pf_rot: (c, s), inv_t: 1.0 / t }
     }
 }
 
@@ -460,40 +451,27 @@ fn v(a: &Lane) -> V {
 }
 
 /// Path geometry of the virtual target of each lane (pass A): the piece lookup per lane, the
-/// arc evaluation on all lanes (see [`crate::path::eval_piece`], the same formula).
+/// piece formula on all lanes ([`crate::path::piece_at`], shared with the scalar path code).
+/// `s` is already wrapped on closed paths (at reset and after every update).
 #[inline(always)]
-pub fn path_pass(b: &mut Block, scen: &[Scenario], c: &Coeffs, active: &[bool; W], smp: &mut Sample) {
-    // wrap s on closed paths (also done after every update; here for externally set s)
-    let s = v(&b.s);
-    let len = v(&c.path_len);
-    let closed = v(&c.path_closed).gt(V::splat(0.5));
-    let sw = s - len * floor(s / len);
-    let sw = V::select(sw.ge(len), V::splat(0.0), sw);
-    let s = V::select(closed, sw, s);
-    let mut p = [Piece { s0: 0.0, x0: 0.0, y0: 0.0, psi0: 0.0, kappa: 0.0 }; W];
+pub fn path_pass(b: &mut Block, scen: &[Scenario], active: &[bool; W], smp: &mut Sample) {
+    let mut p = [Piece::default(); W];
     for l in 0..W {
         if active[l] {
             let path = &scen[l].path;
-            let i = path.locate(s.0[l], b.piece[l] as usize);
+            let i = path.locate(b.s[l], b.piece[l] as usize);
             b.piece[l] = i as u32;
             p[l] = path.pieces[i];
         }
     }
     let f = |g: fn(&Piece) -> Real| V(std::array::from_fn(|l| g(&p[l])));
-    let (s0, x0, y0, psi0, kappa) = (f(|q| q.s0), f(|q| q.x0), f(|q| q.y0), f(|q| q.psi0), f(|q| q.kappa));
-    let ds = s - s0;
-    let h = V::splat(0.5) * kappa * ds;
-    let (sm, cm) = sincos(psi0 + h);
-    let (sh, ch) = sincos(h);
-    let tiny = h.abs().lt(V::splat(1e-5));
-    let hh = V::select(tiny, V::splat(1.0), h);
-    let sinc = V::select(tiny, V::splat(1.0) - h * h / V::splat(6.0), sh / hh);
-    let chord = ds * sinc;
-    smp.px = (x0 + chord * cm).0;
-    smp.py = (y0 + chord * sm).0;
-    smp.psi_sf = (psi0 + kappa * ds).0;
-    smp.sin_sf = (sm * ch + cm * sh).0;
-    smp.cos_sf = (cm * ch - sm * sh).0;
+    let kappa = f(|q| q.kappa);
+    let [px, py, psi_sf, sin_sf, cos_sf] = crate::path::piece_at(f(|q| q.s0), f(|q| q.x0), f(|q| q.y0), f(|q| q.psi0), kappa, f(|q| q.sin0), f(|q| q.cos0), v(&b.s));
+    smp.px = px.0;
+    smp.py = py.0;
+    smp.psi_sf = psi_sf.0;
+    smp.sin_sf = sin_sf.0;
+    smp.cos_sf = cos_sf.0;
     smp.kappa = kappa.0;
 }
 
@@ -503,8 +481,8 @@ pub fn path_pass(b: &mut Block, scen: &[Scenario], c: &Coeffs, active: &[bool; W
 pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, Mk, (V, V)) {
     let t_per = V::splat(ctx.t);
     let zero = V::splat(0.0);
-    let (sp, cp) = sincos(v(&b.psi));
-    let (sc, cc) = sincos(v(&b.cur_chi));
+    let (sp, cp) = (v(&b.sc_psi[0]), v(&b.sc_psi[1]));
+    let (sc, cc) = (v(&b.sc_chi[0]), v(&b.sc_chi[1]));
     let cur = v(&b.cur_v);
     let vcx = cur * cc;
     let vcy = cur * sc;
@@ -528,7 +506,7 @@ pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, 
     let psi_a = -g(G_PSIL) * sigmoid_pm(g(G_KN) * l_n);
     let e = wrap(psi_a - psi_ws);
     let first = v(&b.k).eq(zero);
-    let e_dot = V::select(first, zero, wrap(e - v(&b.e_prev)) / t_per);
+    let e_dot = V::select(first, zero, wrap(e - v(&b.e_prev)) * V::splat(ctx.inv_t));
     let p_term = if ctx.controller == Controller::Fuzzy {
         p_term(true, e, e_dot, g(G_K), g(G_LAM), g(G_GE), g(G_GU), g(G_KP))
     } else {
@@ -579,22 +557,63 @@ pub fn p_term<T: Flt>(fuzzy: bool, e: T, e_dot: T, k: T, lam: T, ge: T, gu: T, k
     }
 }
 
-/// Time derivative of `(x, y, psi, u, v, r)` given `(sin psi, cos psi)`; inputs
-/// `[d, tau_x, X_d, Y_d, N_d, V_cx, V_cy]`.
+/// What a period holds constant in the RK4 stages: the current's velocity and the parts of
+/// the accelerations that do not depend on the state (rudder, surge force, disturbance).
+#[derive(Clone, Copy)]
+struct Held {
+    vcx: V,
+    vcy: V,
+    /// `inv_m11 (tau_x + X_d)`.
+    u0: V,
+    /// `M^-1 (Y_d delta + Y_dist, N_d delta + N_dist)`.
+    v0: V,
+    r0: V,
+    /// The `u^2 delta` coefficients times `delta`.
+    vd: V,
+    rd: V,
+}
+
+impl Held {
+    #[inline(always)]
+    fn new(c: &Coeffs, d: V, tau_x: V, [fx, fy, fz]: [V; 3], vcx: V, vcy: V) -> Held {
+        let fy = v(&c.yd) * d + fy;
+        let fn_ = v(&c.nd) * d + fz;
+        Held { vcx, vcy, u0: v(&c.inv_m11) * (tau_x + fx), v0: v(&c.a11) * fy + v(&c.a12) * fn_, r0: v(&c.a21) * fy + v(&c.a22) * fn_, vd: v(&c.cv[6]) * d, rd: v(&c.cr[6]) * d }
+    }
+}
+
+/// Time derivative of `(x, y, psi, u, v, r)` given `(sin psi, cos psi)` and the held inputs.
 #[inline(always)]
-fn deriv(c: &Coeffs, (sp, cp): (V, V), u: V, vv: V, r: V, inp: &[V; 7]) -> [V; 6] {
-    let [d, tau_x, fx, fy, fz, vcx, vcy] = *inp;
-    let xdot = cp * u - sp * vv + vcx;
-    let ydot = sp * u + cp * vv + vcy;
+fn deriv(c: &Coeffs, (sp, cp): (V, V), u: V, vv: V, r: V, hd: &Held) -> [V; 6] {
+    let xdot = cp * u - sp * vv + hd.vcx;
+    let ydot = sp * u + cp * vv + hd.vcy;
     let uu = u * u;
-    let fxx = v(&c.xuu) * u * u.abs() + v(&c.xu) * u + v(&c.xvr) * vv * r + v(&c.xrr) * r * r + tau_x + fx;
-    let fyy = v(&c.yvv) * vv * vv.abs() + v(&c.yv) * vv + v(&c.yrr) * r * r.abs() + v(&c.yuv) * u * vv + v(&c.yur) * u * r + v(&c.yuudr) * uu * d
-        + v(&c.yd) * d
-        + fy;
-    let fnn = v(&c.nvv) * vv * vv.abs() + v(&c.nr) * r + v(&c.nrr) * r * r.abs() + v(&c.nuv) * u * vv + v(&c.nur) * u * r + v(&c.nuudr) * uu * d
-        + v(&c.nd) * d
-        + fz;
-    [xdot, ydot, r, v(&c.inv_m11) * fxx, v(&c.a11) * fyy + v(&c.a12) * fnn, v(&c.a21) * fyy + v(&c.a22) * fnn]
+    let m = [vv * vv.abs(), vv, r, r * r.abs(), u * vv, u * r];
+    let (cu, cv, cr) = (&c.cu, &c.cv, &c.cr);
+    let udot = v(&cu[0]) * (u * u.abs()) + v(&cu[1]) * u + v(&cu[2]) * (vv * r) + v(&cu[3]) * (r * r) + hd.u0;
+    let vdot = v(&cv[0]) * m[0] + v(&cv[1]) * m[1] + v(&cv[2]) * m[2] + v(&cv[3]) * m[3] + v(&cv[4]) * m[4] + v(&cv[5]) * m[5] + hd.vd * uu + hd.v0;
+    let rdot = v(&cr[0]) * m[0] + v(&cr[1]) * m[1] + v(&cr[2]) * m[2] + v(&cr[3]) * m[3] + v(&cr[4]) * m[4] + v(&cr[5]) * m[5] + hd.rd * uu + hd.r0;
+    [xdot, ydot, r, udot, vdot, rdot]
+}
+
+/// Wrap the new virtual-target arc length `s` into `[0, len)` on the `closed` lanes. A period
+/// moves `s` by much less than a path length, so adding or subtracting `len` once does it;
+/// lanes that land outside (absurd speeds, non-finite values, rounding onto `len`) take the
+/// `floor` form, out of line and only when such a lane exists.
+#[inline(always)]
+fn wrap_s(s: V, len: V, closed: Mk, run: Mk) -> V {
+    let zero = V::splat(0.0);
+    let sw = V::select(s.ge(len), s - len, V::select(s.lt(zero), s + len, s));
+    let bad = V::and(V::and(closed, run), !V::and(sw.ge(zero), sw.lt(len)));
+    let sw = if bad.any() { wrap_s_floor(s, len, sw, bad) } else { sw };
+    V::select(closed, sw, s)
+}
+
+#[cold]
+#[inline(never)]
+fn wrap_s_floor(s: V, len: V, sw: V, bad: Mk) -> V {
+    let f = s - len * floor(s / len);
+    V::select(bad, V::select(f.ge(len), V::splat(0.0), f), sw)
 }
 
 /// Advance the phasor `(s, co)` by the rotation `r = (cos, sin)` on the lanes of `m`.
@@ -615,8 +634,9 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     let zero = V::splat(0.0);
     let one = V::splat(1.0);
     let run_m = Mk::from_bools(running);
-    path_pass(b, scen, c, running, smp);
+    path_pass(b, scen, running, smp);
     let (integ, sat, sc_psi) = guidance_pass(b, c, ctx, smp);
+    let (sp_old, cp_old) = sc_psi;
 
     // disturbance force at t_k: the paper's three sinusoids from the phasor of 0.05 t; the
     // random sum of sinusoids from its phasors (both advanced by rotation below)
@@ -645,28 +665,37 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     let finite = V::and(finite, V::and(V::and(v(&smp.e).finite(), v(&smp.d).finite()), V::and(v(&smp.l_n).finite(), v(&smp.l_t).finite())));
     let finite = V::and(finite, V::and(v(&smp.tau_x).finite(), v(&smp.along).finite()));
     let rec = V::and(run_m, finite);
-    let add = |acc: &mut Lane, inc: V| *acc = V::select(rec, v(acc) + inc, v(acc)).0;
+    // (a function, not a closure: closures over 16-lane values are not always inlined)
+    #[inline(always)]
+    fn acc_add(acc: &mut Lane, inc: V, rec: Mk) {
+        *acc = V::select(rec, v(acc) + inc, v(acc)).0;
+    }
+    macro_rules! add {
+        ($acc:expr, $inc:expr) => {
+            acc_add($acc, $inc, rec)
+        };
+    }
     let l_n = v(&smp.l_n);
     let ln_abs = l_n.abs();
     let e = v(&smp.e);
     let d = v(&smp.d);
     let k = v(&b.k);
     let satf = V::select(sat, one, zero);
-    add(&mut b.m_iae_ct, ln_abs * tv);
-    add(&mut b.m_ss_ct, l_n * l_n);
+    add!(&mut b.m_iae_ct, ln_abs * tv);
+    add!(&mut b.m_ss_ct, l_n * l_n);
     b.m_max_ct = V::select(rec, v(&b.m_max_ct).max(ln_abs), v(&b.m_max_ct)).0;
-    add(&mut b.m_iae_at, v(&smp.l_t).abs() * tv);
-    add(&mut b.m_ss_e, e * e);
-    add(&mut b.m_effort, d * d * tv);
-    add(&mut b.m_var, V::select(k.eq(zero), zero, (d - v(&b.d_prev)).abs()));
-    add(&mut b.m_sat, satf);
-    add(&mut b.m_cert, V::select(t_now.ge(v(&c.step_time)), v(&b.certified_after), v(&b.certified)));
+    add!(&mut b.m_iae_at, v(&smp.l_t).abs() * tv);
+    add!(&mut b.m_ss_e, e * e);
+    add!(&mut b.m_effort, d * d * tv);
+    add!(&mut b.m_var, V::select(k.eq(zero), zero, (d - v(&b.d_prev)).abs()));
+    add!(&mut b.m_sat, satf);
+    add!(&mut b.m_cert, V::select(t_now.ge(v(&c.step_time)), v(&b.certified_after), v(&b.certified)));
     b.m_last_bad = V::select(V::and(rec, ln_abs.ge(V::splat(CONVERGED))), k, v(&b.m_last_bad)).0;
-    add(&mut b.i_ct, ln_abs * tv);
-    add(&mut b.i_e2, e * e * tv);
-    add(&mut b.i_d2, d * d * tv);
-    add(&mut b.i_sat, satf);
-    add(&mut b.i_n, one);
+    add!(&mut b.i_ct, ln_abs * tv);
+    add!(&mut b.i_e2, e * e * tv);
+    add!(&mut b.i_d2, d * d * tv);
+    add!(&mut b.i_sat, satf);
+    add!(&mut b.i_n, one);
     // ending codes as floats: 0 running, 2 corridor, 3 non-finite (1, time limit, set below)
     let mut ending = zero;
     ending = V::select(V::and(rec, !ln_abs.le(v(&c.corridor))), V::splat(END_CORRIDOR as Real), ending);
@@ -677,38 +706,40 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     let half = V::splat(0.5) * h;
     let w6 = h / V::splat(6.0);
     let two = V::splat(2.0);
-    let inp = [d, v(&smp.tau_x), fx, fy, fz, v(&smp.vcx), v(&smp.vcy)];
+    let inp = Held::new(c, d, v(&smp.tau_x), [fx, fy, fz], v(&smp.vcx), v(&smp.vcy));
     let (mut nx, mut ny, mut npsi, mut nu, mut nv, mut nr) = (x, y, psi, u, vv, r);
-    for sub in 0..ctx.n_sub {
-        // the first stage of the first substep is at the sampled heading: reuse its sincos
-        // and the later stages are small turns from it (angle addition, see sincos_add)
-        let scn = if sub == 0 { sc_psi } else { sincos(npsi) };
+    // sin and cos of the heading at every stage are small turns from the carried ones
+    // (angle addition, see sincos_add), and so are those of the next heading
+    let mut scn = sc_psi;
+    for _ in 0..ctx.n_sub {
         let k1 = deriv(c, scn, nu, nv, nr, &inp);
         let k2 = deriv(c, sincos_add(npsi, scn, half * k1[2]), nu + half * k1[3], nv + half * k1[4], nr + half * k1[5], &inp);
         let k3 = deriv(c, sincos_add(npsi, scn, half * k2[2]), nu + half * k2[3], nv + half * k2[4], nr + half * k2[5], &inp);
         let k4 = deriv(c, sincos_add(npsi, scn, h * k3[2]), nu + h * k3[3], nv + h * k3[4], nr + h * k3[5], &inp);
-        let step = |i: usize| w6 * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
-        nx = nx + step(0);
-        ny = ny + step(1);
-        npsi = npsi + step(2);
-        nu = nu + step(3);
-        nv = nv + step(4);
-        nr = nr + step(5);
+        macro_rules! step {
+            ($i:expr) => {
+                w6 * (k1[$i] + two * k2[$i] + two * k3[$i] + k4[$i])
+            };
+        }
+        nx = nx + step!(0);
+        ny = ny + step!(1);
+        let dpsi = step!(2);
+        scn = sincos_add(npsi, scn, dpsi);
+        npsi = npsi + dpsi;
+        nu = nu + step!(3);
+        nv = nv + step!(4);
+        nr = nr + step!(5);
     }
     let s_new = s + tv * (v(&smp.along) + V::splat(K_S) * v(&smp.l_t));
-    let len = v(&c.path_len);
-    let sw = s_new - len * floor(s_new / len);
-    let sw = V::select(sw.ge(len), zero, sw);
-    let s_new = V::select(v(&c.path_closed).gt(V::splat(0.5)), sw, s_new);
-    let new_finite = V::and(
-        V::and(V::and(nx.finite(), ny.finite()), V::and(npsi.finite(), nu.finite())),
-        V::and(V::and(nv.finite(), nr.finite()), s_new.finite()),
-    );
+    let s_new = wrap_s(s_new, v(&c.path_len), v(&c.path_closed).gt(V::splat(0.5)), run_m);
+    let new_finite = V::and(V::and(V::and(nx.finite(), ny.finite()), V::and(npsi.finite(), nu.finite())), V::and(V::and(nv.finite(), nr.finite()), s_new.finite()));
     ending = V::select(V::and(V::and(run_m, ending.eq(zero)), !new_finite), V::splat(END_NON_FINITE as Real), ending);
     let adv = V::and(run_m, ending.eq(zero));
     b.x = V::select(adv, nx, x).0;
     b.y = V::select(adv, ny, y).0;
     b.psi = V::select(adv, wrap(npsi), psi).0;
+    b.sc_psi[0] = V::select(adv, scn.0, sp_old).0;
+    b.sc_psi[1] = V::select(adv, scn.1, cp_old).0;
     b.u = V::select(adv, nu, u).0;
     b.v = V::select(adv, nv, vv).0;
     b.r = V::select(adv, nr, r).0;
@@ -722,9 +753,8 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     let noisy = V::and(adv, V::or(v(&c.cur_sv).gt(zero), v(&c.cur_schi).gt(zero)));
     let (w1, w2) = if noisy.any() {
         let u1 = unit_open0(b.rng.next_masked(noisy));
-        let u2 = unit_open0(b.rng.next_masked(noisy));
         let rad = (V::splat(-2.0) * ln_pos(u1)).sqrt();
-        let (sn, cn) = sincos(V::splat(math::TAU) * u2);
+        let (sn, cn) = sincos_uniform(b.rng.next_masked(noisy));
         (V::select(noisy, rad * cn, zero), V::select(noisy, rad * sn, zero))
     } else {
         (zero, zero)
@@ -734,9 +764,14 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     let cv = v(&b.cur_v);
     let cv_new = (cv + tv * mu * (v(&c.cur_vmean) - cv) + v(&c.cur_sv) * sqrt_t * w1).clamp_to(zero, v(&c.cur_vmax));
     let chi = v(&b.cur_chi);
-    let chi_new = wrap(chi + tv * mu * wrap(v(&c.cur_chimean) - chi) + v(&c.cur_schi) * sqrt_t * w2);
+    let dchi = tv * mu * wrap(v(&c.cur_chimean) - chi) + v(&c.cur_schi) * sqrt_t * w2;
+    let chi_new = wrap(chi + dchi);
+    let (sc_old, cc_old) = (v(&b.sc_chi[0]), v(&b.sc_chi[1]));
+    let (sc_new, cc_new) = sincos_add(chi, (sc_old, cc_old), dchi);
     b.cur_v = V::select(adv, cv_new, cv).0;
     b.cur_chi = V::select(adv, chi_new, chi).0;
+    b.sc_chi[0] = V::select(adv, sc_new, sc_old).0;
+    b.sc_chi[1] = V::select(adv, cc_new, cc_old).0;
 
     // clocks, disturbance phasors and episode ends
     let k_new = k + one;
@@ -818,6 +853,7 @@ pub fn reset_lane(b: &mut Block, l: usize, sc: &mut Scenario, suite: &crate::sui
     b.x[l] = p0.x + p0.cos * sc.along_offset - p0.sin * sc.lateral_offset;
     b.y[l] = p0.y + p0.sin * sc.along_offset + p0.cos * sc.lateral_offset;
     b.psi[l] = wrap(p0.psi + sc.heading_error);
+    (b.sc_psi[0][l], b.sc_psi[1][l]) = sincos(b.psi[l]);
     b.u[l] = 0.0;
     b.v[l] = 0.0;
     b.r[l] = 0.0;
@@ -829,6 +865,7 @@ pub fn reset_lane(b: &mut Block, l: usize, sc: &mut Scenario, suite: &crate::sui
     b.d_prev[l] = 0.0;
     b.cur_v[l] = sc.current_speed;
     b.cur_chi[l] = wrap(sc.current_direction);
+    (b.sc_chi[0][l], b.sc_chi[1][l]) = sincos(b.cur_chi[l]);
     b.pf[0][l] = 0.0;
     b.pf[1][l] = 1.0;
     let mut rf_rot = [[1.0, 0.0]; 6];

@@ -46,6 +46,17 @@ pub fn sincos<T: Flt>(x: T) -> (T, T) {
     const PIO2_1: Real = 1.570_796_326_734_125_614_17e+00;
     const PIO2_2: Real = 6.077_100_506_303_965_976_60e-11;
     const PIO2_2T: Real = 2.022_266_248_795_950_631_54e-21;
+    let k = round_int(x * c(std::f64::consts::FRAC_2_PI));
+    let r = ((x - k * c(PIO2_1)) - k * c(PIO2_2)) - k * c(PIO2_2T);
+    // quadrant q = k mod 4, exactly, in floating point
+    let q = k - c::<T>(4.0) * round_int(k * c(0.25) - c(0.375));
+    quadrant_sincos(q, r)
+}
+
+/// `(sin, cos)` of `q pi / 2 + r` for a quadrant `q` in {0, 1, 2, 3} (as a float) and
+/// |r| <= pi / 4: fdlibm's kernels and the quadrant's swaps and signs.
+#[inline(always)]
+fn quadrant_sincos<T: Flt>(q: T, r: T) -> (T, T) {
     const S1: Real = -1.666_666_666_666_663_243_48e-01;
     const S2: Real = 8.333_333_333_322_489_461_24e-03;
     const S3: Real = -1.984_126_982_985_794_931_34e-04;
@@ -58,13 +69,9 @@ pub fn sincos<T: Flt>(x: T) -> (T, T) {
     const C4: Real = -2.755_731_435_139_066_330_35e-07;
     const C5: Real = 2.087_572_321_298_174_827_90e-09;
     const C6: Real = -1.135_964_755_778_819_482_65e-11;
-    let k = round_int(x * c(std::f64::consts::FRAC_2_PI));
-    let r = ((x - k * c(PIO2_1)) - k * c(PIO2_2)) - k * c(PIO2_2T);
     let z = r * r;
     let s = r + r * z * (c::<T>(S1) + z * (c::<T>(S2) + z * (c::<T>(S3) + z * (c::<T>(S4) + z * (c::<T>(S5) + z * c(S6))))));
     let co = c::<T>(1.0) - c::<T>(0.5) * z + z * z * (c::<T>(C1) + z * (c::<T>(C2) + z * (c::<T>(C3) + z * (c::<T>(C4) + z * (c::<T>(C5) + z * c(C6))))));
-    // quadrant q = k mod 4, exactly, in floating point
-    let q = k - c::<T>(4.0) * round_int(k * c(0.25) - c(0.375));
     let q1 = q.eq(c(1.0));
     let q2 = q.eq(c(2.0));
     let q3 = q.eq(c(3.0));
@@ -76,18 +83,54 @@ pub fn sincos<T: Flt>(x: T) -> (T, T) {
     (sx, cx)
 }
 
+/// `(sin, cos)` of an angle uniform on the circle, from 64 random bits per lane (the
+/// Box-Muller angle): the top 2 bits pick the quadrant `q`, the next 52 a uniform
+/// `r` in `[-pi/4, pi/4)`, and the angle is `q pi / 2 + r`. Uniform like `2 pi u`, without the
+/// range reduction.
+#[inline(always)]
+pub fn sincos_uniform(bits: [u64; crate::simd::W]) -> (crate::simd::V, crate::simd::V) {
+    use crate::simd::{V, W};
+    let mut q = [0.0; W];
+    let mut f = [0.0; W];
+    for l in 0..W {
+        q[l] = (bits[l] >> 62) as Real;
+        // [1, 2) from 52 bits, minus 1.5: [-0.5, 0.5)
+        f[l] = f64::from_bits(((bits[l] << 2) >> 12) | (1023u64 << 52)) - 1.5;
+    }
+    quadrant_sincos(V(q), V(f) * V::splat(FRAC_PI_2))
+}
+
+/// Largest |d| for which [`small_sincos`] is accurate (truncation below 1e-17).
+pub const SMALL_ANGLE: Real = 0.25;
+
+/// `(sin(d) / d, sin d, cos d)` for |d| <= [`SMALL_ANGLE`] by Taylor polynomials (no
+/// range reduction, no division): the kernel of [`sincos_add`] and of the path-piece
+/// evaluation. Callers check the range themselves.
+#[inline(always)]
+pub fn small_sincos<T: Flt>(d: T) -> (T, T, T) {
+    let z = d * d;
+    let sinc = c::<T>(1.0)
+        - z * c::<T>(1.0 / 6.0)
+            * (c::<T>(1.0) - z * c::<T>(1.0 / 20.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 42.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 72.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 110.0)))));
+    let cd = c::<T>(1.0)
+        - z * c::<T>(0.5)
+            * (c::<T>(1.0)
+                - z * c::<T>(1.0 / 12.0)
+                    * (c::<T>(1.0)
+                        - z * c::<T>(1.0 / 30.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 56.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 90.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 132.0))))));
+    (sinc, d * sinc, cd)
+}
+
 /// `(sin(x + d), cos(x + d))` from `sc = (sin x, cos x)` and a small increment `d`: the
-/// angle-addition formulas with Taylor polynomials of `sin d` and `cos d` (|d| <= 0.25:
-/// truncation below 1e-17). Lanes with a larger (or non-finite) `|d|` get `sincos(x + d)`,
-/// evaluated only when such a lane exists; each lane's result depends on that lane alone.
+/// angle-addition formulas with [`small_sincos`] (|d| <= [`SMALL_ANGLE`]). Lanes with a
+/// larger (or non-finite) `|d|` get `sincos(x + d)`, evaluated only when such a lane exists;
+/// each lane's result depends on that lane alone.
 #[inline(always)]
 pub fn sincos_add<T: Flt>(x: T, (s, co): (T, T), d: T) -> (T, T) {
-    let z = d * d;
-    let sd = d * (c::<T>(1.0) - z * c::<T>(1.0 / 6.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 20.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 42.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 72.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 110.0))))));
-    let cd = c::<T>(1.0) - z * c::<T>(0.5) * (c::<T>(1.0) - z * c::<T>(1.0 / 12.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 30.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 56.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 90.0) * (c::<T>(1.0) - z * c::<T>(1.0 / 132.0))))));
+    let (_, sd, cd) = small_sincos(d);
     let sn = s * cd + co * sd;
     let cn = co * cd - s * sd;
-    let small = d.abs().le(c(0.25));
+    let small = d.abs().le(c(SMALL_ANGLE));
     let large = T::select(small, c(0.0), c(1.0)).gt(c(0.5));
     if T::any(large) {
         let (fs, fc) = sincos_cold(x + d);
@@ -101,7 +144,7 @@ pub fn sincos_add<T: Flt>(x: T, (s, co): (T, T), d: T) -> (T, T) {
 /// arithmetic, so the same bits).
 #[cold]
 #[inline(never)]
-fn sincos_cold<T: Flt>(x: T) -> (T, T) {
+pub fn sincos_cold<T: Flt>(x: T) -> (T, T) {
     sincos(x)
 }
 
@@ -115,6 +158,9 @@ pub fn exp<T: Flt>(x: T) -> T {
     let k = m - c(ROUND_MAGIC);
     let r = (x - k * c(LN2_HI)) - k * c(LN2_LO);
     // Taylor polynomial of degree 13 on |r| <= ln2/2: truncation error < 5e-18 relative.
+    // The low orders by Horner (they set the rounding error), the tail from r^4 on by
+    // Estrin's scheme: a dependency chain of 16 operations instead of 26 (exp sits on the
+    // controller's critical path twice per period).
     const F: [Real; 14] = [
         1.0,
         1.0,
@@ -131,8 +177,18 @@ pub fn exp<T: Flt>(x: T) -> T {
         1.0 / 479001600.0,
         1.0 / 6227020800.0,
     ];
-    let mut p = c::<T>(F[13]);
-    for i in (0..13).rev() {
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    macro_rules! q {
+        ($i:expr) => {
+            c::<T>(F[$i]) + c::<T>(F[$i + 1]) * r
+        };
+    }
+    let t0 = q!(4) + q!(6) * r2;
+    let t1 = q!(8) + q!(10) * r2;
+    let tail = (t0 + t1 * r4) + q!(12) * (r4 * r4);
+    let mut p = tail;
+    for i in (0..4).rev() {
         p = c::<T>(F[i]) + r * p;
     }
     p * T::pow2_from_magic(m)

@@ -5,13 +5,21 @@
 //! clockwise in NED) has, at `s = s0 + ds`,
 //! `psi_SF = psi0 + kappa ds` and `P = (x0, y0) + ds sinc(kappa ds / 2) (cos, sin)(psi0 + kappa ds / 2)`
 //! (the chord of the arc), which is exact for lines and arcs. Circle, line and lawnmower are
-//! exact; sinusoid and spline are G1 arc splines with pieces of at most 0.5 m. Closed paths
-//! wrap `s` into `[0, L)`; open paths continue along their end tangents.
+//! exact; sinusoid and spline are G1 arc splines. No piece turns by more than
+//! [`MAX_PIECE_TURN`] (longer arcs are split), so that the half-turn `kappa ds / 2` inside a
+//! piece stays within [`math::SMALL_ANGLE`] and the evaluation needs no range reduction: each
+//! piece stores `sin psi0` and `cos psi0`, and the angle-addition formulas with short Taylor
+//! polynomials give the rest ([`piece_at`]). Closed paths wrap `s` into `[0, L)`; open paths
+//! continue along their end tangents.
 
-use crate::math::{self, atan2, sincos, wrap, PI, TAU};
+use crate::math::{self, atan2, sincos, small_sincos, wrap, PI, SMALL_ANGLE, TAU};
+use crate::simd::Flt;
 use crate::Real;
 
-/// One constant-curvature piece.
+/// Largest turn (rad) of one piece: twice [`math::SMALL_ANGLE`].
+pub const MAX_PIECE_TURN: Real = 2.0 * SMALL_ANGLE;
+
+/// One constant-curvature piece (build it with [`Piece::new`], which fills `sin0`, `cos0`).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Piece {
     /// Arc length at the start of the piece (m).
@@ -24,6 +32,24 @@ pub struct Piece {
     pub psi0: Real,
     /// Signed curvature (1/m), positive turning right.
     pub kappa: Real,
+    /// sin(psi0).
+    pub sin0: Real,
+    /// cos(psi0).
+    pub cos0: Real,
+}
+
+impl Piece {
+    /// The piece starting at arc length `s0`, point `(x0, y0)`, heading `psi0`.
+    pub fn new(s0: Real, x0: Real, y0: Real, psi0: Real, kappa: Real) -> Piece {
+        let (sin0, cos0) = sincos(psi0);
+        Piece { s0, x0, y0, psi0, kappa, sin0, cos0 }
+    }
+}
+
+impl Default for Piece {
+    fn default() -> Self {
+        Piece::new(0.0, 0.0, 0.0, 0.0, 0.0)
+    }
 }
 
 /// The kinds of path rovtune ships (index = code used in scenario arrays).
@@ -100,12 +126,16 @@ impl Path {
     /// Circle of radius `r` through the origin, heading north there; `cw` turns right.
     pub fn circle(r: Real, cw: bool) -> Path {
         let kappa = if cw { 1.0 / r } else { -1.0 / r };
-        Path { pieces: vec![Piece { s0: 0.0, x0: 0.0, y0: 0.0, psi0: 0.0, kappa }], length: TAU * r, closed: true }
+        let mut b = Builder::new();
+        b.arc(kappa, TAU * r);
+        let mut p = b.finish(true);
+        p.length = TAU * r;
+        p
     }
 
     /// Straight line north of the given length (extended beyond it).
     pub fn line(length: Real) -> Path {
-        Path { pieces: vec![Piece { s0: 0.0, x0: 0.0, y0: 0.0, psi0: 0.0, kappa: 0.0 }], length, closed: false }
+        Path { pieces: vec![Piece::default()], length, closed: false }
     }
 
     /// Lawnmower: legs of length `leg` joined by half circles of radius `turn`, first turn to
@@ -123,19 +153,35 @@ impl Path {
     }
 
     /// `y = +-A (1 - cos(2 pi x / wavelength))` along north (`cw` bends east first), as a
-    /// biarc spline through 16 knots per wavelength with the curve's own tangents.
+    /// biarc spline through 16 knots per wavelength with the curve's own tangents. One
+    /// wavelength is built and its pieces repeated, shifted by the wavelength, until the length
+    /// reaches `min_length` (the curve is periodic; building every wavelength anew cost as much
+    /// as tens of control periods per episode).
     pub fn sinusoid(amplitude: Real, wavelength: Real, cw: bool, min_length: Real) -> Path {
         let sgn = if cw { 1.0 } else { -1.0 };
         let w = TAU / wavelength;
-        let n = ((min_length / wavelength).ceil() as usize).max(1) * 16;
-        let knots: Vec<([Real; 2], Real)> = (0..=n)
+        let knots: Vec<([Real; 2], Real)> = (0..=16)
             .map(|k| {
                 let x = wavelength * k as Real / 16.0;
                 let (s, c) = sincos(w * x);
                 ([x, sgn * amplitude * (1.0 - c)], atan2(sgn * amplitude * w * s, 1.0))
             })
             .collect();
-        biarc_spline(&knots)
+        let mut b = Builder::start(&knots);
+        b.biarcs(&knots);
+        let (lp, dx, dy, n1) = (b.s, b.x, b.y, b.pieces.len());
+        let repeats = ((min_length / wavelength).ceil() as usize).max(1);
+        b.pieces.reserve(n1 * (repeats - 1) + 1);
+        for k in 1..repeats {
+            let kf = k as Real;
+            for j in 0..n1 {
+                let p = b.pieces[j];
+                b.pieces.push(Piece { s0: p.s0 + kf * lp, x0: p.x0 + kf * dx, y0: p.y0 + kf * dy, ..p });
+            }
+        }
+        let kf = repeats as Real;
+        (b.s, b.x, b.y) = (kf * lp, kf * dx, kf * dy);
+        b.finish_open()
     }
 
     /// Smooth (G1) biarc spline through `waypoints` (the first must be the origin): the tangent
@@ -228,20 +274,34 @@ impl Path {
 /// Geometry of one piece at `s` (not wrapped; `s < s0` extends the piece backwards).
 #[inline(always)]
 pub fn eval_piece(p: &Piece, s: Real) -> PathPoint {
-    let ds = s - p.s0;
-    let h = 0.5 * p.kappa * ds;
-    let (sm, cm) = sincos(p.psi0 + h);
-    let (sh, ch) = sincos(h);
-    let sinc = if h.abs() < 1e-5 { 1.0 - h * h / 6.0 } else { sh / h };
+    let [x, y, psi, sin, cos] = piece_at(p.s0, p.x0, p.y0, p.psi0, p.kappa, p.sin0, p.cos0, s);
+    PathPoint { x, y, psi, sin, cos, kappa: p.kappa }
+}
+
+/// The piece formula on one lane or on [`W`](crate::simd::W) lanes (the kernel's path pass
+/// uses it too): `[x, y, psi_SF, sin psi_SF, cos psi_SF]` at `s`. Half-turns
+/// `h = kappa ds / 2` beyond [`SMALL_ANGLE`] (only outside a piece's own range: before the
+/// start of a path or extrapolated past a closed path's pieces) take a full `sincos`, out of
+/// line and only when some lane needs it.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn piece_at<T: Flt>(s0: T, x0: T, y0: T, psi0: T, kappa: T, sin0: T, cos0: T, s: T) -> [T; 5] {
+    let ds = s - s0;
+    let h = T::splat(0.5) * kappa * ds;
+    let (sinc, sh, ch) = small_sincos(h);
+    let small = h.abs().le(T::splat(SMALL_ANGLE));
+    let large = T::select(small, T::splat(0.0), T::splat(1.0)).gt(T::splat(0.5));
+    let (sinc, sh, ch) = if T::any(large) {
+        let (fs, fc) = math::sincos_cold(h);
+        let hh = T::select(small, T::splat(1.0), h);
+        (T::select(small, sinc, fs / hh), T::select(small, sh, fs), T::select(small, ch, fc))
+    } else {
+        (sinc, sh, ch)
+    };
+    let sm = sin0 * ch + cos0 * sh;
+    let cm = cos0 * ch - sin0 * sh;
     let chord = ds * sinc;
-    PathPoint {
-        x: p.x0 + chord * cm,
-        y: p.y0 + chord * sm,
-        psi: p.psi0 + p.kappa * ds,
-        sin: sm * ch + cm * sh,
-        cos: cm * ch - sm * sh,
-        kappa: p.kappa,
-    }
+    [x0 + chord * cm, y0 + chord * sm, psi0 + kappa * ds, sm * ch + cm * sh, cm * ch - sm * sh]
 }
 
 struct Builder {
@@ -256,14 +316,31 @@ impl Builder {
     fn new() -> Self {
         Builder { pieces: Vec::new(), s: 0.0, x: 0.0, y: 0.0, psi: 0.0 }
     }
-    fn push(&mut self, kappa: Real, len: Real) {
-        let p = Piece { s0: self.s, x0: self.x, y0: self.y, psi0: self.psi, kappa };
+    /// Number of pieces an arc of curvature `kappa` and length `len` is split into.
+    fn splits(kappa: Real, len: Real) -> usize {
+        let n = (kappa.abs() * len / MAX_PIECE_TURN).ceil();
+        if n.is_finite() && n > 1.0 {
+            n as usize
+        } else {
+            1
+        }
+    }
+    /// One piece, no split.
+    fn push1(&mut self, kappa: Real, len: Real) {
+        let p = Piece::new(self.s, self.x, self.y, self.psi, kappa);
         let end = eval_piece(&p, self.s + len);
         self.pieces.push(p);
         self.s += len;
         self.x = end.x;
         self.y = end.y;
         self.psi = wrap(end.psi);
+    }
+    /// A line or arc, split into pieces of equal length that turn at most [`MAX_PIECE_TURN`].
+    fn push(&mut self, kappa: Real, len: Real) {
+        let n = Builder::splits(kappa, len);
+        for _ in 0..n {
+            self.push1(kappa, len / n as Real);
+        }
     }
     fn line(&mut self, len: Real) {
         self.push(0.0, len);
@@ -285,13 +362,17 @@ impl Builder {
             let len = chord * half / sincos(half).0;
             (len, 2.0 * half / len)
         };
-        let start = Piece { s0: self.s, x0: self.x, y0: self.y, psi0: self.psi, kappa };
-        self.pieces.push(start);
-        self.s += len;
+        let (s_start, psi_start) = (self.s, self.psi);
+        let n = Builder::splits(kappa, len);
+        for _ in 1..n {
+            self.push1(kappa, len / n as Real);
+        }
+        self.pieces.push(Piece::new(self.s, self.x, self.y, self.psi, kappa));
+        self.s = s_start + len;
         // land exactly on the knot; the heading follows the arc
         self.x = p[0];
         self.y = p[1];
-        self.psi = wrap(self.psi + kappa * len);
+        self.psi = wrap(psi_start + kappa * len);
     }
     fn finish(self, closed: bool) -> Path {
         Path { length: self.s, pieces: self.pieces, closed }
@@ -302,33 +383,49 @@ impl Builder {
 /// circular arcs with equal tangent lengths (the classical biarc), then a straight
 /// continuation beyond the last knot.
 fn biarc_spline(knots: &[([Real; 2], Real)]) -> Path {
-    let mut b = Builder::new();
-    b.x = knots[0].0[0];
-    b.y = knots[0].0[1];
-    b.psi = knots[0].1;
-    for win in knots.windows(2) {
-        let (p1, th1) = win[1];
-        let (s0, c0) = sincos(b.psi);
-        let (s1, c1) = sincos(th1);
-        let t0 = [c0, s0];
-        let t1 = [c1, s1];
-        let v = [p1[0] - b.x, p1[1] - b.y];
-        let vv = v[0] * v[0] + v[1] * v[1];
-        if vv < 1e-18 {
-            continue;
-        }
-        let t = [t0[0] + t1[0], t0[1] + t1[1]];
-        let vt = v[0] * t[0] + v[1] * t[1];
-        let a = 2.0 * (t0[0] * t1[0] + t0[1] * t1[1] - 1.0);
-        let d = if a.abs() < 1e-12 { vv / (2.0 * vt) } else { (vt - (vt * vt - a * vv).sqrt()) / a };
-        let j = [0.5 * (b.x + d * t0[0] + p1[0] - d * t1[0]), 0.5 * (b.y + d * t0[1] + p1[1] - d * t1[1])];
-        b.arc_to(j);
-        b.arc_to(p1);
+    let mut b = Builder::start(knots);
+    b.biarcs(knots);
+    b.finish_open()
+}
+
+impl Builder {
+    /// A builder at the first knot, heading along its tangent.
+    fn start(knots: &[([Real; 2], Real)]) -> Builder {
+        let mut b = Builder::new();
+        b.x = knots[0].0[0];
+        b.y = knots[0].0[1];
+        b.psi = knots[0].1;
+        b
     }
-    b.line(1.0);
-    let mut path = b.finish(false);
-    path.length -= 1.0;
-    path
+    /// The biarcs from the current point through the remaining knots.
+    fn biarcs(&mut self, knots: &[([Real; 2], Real)]) {
+        for win in knots.windows(2) {
+            let (p1, th1) = win[1];
+            let (s0, c0) = sincos(self.psi);
+            let (s1, c1) = sincos(th1);
+            let t0 = [c0, s0];
+            let t1 = [c1, s1];
+            let v = [p1[0] - self.x, p1[1] - self.y];
+            let vv = v[0] * v[0] + v[1] * v[1];
+            if vv < 1e-18 {
+                continue;
+            }
+            let t = [t0[0] + t1[0], t0[1] + t1[1]];
+            let vt = v[0] * t[0] + v[1] * t[1];
+            let a = 2.0 * (t0[0] * t1[0] + t0[1] * t1[1] - 1.0);
+            let d = if a.abs() < 1e-12 { vv / (2.0 * vt) } else { (vt - (vt * vt - a * vv).sqrt()) / a };
+            let j = [0.5 * (self.x + d * t0[0] + p1[0] - d * t1[0]), 0.5 * (self.y + d * t0[1] + p1[1] - d * t1[1])];
+            self.arc_to(j);
+            self.arc_to(p1);
+        }
+    }
+    /// An open path: a straight continuation past the end (not counted in the length).
+    fn finish_open(mut self) -> Path {
+        self.line(1.0);
+        let mut path = self.finish(false);
+        path.length -= 1.0;
+        path
+    }
 }
 
 #[cfg(test)]
@@ -343,6 +440,53 @@ mod tests {
                 let s = i as f64 * 0.731 - 40.0;
                 for hint in [0, n / 3, n.saturating_sub(1), 7 * i % n.max(1)] {
                     assert_eq!(path.kappa_near(s, hint).to_bits(), path.kappa_at(s).to_bits(), "s {s} hint {hint}");
+                }
+            }
+        }
+    }
+
+    fn builtin_shapes() -> Vec<Path> {
+        vec![
+            Path::circle(15.0, true),
+            Path::circle(40.0, false),
+            Path::line(300.0),
+            Path::lawnmower(45.0, 15.0, true, 900.0),
+            Path::sinusoid(7.5, 60.0, false, 900.0),
+            Path::sinusoid(20.0, 160.0, true, 900.0),
+            Path::spline(&[[0.0, 0.0], [30.0, 9.0], [40.0, 40.0], [10.0, 60.0], [20.0, 100.0], [60.0, 90.0]]),
+        ]
+    }
+
+    #[test]
+    fn pieces_turn_little_and_store_their_heading() {
+        for p in builtin_shapes() {
+            for (i, q) in p.pieces.iter().enumerate() {
+                let end = p.pieces.get(i + 1).map_or(p.length, |n| n.s0);
+                let turn = (q.kappa * (end - q.s0)).abs();
+                assert!(turn <= MAX_PIECE_TURN * (1.0 + 1e-12) || (i + 1 == p.pieces.len() && !p.closed), "piece {i} turns {turn}");
+                assert_eq!((q.sin0, q.cos0), sincos(q.psi0));
+            }
+        }
+    }
+
+    #[test]
+    fn piece_formula_matches_direct_trigonometry() {
+        // against the chord formula with library sin/cos, inside pieces and far outside
+        // (where the out-of-line full evaluation takes over)
+        for p in builtin_shapes() {
+            for q in &p.pieces {
+                for ds in [-40.0, -3.0, -0.1, 0.0, 0.05, 0.7, 2.0, 9.0, 60.0] {
+                    let pt = eval_piece(q, q.s0 + ds);
+                    let h = 0.5 * q.kappa * ds;
+                    let chord = if h == 0.0 { ds } else { ds * h.sin() / h };
+                    let (x, y) = (q.x0 + chord * (q.psi0 + h).cos(), q.y0 + chord * (q.psi0 + h).sin());
+                    let tol = 1e-12 * (1.0 + ds.abs() + q.x0.abs() + q.y0.abs());
+                    assert!((pt.x - x).abs() < tol && (pt.y - y).abs() < tol, "{q:?} ds {ds}: {pt:?} vs {x} {y}");
+                    let psi = q.psi0 + 2.0 * h;
+                    // within a piece's half-turn range the Taylor form; far outside (extrapolated
+                    // before a path's start) the out-of-line full evaluation, a little less exact
+                    let tol = if h.abs() <= SMALL_ANGLE { 1e-14 } else { 1e-13 };
+                    assert!((pt.sin - psi.sin()).abs() < tol && (pt.cos - psi.cos()).abs() < tol, "{q:?} ds {ds}");
                 }
             }
         }

@@ -285,6 +285,10 @@ pub struct Scenario {
     /// Metrics of the environment's last ended episode, saved when a new episode replaced it
     /// (see [`crate::kernel::last_metrics`]).
     pub last_metrics: [Real; crate::kernel::NUM_METRICS],
+    /// Stream ids of the episode: `(seed, episode)` chose its draws (SPEC section 9).
+    pub seed: u64,
+    /// Episode number within the environment's stream.
+    pub episode: u64,
 }
 
 /// Names of the scenario parameters reported per episode (same order as [`Scenario::values`]).
@@ -573,7 +577,7 @@ impl Suite {
             // allocate and touch the whole buffer now (at the env's first reset), so that later
             // episodes neither grow it nor fault in new pages
             pieces.reserve_exact(most);
-            pieces.resize(most, crate::path::Piece { s0: 0.0, x0: 0.0, y0: 0.0, psi0: 0.0, kappa: 0.0 });
+            pieces.resize(most, crate::path::Piece::default());
             pieces.clear();
         }
         pieces.extend_from_slice(&path.pieces);

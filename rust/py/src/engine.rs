@@ -427,8 +427,8 @@ impl PyEngine {
         for (j, name) in SCENARIO_NAMES.iter().enumerate() {
             dict_f64(&d, name, rows.iter().map(|r| r[j]).collect(), n, 1)?;
         }
-        d.set_item("seed", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.seed[l])))?;
-        d.set_item("episode", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.episode[l])))?;
+        d.set_item("seed", PyArray1::from_vec(py, self.inner.visit(|_, _, _, sc| sc.seed)))?;
+        d.set_item("episode", PyArray1::from_vec(py, self.inner.visit(|_, _, _, sc| sc.episode)))?;
         Ok(d)
     }
 
