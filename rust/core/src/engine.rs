@@ -607,7 +607,7 @@ impl Engine {
                         running[l] = true;
                     }
                 }
-                let c = Coeffs::gather(sh.vehicles, &b.vehicle, sc);
+                let c = Coeffs::gather(sh.vehicles, b, sc);
                 run_block(b, sc, &c, &sh.ctx, &mut running);
             }
         });
@@ -651,7 +651,7 @@ impl Engine {
         for (bi, b) in self.blocks.iter().enumerate() {
             let mut bb = b.clone();
             let sc = &self.scen[bi * W..bi * W + W];
-            let c = Coeffs::gather(sh.vehicles, &bb.vehicle, sc);
+            let c = Coeffs::gather(sh.vehicles, &bb, sc);
             let mut smp = Sample::default();
             kernel::path_pass(&mut bb, sc, &[true; W], &mut smp);
             let _ = kernel::guidance_pass(&bb, &c, &sh.ctx, &mut smp);
@@ -689,7 +689,7 @@ impl Engine {
         let b = &mut blocks[bi];
         let sc = &scen[bi * W..bi * W + W];
         set_gains(b, l, &sc[l], gains, &sh);
-        let c = Coeffs::gather(sh.vehicles, &b.vehicle, sc);
+        let c = Coeffs::gather(sh.vehicles, b, sc);
         let mut running = [false; W];
         running[l] = !b.done[l];
         let mut smp = Sample::default();
@@ -1028,7 +1028,7 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
     }
     let stepped = running;
     if running.iter().any(|r| *r) {
-        let c = Coeffs::gather(sh.vehicles, &b.vehicle, sc);
+        let c = Coeffs::gather(sh.vehicles, b, sc);
         let mut smp = Sample::default();
         for _ in 0..sh.cfg.decision_periods {
             kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
@@ -1090,7 +1090,7 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
 /// Observations of the lanes of a block at their current state (see [`OBS_NAMES`]).
 #[inline(always)]
 fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared) -> [[f32; OBS_DIM]; W] {
-    let c = Coeffs::gather(sh.vehicles, &b.vehicle, sc);
+    let c = Coeffs::gather(sh.vehicles, b, sc);
     let mut smp = Sample::default();
     let all = [true; W];
     kernel::path_pass(b, sc, &all, &mut smp);

@@ -169,13 +169,45 @@ pub struct Coeffs {
     pub rf_on: Lane,
     pub rf_rot: [[Lane; 2]; 6],
     pub corridor: Lane,
+    /// The fuzzy P term's gains in the form a period evaluates ([`FuzzyGains`]), from the
+    /// block's gains at gather time (gains change only between block calls).
+    pub fuzzy: FuzzyGains<V>,
+}
+
+/// The gains of the fuzzy P term (eq. 2-4, 9) prepared for evaluation: `K`, `lambda`,
+/// `1 - lambda`, `1 / Ge` and `Kp Gu`.
+#[derive(Clone, Copy, Debug)]
+#[allow(missing_docs)]
+pub struct FuzzyGains<T> {
+    pub k: T,
+    pub lam: T,
+    pub lam1: T,
+    pub inv_ge: T,
+    pub kpgu: T,
+}
+
+impl<T: Flt> FuzzyGains<T> {
+    /// From `K`, `lambda`, `Ge`, `Gu`, `Kp`.
+    #[inline(always)]
+    pub fn new(k: T, lam: T, ge: T, gu: T, kp: T) -> Self {
+        FuzzyGains { k, lam, lam1: T::splat(1.0) - lam, inv_ge: T::splat(1.0) / ge, kpgu: kp * gu }
+    }
+    /// `Kp Gu (2 / (1 + exp(-K s*)) - 1)` with `s* = (lambda e + (1 - lambda) e_dot) / Ge`.
+    #[inline(always)]
+    pub fn p_term(&self, e: T, e_dot: T) -> T {
+        let sstar = (self.lam * e + self.lam1 * e_dot) * self.inv_ge;
+        self.kpgu * sigmoid_pm(self.k * sstar)
+    }
 }
 
 impl Coeffs {
     /// Gather the coefficients of each lane's vehicle and the constants of its episode
     /// (`scen`: the block's [`W`] scenarios).
     #[inline(always)]
-    pub fn gather(vehicles: &[Vehicle], idx: &[u16; W], scen: &[Scenario]) -> Coeffs {
+    pub fn gather(vehicles: &[Vehicle], b: &Block, scen: &[Scenario]) -> Coeffs {
+        let idx = &b.vehicle;
+        let g = |i: usize| V(b.gains[i]);
+        let fuzzy = FuzzyGains::new(g(G_K), g(G_LAM), g(G_GE), g(G_GU), g(G_KP));
         let z = [0.0; W];
         let mut c = Coeffs {
             inv_m11: z,
@@ -212,6 +244,7 @@ impl Coeffs {
             rf_on: z,
             rf_rot: [[z; 2]; 6],
             corridor: z,
+            fuzzy,
         };
         for l in 0..W {
             let v = &vehicles[idx[l] as usize];
@@ -455,18 +488,24 @@ fn v(a: &Lane) -> V {
 /// `s` is already wrapped on closed paths (at reset and after every update).
 #[inline(always)]
 pub fn path_pass(b: &mut Block, scen: &[Scenario], active: &[bool; W], smp: &mut Sample) {
-    let mut p = [Piece::default(); W];
+    static IDLE: Piece = Piece { s0: 0.0, x0: 0.0, y0: 0.0, psi0: 0.0, kappa: 0.0, sin0: 0.0, cos0: 1.0 };
+    let mut p = [&IDLE; W];
     for l in 0..W {
         if active[l] {
             let path = &scen[l].path;
             let i = path.locate(b.s[l], b.piece[l] as usize);
             b.piece[l] = i as u32;
-            p[l] = path.pieces[i];
+            p[l] = &path.pieces[i];
         }
     }
-    let f = |g: fn(&Piece) -> Real| V(std::array::from_fn(|l| g(&p[l])));
-    let kappa = f(|q| q.kappa);
-    let [px, py, psi_sf, sin_sf, cos_sf] = crate::path::piece_at(f(|q| q.s0), f(|q| q.x0), f(|q| q.y0), f(|q| q.psi0), kappa, f(|q| q.sin0), f(|q| q.cos0), v(&b.s));
+    // each field straight from the lanes' pieces (no copy of the pieces first)
+    macro_rules! field {
+        ($f:ident) => {
+            V(std::array::from_fn(|l| p[l].$f))
+        };
+    }
+    let kappa = field!(kappa);
+    let [px, py, psi_sf, sin_sf, cos_sf] = crate::path::piece_at(field!(s0), field!(x0), field!(y0), field!(psi0), kappa, field!(sin0), field!(cos0), v(&b.s));
     smp.px = px.0;
     smp.py = py.0;
     smp.psi_sf = psi_sf.0;
@@ -507,11 +546,7 @@ pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, 
     let e = wrap(psi_a - psi_ws);
     let first = v(&b.k).eq(zero);
     let e_dot = V::select(first, zero, wrap(e - v(&b.e_prev)) * V::splat(ctx.inv_t));
-    let p_term = if ctx.controller == Controller::Fuzzy {
-        p_term(true, e, e_dot, g(G_K), g(G_LAM), g(G_GE), g(G_GU), g(G_KP))
-    } else {
-        p_term(false, e, e_dot, g(G_K), g(G_LAM), g(G_GE), g(G_GU), g(G_KP))
-    };
+    let p_term = if ctx.controller == Controller::Fuzzy { c.fuzzy.p_term(e, e_dot) } else { g(G_KP) * e };
     let integ_try = v(&b.integ) + e * t_per;
     let o_trial = p_term + g(G_KI) * integ_try - g(G_KD) * r;
     let dmax = v(&c.dmax);
@@ -550,8 +585,7 @@ pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, 
 #[allow(clippy::too_many_arguments)]
 pub fn p_term<T: Flt>(fuzzy: bool, e: T, e_dot: T, k: T, lam: T, ge: T, gu: T, kp: T) -> T {
     if fuzzy {
-        let sstar = (lam * e + (T::splat(1.0) - lam) * e_dot) / ge;
-        kp * gu * sigmoid_pm(k * sstar)
+        FuzzyGains::new(k, lam, ge, gu, kp).p_term(e, e_dot)
     } else {
         kp * e
     }

@@ -220,9 +220,11 @@ pub fn atan2<T: Flt>(y: T, x: T) -> T {
     let mx = ax.max(ay);
     let mn = ax.min(ay);
     let pos = mx.gt(c(0.0));
-    let a = T::select(pos, mn / T::select(pos, mx, c(1.0)), c(0.0));
-    let big = a.gt(c(0.66));
-    let t = T::select(big, (a - c(1.0)) / (a + c(1.0)), a);
+    // t = a = mn / mx, or (a - 1) / (a + 1) = (mn - mx) / (mn + mx) above 0.66 (one division)
+    let big = mn.gt(c::<T>(0.66) * mx);
+    let num = T::select(big, mn - mx, mn);
+    let den = T::select(big, mn + mx, T::select(pos, mx, c(1.0)));
+    let t = T::select(pos, num / den, c(0.0));
     let z = t * t;
     let pz = (((c::<T>(P0) * z + c(P1)) * z + c(P2)) * z + c(P3)) * z + c(P4);
     let qz = ((((z + c(Q0)) * z + c(Q1)) * z + c(Q2)) * z + c(Q3)) * z + c(Q4);
