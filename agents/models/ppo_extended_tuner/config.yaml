@@ -4,7 +4,7 @@ rovtune_version: 0.1.0
 seed: 0
 num_envs: 256
 timesteps: 6000000
-hyperparams_source: agents/hyperparams/ppo.yml
+hyperparams_source: agents/hyperparams/ppo_extended.yml
 hyperparams:
   n_envs: 256
   n_timesteps: 6000000
@@ -141,9 +141,10 @@ init_gains:
   - 0.053605109453201294
   - 1.0
 resume: null
-command: rovtune train --algo ppo --hyperparams agents/hyperparams/ppo.yml --seed
-  0 --action-mode extended --out agents/models/ppo_extended_tuner --init-gains agents/hyperparams/ppo_init_gains.json
-  --checkpoint-every 0 --val-every 200000 --val-episodes 500 --no-progress --no-tensorboard
+command: rovtune train --algo ppo --hyperparams agents/hyperparams/ppo_extended.yml
+  --seed 0 --action-mode extended --out agents/models/ppo_extended_tuner --init-gains
+  agents/hyperparams/ppo_init_gains.json --checkpoint-every 0 --val-every 200000 --val-episodes
+  500 --no-progress --no-tensorboard
 validation:
   suite: train
   base_seed: 5000000
