@@ -287,6 +287,45 @@ def bench_vector_env(gymnasium, suite, n, threads, n_calls):
     return _record("vector_env", n, actual, n_calls, n * dp * n_calls, secs)
 
 
+def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
+    """``engine.step`` and the ``VectorEnv``'s ``step`` on the same actions, timed in alternating
+    rounds (each a tenth of ``n_calls``) until both did ``n_calls`` and ``min_time`` s passed.
+    Interleaving keeps the ratio of the two honest when the machine's speed drifts between
+    measurements (it does on shared 2-core VMs: separate runs of a fraction of a second each
+    gave ratios from 0.7 to 1.5)."""
+    eng = rovtune.Engine(suite, n, threads=threads)
+    envs = gymnasium.make_vec(ENV_ID, num_envs=n, suite=suite, threads=threads)
+    try:
+        eng.reset(seeds=np.arange(n, dtype=np.uint64))
+        envs.reset(seed=0)
+        rng = np.random.default_rng(0)
+        pool = [rng.uniform(-1.0, 1.0, (n, eng.act_dim)).astype(np.float32) for _ in range(8)]
+        eng.step(pool[0])  # warm-up
+        envs.step(pool[0])
+        chunk = max(1, n_calls // 10)
+        calls, t_eng, t_vec = 0, 0.0, 0.0
+        while calls < n_calls or t_eng + t_vec < min_time:
+            t0 = time.perf_counter()
+            for i in range(chunk):
+                eng.step(pool[(calls + i) % len(pool)])
+            t1 = time.perf_counter()
+            for i in range(chunk):
+                envs.step(pool[(calls + i) % len(pool)])
+            t2 = time.perf_counter()
+            t_eng, t_vec, calls = t_eng + (t1 - t0), t_vec + (t2 - t1), calls + chunk
+        dp_e = eng.decision_periods
+        dp_v = getattr(getattr(envs, "engine", None), "decision_periods", dp_e)
+        actual_e = eng.threads
+        actual_v = getattr(getattr(envs, "engine", None), "threads", threads)
+    finally:
+        eng.close()
+        envs.close()
+    return [
+        _record("engine.step", n, actual_e, calls, n * dp_e * calls, t_eng),
+        _record("vector_env", n, actual_v, calls, n * dp_v * calls, t_vec),
+    ]
+
+
 def _numpy_scenarios(n):
     rng = np.random.default_rng(0)
     deg = np.pi / 180.0
@@ -520,7 +559,7 @@ def run(args: argparse.Namespace) -> int:
     notes: list[str] = []
     skipped: dict[str, str] = {}
 
-    cases: list[tuple[str, Callable[[], dict[str, Any]]]] = []
+    cases: list[tuple[str, Callable[[], Any]]] = []
     for n in sizes:
         cases.append((f"engine.run_gains N={n}", lambda n=n: bench_run_gains(rovtune, suite, n, threads, min_time)))
     for n in sorted({sizes[0], big}):
@@ -528,8 +567,8 @@ def run(args: argparse.Namespace) -> int:
     for n in sizes:
         c = step_calls[n]
         cases.append((f"engine.step_gains N={n}", lambda n=n, c=c: bench_engine_step(rovtune, suite, n, threads, c, True)))
-        cases.append((f"engine.step N={n}", lambda n=n, c=c: bench_engine_step(rovtune, suite, n, threads, c, False)))
-        cases.append((f"vector_env N={n}", lambda n=n, c=c: bench_vector_env(gymnasium, suite, n, threads, c)))
+        cases.append((f"engine.step + vector_env N={n} (interleaved)",
+                      lambda n=n, c=c: bench_step_pair(rovtune, gymnasium, suite, n, threads, c, min_time)))  # fmt: skip
     for n in sizes:
         d = np_durations[n]
         cases.append((f"numpy N={n}", lambda n=n, d=d: bench_numpy(numpy_sim, n, d, min_time)))
@@ -563,7 +602,9 @@ def run(args: argparse.Namespace) -> int:
         if tqdm and progress:
             it.set_postfix_str(label)
         rec = fn()
-        if rec is not None:
+        if isinstance(rec, list):
+            results.extend(rec)
+        elif rec is not None:
             results.append(rec)
 
     ratios: dict[str, float | None] = {}
