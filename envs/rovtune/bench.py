@@ -9,7 +9,9 @@ simulated) of:
 * ``engine.step_gains`` and ``engine.step``: one decision interval per call, absolute gain
   vectors or actions (``next_step`` autoreset, the mode of the vector environment);
 * ``vector_env``: ``gymnasium.make_vec("rovtune/FuzzyPidTuning-v0", num_envs=N)`` with random
-  actions (pre-drawn, so the random generator is not timed), N = 1, 256, 4096;
+  actions (pre-drawn, so the random generator is not timed), N = 1, 256, 4096; it and
+  ``engine.step`` are timed in alternating rounds on the same actions
+  (:func:`bench_step_pair`), so machine-speed drift cancels out of their ratio;
 * ``numpy``: the vectorised NumPy loop :func:`rovtune.numpy_sim.simulate` (circles, fixed
   gains), N = 1, 256, 4096. At N = 1 it is the straightforward loop: one vehicle stepped with
   NumPy;
