@@ -270,25 +270,6 @@ def bench_engine_step(rovtune, suite, n, threads, n_calls, use_gains):
     return _record(name, n, actual_threads, n_calls, n * dp * n_calls, secs)
 
 
-def bench_vector_env(gymnasium, suite, n, threads, n_calls):
-    envs = gymnasium.make_vec(ENV_ID, num_envs=n, suite=suite, threads=threads)
-    try:
-        envs.reset(seed=0)
-        rng = np.random.default_rng(0)
-        act_dim = envs.single_action_space.shape[0]
-        pool = [rng.uniform(-1.0, 1.0, (n, act_dim)).astype(np.float32) for _ in range(8)]
-        envs.step(pool[0])  # warm-up
-        t0 = time.perf_counter()
-        for i in range(n_calls):
-            envs.step(pool[i % len(pool)])
-        secs = time.perf_counter() - t0
-        dp = getattr(getattr(envs, "engine", None), "decision_periods", 10)
-        actual = getattr(getattr(envs, "engine", None), "threads", threads)
-    finally:
-        envs.close()
-    return _record("vector_env", n, actual, n_calls, n * dp * n_calls, secs)
-
-
 def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
     """``engine.step`` and the ``VectorEnv``'s ``step`` on the same actions, timed in alternating
     rounds (each a tenth of ``n_calls``) until both did ``n_calls`` and ``min_time`` s passed.

@@ -307,19 +307,25 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
         }
 
     def _add_scenarios(self, infos: dict[str, Any], mask: np.ndarray) -> None:
+        # the engine returns fresh arrays: zero the other entries in place (np.where per key
+        # was most of the Python layer's cost per step at N = 256)
         scenarios = self.engine.scenarios()
+        others = ~mask
         nested: dict[str, Any] = {}
         for key, values in scenarios.items():
-            nested[key] = np.where(mask, values, 0).astype(values.dtype, copy=False)
+            np.putmask(values, others, 0)
+            nested[key] = values
             nested["_" + key] = mask.copy()
         infos["scenario"] = nested
         infos["_scenario"] = mask.copy()
 
     def _add_episode_end(self, infos: dict[str, Any], done: np.ndarray) -> None:
         metrics = self.engine.episode_metrics()
+        others = ~done
         nested: dict[str, Any] = {}
         for key, values in metrics.items():
-            nested[key] = np.where(done, values, 0.0)
+            np.putmask(values, others, 0.0)
+            nested[key] = values
             nested["_" + key] = done.copy()
         infos["metrics"] = nested
         infos["_metrics"] = done.copy()
