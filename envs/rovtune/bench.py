@@ -247,27 +247,19 @@ def bench_run_gains(rovtune, suite, n, threads, min_time):
     return _record("engine.run_gains", n, actual_threads, reps, steps, secs, episodes=reps * n)
 
 
-def bench_engine_step(rovtune, suite, n, threads, n_calls, use_gains):
+def bench_step_gains(rovtune, suite, n, threads, n_calls):
     eng = rovtune.Engine(suite, n, threads=threads)
     eng.reset(seeds=np.arange(n, dtype=np.uint64))
     dp = eng.decision_periods
-    if use_gains:
-        arg = np.ascontiguousarray(np.tile(rovtune.paper_gains(), (n, 1)))
-        fn = eng.step_gains
-        pool = [arg]
-    else:
-        rng = np.random.default_rng(0)
-        pool = [rng.uniform(-1.0, 1.0, (n, eng.act_dim)).astype(np.float32) for _ in range(8)]
-        fn = eng.step
-    fn(pool[0])  # warm-up
+    gains = np.ascontiguousarray(np.tile(rovtune.paper_gains(), (n, 1)))
+    eng.step_gains(gains)  # warm-up
     t0 = time.perf_counter()
-    for i in range(n_calls):
-        fn(pool[i % len(pool)])
+    for _ in range(n_calls):
+        eng.step_gains(gains)
     secs = time.perf_counter() - t0
     actual_threads = eng.threads
     eng.close()
-    name = "engine.step_gains" if use_gains else "engine.step"
-    return _record(name, n, actual_threads, n_calls, n * dp * n_calls, secs)
+    return _record("engine.step_gains", n, actual_threads, n_calls, n * dp * n_calls, secs)
 
 
 def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
@@ -549,7 +541,7 @@ def run(args: argparse.Namespace) -> int:
         cases.append((f"engine.run_gains N={n} 1 thread", lambda n=n: bench_run_gains(rovtune, suite, n, 1, min_time)))
     for n in sizes:
         c = step_calls[n]
-        cases.append((f"engine.step_gains N={n}", lambda n=n, c=c: bench_engine_step(rovtune, suite, n, threads, c, True)))
+        cases.append((f"engine.step_gains N={n}", lambda n=n, c=c: bench_step_gains(rovtune, suite, n, threads, c)))
         cases.append((f"engine.step + vector_env N={n} (interleaved)",
                       lambda n=n, c=c: bench_step_pair(rovtune, gymnasium, suite, n, threads, c, min_time)))  # fmt: skip
     for n in sizes:

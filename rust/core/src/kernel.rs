@@ -488,8 +488,7 @@ fn v(a: &Lane) -> V {
 /// `s` is already wrapped on closed paths (at reset and after every update).
 #[inline(always)]
 pub fn path_pass(b: &mut Block, scen: &[Scenario], active: &[bool; W], smp: &mut Sample) {
-    static IDLE: Piece = Piece { s0: 0.0, x0: 0.0, y0: 0.0, psi0: 0.0, kappa: 0.0, sin0: 0.0, cos0: 1.0 };
-    let mut p = [&IDLE; W];
+    let mut p = [&Piece::ORIGIN; W];
     for l in 0..W {
         if active[l] {
             let path = &scen[l].path;
@@ -517,7 +516,7 @@ pub fn path_pass(b: &mut Block, scen: &[Scenario], active: &[bool; W], smp: &mut
 /// Guidance and control at the current state (pass B), without changing the block: fills
 /// `smp` and returns the integrator sum the controller keeps and the saturation mask.
 #[inline(always)]
-pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, Mk, (V, V)) {
+pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, Mk) {
     let t_per = V::splat(ctx.t);
     let zero = V::splat(0.0);
     let (sp, cp) = (v(&b.sc_psi[0]), v(&b.sc_psi[1]));
@@ -576,7 +575,7 @@ pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, 
     smp.xd = xd.0;
     smp.yd = yd.0;
     smp.along = along.0;
-    (integ, d_raw.abs().gt(dmax), (sp, cp))
+    (integ, d_raw.abs().gt(dmax))
 }
 
 /// The proportional term: fuzzy (eq. 2-4, 9) `Kp Gu (2 / (1 + exp(-K s*)) - 1)` with
@@ -669,8 +668,8 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     let one = V::splat(1.0);
     let run_m = Mk::from_bools(running);
     path_pass(b, scen, running, smp);
-    let (integ, sat, sc_psi) = guidance_pass(b, c, ctx, smp);
-    let (sp_old, cp_old) = sc_psi;
+    let (integ, sat) = guidance_pass(b, c, ctx, smp);
+    let sc_psi = (v(&b.sc_psi[0]), v(&b.sc_psi[1]));
 
     // disturbance force at t_k: the paper's three sinusoids from the phasor of 0.05 t; the
     // random sum of sinusoids from its phasors (both advanced by rotation below)
@@ -772,8 +771,8 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     b.x = V::select(adv, nx, x).0;
     b.y = V::select(adv, ny, y).0;
     b.psi = V::select(adv, wrap(npsi), psi).0;
-    b.sc_psi[0] = V::select(adv, scn.0, sp_old).0;
-    b.sc_psi[1] = V::select(adv, scn.1, cp_old).0;
+    b.sc_psi[0] = V::select(adv, scn.0, sc_psi.0).0;
+    b.sc_psi[1] = V::select(adv, scn.1, sc_psi.1).0;
     b.u = V::select(adv, nu, u).0;
     b.v = V::select(adv, nv, vv).0;
     b.r = V::select(adv, nr, r).0;

@@ -46,9 +46,14 @@ impl Piece {
     }
 }
 
+impl Piece {
+    /// The straight piece at the origin heading north (`Piece::new(0, 0, 0, 0, 0)`).
+    pub const ORIGIN: Piece = Piece { s0: 0.0, x0: 0.0, y0: 0.0, psi0: 0.0, kappa: 0.0, sin0: 0.0, cos0: 1.0 };
+}
+
 impl Default for Piece {
     fn default() -> Self {
-        Piece::new(0.0, 0.0, 0.0, 0.0, 0.0)
+        Piece::ORIGIN
     }
 }
 
