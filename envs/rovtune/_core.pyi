@@ -181,6 +181,10 @@ class Engine:
     @property
     def decision_periods(self) -> int: ...
     @property
+    def control_steps(self) -> int:
+        """Control periods simulated so far, summed over the envs (a reset-only step or the idle
+        rest of a decision after an episode ended counts nothing): what benchmarks divide by time."""
+    @property
     def max_decisions(self) -> int:
         """Decision steps in a full-length episode (``ceil(duration / (T * decision_periods))``)."""
     def gain_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -1,7 +1,10 @@
 //! Control steps per second of the batch engine (one control period of one vehicle, RK4
 //! included), for N = 1, 64, 4096, 65536 at 1 and 2 threads, on the `train` suite with fixed
-//! paper gains (episodes autoreset as they end, so resets and path building are included).
-//! Also prints the bytes of state per environment.
+//! paper gains (episodes autoreset in the step they end, so resets and path building are
+//! included). Only simulated periods count ([`Engine::control_steps`]): a calibration run of
+//! two episodes per benchmark measures them per `step` call (about 0.99 of `N x 50`: an
+//! episode that leaves the corridor idles for the rest of its decision), and criterion's
+//! element count is that. Also prints the bytes of state per environment.
 //!
 //! `cargo bench -p rovtune-core` (criterion); `ROVTUNE_BENCH_QUICK=1` for a short run.
 
@@ -26,7 +29,7 @@ fn bench(c: &mut Criterion) {
     for threads in [1usize, 2] {
         for n in [1usize, 64, 4096, 65536] {
             let suite = Suite::builtin("train").unwrap();
-            let cfg = EngineConfig { threads: Some(threads), decision_periods: PERIODS, autoreset: Autoreset::NextStep, ..Default::default() };
+            let cfg = EngineConfig { threads: Some(threads), decision_periods: PERIODS, autoreset: Autoreset::SameStep, ..Default::default() };
             let mut e = Engine::new(suite, n, cfg).unwrap();
             let mut obs = vec![0f32; n * OBS_DIM];
             let mut fin = vec![0f32; n * OBS_DIM];
@@ -35,7 +38,15 @@ fn bench(c: &mut Criterion) {
             let seeds: Vec<u64> = (0..n as u64).collect();
             e.reset(Some(&seeds), None, &mut obs).unwrap();
             let gains: Vec<f64> = (0..n).flat_map(|_| PAPER_GAINS).collect();
-            g.throughput(Throughput::Elements((n as u64) * PERIODS as u64));
+            // calibration: simulated periods per call over two episodes (42 calls)
+            let (calls, s0) = (42, e.control_steps());
+            for _ in 0..calls {
+                let out = Outputs { obs: &mut obs, reward: &mut rew, terminated: &mut term, truncated: &mut trunc, final_obs: &mut fin };
+                e.step(Input::Gains(&gains), out).unwrap();
+            }
+            let per_call = (e.control_steps() - s0) / calls;
+            println!("threads {threads} N {n}: {per_call} control steps per call ({:.4} of N x {PERIODS})", per_call as f64 / (n as f64 * PERIODS as f64));
+            g.throughput(Throughput::Elements(per_call));
             g.bench_with_input(BenchmarkId::new(format!("threads{threads}"), n), &n, |b, _| {
                 b.iter(|| {
                     let out = Outputs { obs: &mut obs, reward: &mut rew, terminated: &mut term, truncated: &mut trunc, final_obs: &mut fin };

@@ -49,8 +49,9 @@ fn main() {
     }
     let dt = t0.elapsed().as_secs_f64();
     let rss_end = rss_kib();
-    let done = steps as f64 * n as f64 * periods as f64;
-    println!("control steps: {done:.3e} in {dt:.1} s = {:.2} M/s ({threads} threads, N = {n})", done / dt / 1e6);
+    let nominal = steps as f64 * n as f64 * periods as f64;
+    let done = e.control_steps() as f64;
+    println!("control steps: {done:.3e} simulated ({nominal:.3e} nominal) in {dt:.1} s = {:.2} M/s ({threads} threads, N = {n})", done / dt / 1e6);
     println!("episodes ended: {episodes}; non-finite observations or rewards: {bad}");
     println!("resident memory: {rss_start} KiB after warm-up, {rss_end} KiB at the end ({:+.2}%)", 100.0 * (rss_end as f64 / rss_start.max(1) as f64 - 1.0));
     assert_eq!(bad, 0);

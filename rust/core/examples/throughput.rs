@@ -1,4 +1,8 @@
 //! Quick throughput probe (for profiling): `cargo run --release --example throughput -- N THREADS STEPS`
+//! (`SUITE=stress`, `PERIODS=10` to change the suite and the periods per decision). Counts
+//! the control periods simulated ([`Engine::control_steps`]), not `N x PERIODS x STEPS`.
+//! `MODE=run`: batch evaluation instead (`run_gains` to the end of every episode, then a new
+//! reset; STEPS is the number of episodes per env).
 use rovtune_core::control::PAPER_GAINS;
 use rovtune_core::engine::{Autoreset, Input, Outputs, OBS_DIM};
 use rovtune_core::{Engine, EngineConfig, Suite};
@@ -8,7 +12,7 @@ fn main() {
     let (n, threads, steps) = (args.first().copied().unwrap_or(4096), args.get(1).copied().unwrap_or(1), args.get(2).copied().unwrap_or(20));
     let suite = Suite::builtin(&std::env::var("SUITE").unwrap_or("train".into())).unwrap();
     let periods: u32 = std::env::var("PERIODS").ok().and_then(|p| p.parse().ok()).unwrap_or(50);
-    let cfg = EngineConfig { threads: Some(threads), decision_periods: periods, autoreset: Autoreset::NextStep, ..Default::default() };
+    let cfg = EngineConfig { threads: Some(threads), decision_periods: periods, autoreset: Autoreset::SameStep, ..Default::default() };
     let mut e = Engine::new(suite, n, cfg).unwrap();
     let (mut obs, mut fin) = (vec![0f32; n * OBS_DIM], vec![0f32; n * OBS_DIM]);
     let mut rew = vec![0f32; n];
@@ -16,15 +20,22 @@ fn main() {
     let seeds: Vec<u64> = (0..n as u64).collect();
     e.reset(Some(&seeds), None, &mut obs).unwrap();
     let gains: Vec<f64> = (0..n).flat_map(|_| PAPER_GAINS).collect();
-    let t0 = std::time::Instant::now();
-    for _ in 0..steps {
-        let out = Outputs { obs: &mut obs, reward: &mut rew, terminated: &mut term, truncated: &mut trunc, final_obs: &mut fin };
-        e.step(Input::Gains(&gains), out).unwrap();
+    let (t0, s0) = (std::time::Instant::now(), e.control_steps());
+    let run = std::env::var("MODE").is_ok_and(|m| m == "run");
+    for k in 0..steps {
+        if run {
+            let seeds: Vec<u64> = (0..n as u64).map(|i| i + (k * n) as u64).collect();
+            e.reset(Some(&seeds), None, &mut obs).unwrap();
+            e.run_gains(&gains).unwrap();
+        } else {
+            let out = Outputs { obs: &mut obs, reward: &mut rew, terminated: &mut term, truncated: &mut trunc, final_obs: &mut fin };
+            e.step(Input::Gains(&gains), out).unwrap();
+        }
     }
     let dt = t0.elapsed().as_secs_f64();
     println!(
         "{:.3} M control steps/s ({} B state/env, {} B scenario record/env)",
-        (n * steps * periods as usize) as f64 / dt / 1e6,
+        (e.control_steps() - s0) as f64 / dt / 1e6,
         Engine::state_bytes_per_env(),
         Engine::scenario_bytes_per_env()
     );

@@ -12,12 +12,14 @@
 //! fixed-gain evaluation (each block runs to the end of its episodes in one go).
 
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use crate::certify;
 use crate::control::*;
 use crate::error::{Error, Result};
 use crate::kernel::{self, Block, Coeffs, Ctx, Sample, W};
 use crate::math;
+use crate::simd::Mk;
 use crate::suite::{Scenario, Suite};
 use crate::vehicle::Vehicle;
 use crate::Real;
@@ -273,6 +275,7 @@ pub struct Engine {
     ctx: Ctx,
     seeded: bool,
     closed: bool,
+    control_steps: u64,
 }
 
 /// Whether the process forked since the pool was built (rayon's threads do not survive fork).
@@ -317,7 +320,7 @@ impl Engine {
         let ctx = Ctx::new(suite.control_period, suite.substeps, cfg.controller);
         let vehicles = vec![suite.vehicle.clone()];
         let blocks = vec![Block::default(); nb];
-        let fresh = Scenario { last_metrics: [Real::NAN; kernel::NUM_METRICS], ..Scenario::default() };
+        let fresh = Scenario { last_metrics: [Real::NAN; kernel::NUM_METRICS], gains: PAPER_GAINS, ..Scenario::default() };
         Ok(Engine {
             cfg,
             map,
@@ -333,7 +336,15 @@ impl Engine {
             ctx,
             seeded: false,
             closed: false,
+            control_steps: 0,
         })
+    }
+
+    /// Control periods simulated so far, summed over the environments (one period of one
+    /// running vehicle counts one; steps that only reset an env and the idle rest of a decision
+    /// after an episode ended count nothing). Benchmarks divide this by the time taken.
+    pub fn control_steps(&self) -> u64 {
+        self.control_steps
     }
 
     /// Number of environments.
@@ -504,7 +515,7 @@ impl Engine {
                     };
                     reset_one(b, l, &mut scen[bi * W + l], &sh, seed, episode);
                 }
-                let rows = observe_block(b, &scen[bi * W..bi * W + W], &sh);
+                let rows = observe_block(b, &scen[bi * W..bi * W + W], &sh, None);
                 for l in 0..W {
                     let i = base + l;
                     if i < sh.n && mask.is_none_or(|m| m[i]) {
@@ -558,13 +569,16 @@ impl Engine {
             final_obs: SyncPtr(out.final_obs.as_mut_ptr()),
         };
         let act_dim = self.act_dim();
+        let periods = AtomicU64::new(0);
         let (sh, pool, blocks, scen) = self.parts();
         for_chunks(pool, blocks, scen, |ci, blocks, scen| {
             let p = &ptrs;
+            let mut done = 0;
             for (bi, b) in blocks.iter_mut().enumerate() {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
                 let sc = &mut scen[bi * W..bi * W + W];
                 let res = step_block(b, sc, &sh, base, input, act_dim);
+                done += res.periods;
                 for l in 0..W {
                     let i = base + l;
                     if i >= sh.n {
@@ -582,7 +596,9 @@ impl Engine {
                     }
                 }
             }
+            periods.fetch_add(done, Ordering::Relaxed);
         });
+        self.control_steps += periods.into_inner();
         Ok(())
     }
 
@@ -594,23 +610,29 @@ impl Engine {
             return Err(Error::State("run_gains() before reset()".into()));
         }
         self.validate_input(Input::Gains(gains))?;
+        let periods = AtomicU64::new(0);
         let (sh, pool, blocks, scen) = self.parts();
         for_chunks(pool, blocks, scen, |ci, blocks, scen| {
+            let mut done = 0;
             for (bi, b) in blocks.iter_mut().enumerate() {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
-                let sc = &scen[bi * W..bi * W + W];
+                let sc = &mut scen[bi * W..bi * W + W];
                 let mut running = [false; W];
                 for l in 0..W {
                     let i = base + l;
                     if i < sh.n && !b.done[l] {
-                        set_gains(b, l, &sc[l], &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], &sh);
+                        set_gains(b, l, &mut sc[l], &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], &sh);
                         running[l] = true;
                     }
                 }
+                let k0 = b.k;
                 let c = Coeffs::gather(sh.vehicles, b, sc);
                 run_block(b, sc, &c, &sh.ctx, &mut running);
+                done += periods_since(b, &k0);
             }
+            periods.fetch_add(done, Ordering::Relaxed);
         });
+        self.control_steps += periods.into_inner();
         Ok(())
     }
 
@@ -632,7 +654,7 @@ impl Engine {
         let sh = self.shared();
         for (bi, b) in self.blocks.iter().enumerate() {
             let mut bb = b.clone();
-            let rows = observe_block(&mut bb, &self.scen[bi * W..bi * W + W], &sh);
+            let rows = observe_block(&mut bb, &self.scen[bi * W..bi * W + W], &sh, None);
             for l in 0..W {
                 let i = bi * W + l;
                 if i < self.n {
@@ -653,7 +675,7 @@ impl Engine {
             let sc = &self.scen[bi * W..bi * W + W];
             let c = Coeffs::gather(sh.vehicles, &bb, sc);
             let mut smp = Sample::default();
-            kernel::path_pass(&mut bb, sc, &[true; W], &mut smp);
+            kernel::path_pass(&mut bb, sc, Mk([!0; W]), &mut smp);
             let _ = kernel::guidance_pass(&bb, &c, &sh.ctx, &mut smp);
             for l in 0..W {
                 if bi * W + l < self.n {
@@ -687,8 +709,8 @@ impl Engine {
         let (bi, l) = (env / W, env % W);
         let (sh, _, blocks, scen) = self.parts();
         let b = &mut blocks[bi];
+        set_gains(b, l, &mut scen[bi * W + l], gains, &sh);
         let sc = &scen[bi * W..bi * W + W];
-        set_gains(b, l, &sc[l], gains, &sh);
         let c = Coeffs::gather(sh.vehicles, b, sc);
         let mut running = [false; W];
         running[l] = !b.done[l];
@@ -752,7 +774,7 @@ impl Engine {
 
     /// Restore a [`Engine::snapshot`].
     pub fn restore(&mut self, bytes: &[u8]) -> Result<()> {
-        let (snap, _): (Snapshot, usize) = bincode::serde::decode_from_slice(bytes, bincode::config::standard())
+        let (mut snap, _): (Snapshot, usize) = bincode::serde::decode_from_slice(bytes, bincode::config::standard())
             .map_err(|e| Error::State(format!("corrupt engine state: {e}")))?;
         if snap.n != self.n || snap.blocks.len() != self.blocks.len() || snap.scen.len() != self.scen.len() {
             return Err(Error::State("engine state is for a different num_envs".into()));
@@ -773,6 +795,13 @@ impl Engine {
             }
         }
         let suite = Suite::from_toml(&snap.suite_toml, &snap.suite_source, snap.base_dir.map(std::path::PathBuf::from))?;
+        // the cached pieces follow from the piece indices (never trusted from the bytes)
+        for (bi, b) in snap.blocks.iter_mut().enumerate() {
+            for l in 0..W {
+                let path = &snap.scen[bi * W + l].path;
+                kernel::set_piece(b, l, path, b.piece[l] as usize);
+            }
+        }
         self.suite = suite;
         self.vehicles = snap.vehicles;
         self.suite_vehicle = snap.suite_vehicle;
@@ -803,15 +832,21 @@ struct BlockResult {
     term: [bool; W],
     trunc: [bool; W],
     reset_now: [bool; W],
+    /// Control periods the block's running lanes simulated.
+    periods: u64,
+}
+
+/// Periods simulated by the lanes of `b` since their sample indices were `k0` (a period
+/// advances the index of every lane it runs, and only those).
+fn periods_since(b: &Block, k0: &kernel::Lane) -> u64 {
+    (0..W).map(|l| (b.k[l] - k0[l]).max(0.0) as u64).sum()
 }
 
 /// Set lane `l`'s gains (episode `sc`) and certify them unless nothing changed.
-fn set_gains(b: &mut Block, l: usize, sc: &Scenario, g: &[Real], sh: &Shared) {
+fn set_gains(b: &mut Block, l: usize, sc: &mut Scenario, g: &[Real], sh: &Shared) {
     let mut gv = [0.0; NUM_GAINS];
     gv.copy_from_slice(&g[..NUM_GAINS]);
-    for i in 0..NUM_GAINS {
-        b.gains[i][l] = gv[i];
-    }
+    sc.gains = gv;
     let (u_cmd, u_after) = (sc.consts.u_cmd, sc.consts.u_cmd_after);
     let veh = &sh.vehicles[b.vehicle[l] as usize];
     let c = sh.cfg.controller;
@@ -821,10 +856,10 @@ fn set_gains(b: &mut Block, l: usize, sc: &Scenario, g: &[Real], sh: &Shared) {
         key = (key ^ x.to_bits()).wrapping_mul(0x0000_0100_0000_01b3);
     }
     let key = key | 1; // 0 means "none yet"
-    if b.cert_key[l] == key {
+    if sc.cert_key == key {
         return; // same gains, speeds and vehicle as last time: same certificate
     }
-    b.cert_key[l] = key;
+    sc.cert_key = key;
     let cert = |u: Real| if certify::certified(veh, u, &gv, c) { 1.0 } else { 0.0 };
     b.certified[l] = cert(u_cmd);
     b.certified_after[l] = if u_after == u_cmd { b.certified[l] } else { cert(u_after) };
@@ -983,6 +1018,7 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
         term: [false; W],
         trunc: [false; W],
         reset_now: [false; W],
+        periods: 0,
     };
     let mut running = [false; W];
     let mut skipped = [false; W];
@@ -1018,7 +1054,7 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
             }
             Input::Gains(gs) => g.copy_from_slice(&gs[i * NUM_GAINS..(i + 1) * NUM_GAINS]),
         }
-        set_gains(b, l, &sc[l], &g, sh);
+        set_gains(b, l, &mut sc[l], &g, sh);
         b.i_ct[l] = 0.0;
         b.i_e2[l] = 0.0;
         b.i_d2[l] = 0.0;
@@ -1027,11 +1063,13 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
         running[l] = true;
     }
     let stepped = running;
+    let k0 = b.k;
+    let mut coeffs = None;
     if running.iter().any(|r| *r) {
-        let c = Coeffs::gather(sh.vehicles, b, sc);
+        let c = coeffs.insert(Coeffs::gather(sh.vehicles, b, sc));
         let mut smp = Sample::default();
         for _ in 0..sh.cfg.decision_periods {
-            kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
+            kernel::period(b, sc, c, &sh.ctx, &running, &mut smp);
             for l in 0..W {
                 running[l] = running[l] && !b.done[l];
             }
@@ -1063,7 +1101,8 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
         res.reward[l] = if r.is_nan() { -1e30 } else { r.clamp(-1e30, 1e30) } as f32;
     }
     let _ = skipped;
-    res.obs = observe_block(b, sc, sh);
+    res.periods = periods_since(b, &k0);
+    res.obs = observe_block(b, sc, sh, coeffs.as_ref());
     if sh.cfg.autoreset == Autoreset::SameStep {
         let mut any = false;
         for l in 0..W {
@@ -1076,7 +1115,7 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
             }
         }
         if any {
-            let fresh = observe_block(b, sc, sh);
+            let fresh = observe_block(b, sc, sh, None);
             for l in 0..W {
                 if res.reset_now[l] {
                     res.obs[l] = fresh[l];
@@ -1089,12 +1128,18 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
 
 /// Observations of the lanes of a block at their current state (see [`OBS_NAMES`]).
 #[inline(always)]
-fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared) -> [[f32; OBS_DIM]; W] {
-    let c = Coeffs::gather(sh.vehicles, b, sc);
+fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared, gathered: Option<&Coeffs>) -> [[f32; OBS_DIM]; W] {
+    let own;
+    let c = match gathered {
+        Some(c) => c,
+        None => {
+            own = Coeffs::gather(sh.vehicles, b, sc);
+            &own
+        }
+    };
     let mut smp = Sample::default();
-    let all = [true; W];
-    kernel::path_pass(b, sc, &all, &mut smp);
-    let _ = kernel::guidance_pass(b, &c, &sh.ctx, &mut smp);
+    kernel::path_pass(b, sc, Mk([!0; W]), &mut smp);
+    let _ = kernel::guidance_pass(b, c, &sh.ctx, &mut smp);
     let t = sh.ctx.t;
     let mut rows = [[0.0f32; OBS_DIM]; W];
     for l in 0..W {
@@ -1118,17 +1163,17 @@ fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared) -> [[f32; OBS_DIM]
             (-smp.vcx[l] * ss + smp.vcy[l] * cs) / 0.5,
             if n_i > 0.0 { b.i_ct[l] / (n_i * t) / 10.0 } else { 0.0 },
             if n_i > 0.0 { b.i_sat[l] / n_i } else { 0.0 },
-            b.gains[G_KI][l] * b.integ[l] / c.dmax[l],
+            sc[l].gains[G_KI] * b.integ[l] / c.dmax[l],
             b.k[l] / sc[l].consts.n_total.max(1.0),
-            sh.map.to_unit(0, b.gains[0][l]),
-            sh.map.to_unit(1, b.gains[1][l]),
-            sh.map.to_unit(2, b.gains[2][l]),
-            sh.map.to_unit(3, b.gains[3][l]),
-            sh.map.to_unit(4, b.gains[4][l]),
-            sh.map.to_unit(5, b.gains[5][l]),
-            sh.map.to_unit(6, b.gains[6][l]),
-            sh.map.to_unit(7, b.gains[7][l]),
-            sh.map.to_unit(8, b.gains[8][l]),
+            sh.map.to_unit(0, sc[l].gains[0]),
+            sh.map.to_unit(1, sc[l].gains[1]),
+            sh.map.to_unit(2, sc[l].gains[2]),
+            sh.map.to_unit(3, sc[l].gains[3]),
+            sh.map.to_unit(4, sc[l].gains[4]),
+            sh.map.to_unit(5, sc[l].gains[5]),
+            sh.map.to_unit(6, sc[l].gains[6]),
+            sh.map.to_unit(7, sc[l].gains[7]),
+            sh.map.to_unit(8, sc[l].gains[8]),
             if b.k[l] * t >= sc[l].consts.step_time { b.certified_after[l] } else { b.certified[l] },
         ];
         for (j, v) in vals.iter().enumerate() {

@@ -169,8 +169,9 @@ pub struct Coeffs {
     pub rf_on: Lane,
     pub rf_rot: [[Lane; 2]; 6],
     pub corridor: Lane,
-    /// The fuzzy P term's gains in the form a period evaluates ([`FuzzyGains`]), from the
-    /// block's gains at gather time (gains change only between block calls).
+    /// The lanes' gains ([`crate::suite::Scenario::gains`]; they change only between block calls).
+    pub gains: [Lane; NUM_GAINS],
+    /// The fuzzy P term's gains in the form a period evaluates ([`FuzzyGains`]).
     pub fuzzy: FuzzyGains<V>,
 }
 
@@ -206,7 +207,8 @@ impl Coeffs {
     #[inline(always)]
     pub fn gather(vehicles: &[Vehicle], b: &Block, scen: &[Scenario]) -> Coeffs {
         let idx = &b.vehicle;
-        let g = |i: usize| V(b.gains[i]);
+        let gains: [Lane; NUM_GAINS] = std::array::from_fn(|i| std::array::from_fn(|l| scen[l].gains[i]));
+        let g = |i: usize| V(gains[i]);
         let fuzzy = FuzzyGains::new(g(G_K), g(G_LAM), g(G_GE), g(G_GU), g(G_KP));
         let z = [0.0; W];
         let mut c = Coeffs {
@@ -244,6 +246,7 @@ impl Coeffs {
             rf_on: z,
             rf_rot: [[z; 2]; 6],
             corridor: z,
+            gains,
             fuzzy,
         };
         for l in 0..W {
@@ -318,13 +321,17 @@ pub struct Block {
     pub s: Lane,
     /// Path piece of the virtual target (search hint).
     pub piece: [u32; W],
+    /// That piece in lanes, for the path pass: `[s0, x0, y0, psi0, kappa, sin0, cos0]` (see
+    /// [`Piece`]), refreshed only when `s` leaves `[s0, pc_end)`.
+    pub pc: [Lane; 7],
+    /// End of the cached piece's arc-length range: the next piece's `s0` (+inf for the last).
+    pub pc_end: Lane,
     /// Index of the next sample (an integer stored as f64).
     pub k: Lane,
     // controller memory
     pub e_prev: Lane,
     pub integ: Lane,
     pub d_prev: Lane,
-    pub gains: [Lane; NUM_GAINS],
     // current processes
     pub cur_v: Lane,
     pub cur_chi: Lane,
@@ -366,9 +373,6 @@ pub struct Block {
     pub certified: Lane,
     /// The same after the speed step.
     pub certified_after: Lane,
-    /// Hash of the gains, speeds and vehicle the certificate was computed for (unchanged
-    /// inputs are not certified again).
-    pub cert_key: [u64; W],
     pub decision: [u32; W],
     // streams (the stream ids live in the scenario record)
     /// Noise generators of the current processes.
@@ -388,11 +392,12 @@ impl Default for Block {
             r: z,
             s: z,
             piece: [0; W],
+            pc: Piece::ORIGIN.fields().map(|f| [f; W]),
+            pc_end: [Real::INFINITY; W],
             k: z,
             e_prev: z,
             integ: z,
             d_prev: z,
-            gains: std::array::from_fn(|i| [PAPER_GAINS[i]; W]),
             cur_v: z,
             cur_chi: z,
             sc_chi: [z, [1.0; W]],
@@ -420,7 +425,6 @@ impl Default for Block {
             last_end_reason: [END_RUNNING; W],
             certified: z,
             certified_after: z,
-            cert_key: [0; W],
             decision: [0; W],
             rng: Xoshiro8::default(),
         }
@@ -487,30 +491,42 @@ fn v(a: &Lane) -> V {
 /// piece formula on all lanes ([`crate::path::piece_at`], shared with the scalar path code).
 /// `s` is already wrapped on closed paths (at reset and after every update).
 #[inline(always)]
-pub fn path_pass(b: &mut Block, scen: &[Scenario], active: &[bool; W], smp: &mut Sample) {
-    let mut p = [&Piece::ORIGIN; W];
-    for l in 0..W {
-        if active[l] {
-            let path = &scen[l].path;
-            let i = path.locate(b.s[l], b.piece[l] as usize);
-            b.piece[l] = i as u32;
-            p[l] = &path.pieces[i];
-        }
+pub fn path_pass(b: &mut Block, scen: &[Scenario], active: Mk, smp: &mut Sample) {
+    let s = v(&b.s);
+    let stale = V::and(active, !V::and(s.ge(v(&b.pc[0])), s.lt(v(&b.pc_end))));
+    if stale.any() {
+        refresh_pieces(b, scen, stale);
     }
-    // each field straight from the lanes' pieces (no copy of the pieces first)
-    macro_rules! field {
-        ($f:ident) => {
-            V(std::array::from_fn(|l| p[l].$f))
-        };
-    }
-    let kappa = field!(kappa);
-    let [px, py, psi_sf, sin_sf, cos_sf] = crate::path::piece_at(field!(s0), field!(x0), field!(y0), field!(psi0), kappa, field!(sin0), field!(cos0), v(&b.s));
+    let f = |j: usize| v(&b.pc[j]);
+    let kappa = f(4);
+    let [px, py, psi_sf, sin_sf, cos_sf] = crate::path::piece_at(f(0), f(1), f(2), f(3), kappa, f(5), f(6), s);
     smp.px = px.0;
     smp.py = py.0;
     smp.psi_sf = psi_sf.0;
     smp.sin_sf = sin_sf.0;
     smp.cos_sf = cos_sf.0;
     smp.kappa = kappa.0;
+}
+
+/// Locate the pieces of the `stale` lanes (their `s` left the cached piece) and cache them.
+#[inline(never)]
+fn refresh_pieces(b: &mut Block, scen: &[Scenario], stale: Mk) {
+    for l in 0..W {
+        if stale.get(l) {
+            let path = &scen[l].path;
+            let i = path.locate(b.s[l], b.piece[l] as usize);
+            set_piece(b, l, path, i);
+        }
+    }
+}
+
+/// Make piece `i` of `path` lane `l`'s piece (index and cached fields).
+pub fn set_piece(b: &mut Block, l: usize, path: &crate::path::Path, i: usize) {
+    b.piece[l] = i as u32;
+    for (j, f) in path.pieces[i].fields().into_iter().enumerate() {
+        b.pc[j][l] = f;
+    }
+    b.pc_end[l] = path.pieces.get(i + 1).map_or(Real::INFINITY, |p| p.s0);
 }
 
 /// Guidance and control at the current state (pass B), without changing the block: fills
@@ -540,7 +556,7 @@ pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, 
     let dy = v(&b.y) - v(&smp.py);
     let l_t = cs * dx + ss * dy;
     let l_n = -ss * dx + cs * dy;
-    let g = |i: usize| V(b.gains[i]);
+    let g = |i: usize| V(c.gains[i]);
     let psi_a = -g(G_PSIL) * sigmoid_pm(g(G_KN) * l_n);
     let e = wrap(psi_a - psi_ws);
     let first = v(&b.k).eq(zero);
@@ -667,7 +683,7 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     let zero = V::splat(0.0);
     let one = V::splat(1.0);
     let run_m = Mk::from_bools(running);
-    path_pass(b, scen, running, smp);
+    path_pass(b, scen, run_m, smp);
     let (integ, sat) = guidance_pass(b, c, ctx, smp);
     let sc_psi = (v(&b.sc_psi[0]), v(&b.sc_psi[1]));
 
@@ -891,7 +907,7 @@ pub fn reset_lane(b: &mut Block, l: usize, sc: &mut Scenario, suite: &crate::sui
     b.v[l] = 0.0;
     b.r[l] = 0.0;
     b.s[l] = 0.0;
-    b.piece[l] = 0;
+    set_piece(b, l, &sc.path, 0);
     b.k[l] = 0.0;
     b.e_prev[l] = 0.0;
     b.integ[l] = 0.0;

@@ -39,6 +39,10 @@ pub struct Piece {
 }
 
 impl Piece {
+    /// `[s0, x0, y0, psi0, kappa, sin0, cos0]`.
+    pub fn fields(&self) -> [Real; 7] {
+        [self.s0, self.x0, self.y0, self.psi0, self.kappa, self.sin0, self.cos0]
+    }
     /// The piece starting at arc length `s0`, point `(x0, y0)`, heading `psi0`.
     pub fn new(s0: Real, x0: Real, y0: Real, psi0: Real, kappa: Real) -> Piece {
         let (sin0, cos0) = sincos(psi0);

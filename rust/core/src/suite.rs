@@ -289,6 +289,12 @@ pub struct Scenario {
     pub seed: u64,
     /// Episode number within the environment's stream.
     pub episode: u64,
+    /// The gains in use (set between decision steps, read once per block call; see
+    /// [`crate::control::PAPER_GAINS`] for the order).
+    pub gains: [Real; crate::control::NUM_GAINS],
+    /// Hash of the gains, speeds and vehicle the certificate was computed for (unchanged
+    /// inputs are not certified again; 0 for none yet).
+    pub cert_key: u64,
 }
 
 /// Names of the scenario parameters reported per episode (same order as [`Scenario::values`]).

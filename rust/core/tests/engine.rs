@@ -251,3 +251,26 @@ fn current_process_statistics() {
     assert!((var / expected - 1.0).abs() < 0.1, "var {var} vs {expected}");
     let _ = kernel::W;
 }
+
+#[test]
+fn control_steps_count_simulated_periods() {
+    // disabled autoreset: the count is the sum of the episodes' sample indices, whatever ended
+    // early (the stress suite has corridor exits); a step after the end adds nothing
+    let n = 37;
+    let cfg = EngineConfig { threads: Some(2), decision_periods: 50, autoreset: Autoreset::Disabled, ..Default::default() };
+    let seeds: Vec<u64> = (0..n as u64).collect();
+    let mut r = Run::new(Suite::builtin("stress").unwrap(), n, cfg, &seeds);
+    let gains: Vec<f64> = (0..n).flat_map(|_| PAPER_GAINS).collect();
+    for _ in 0..25 {
+        r.step(Input::Gains(&gains));
+    }
+    let ks: u64 = r.engine.visit(|_, b, l, _| b.k[l] as u64).iter().sum();
+    assert_eq!(r.engine.control_steps(), ks);
+    assert!(ks < (n * 1000) as u64 && ks > (n * 500) as u64, "{ks}");
+    // run_gains adds the rest of the episodes of a fresh reset
+    let mut obs = vec![0.0; n * OBS_DIM];
+    r.engine.reset(Some(&seeds), None, &mut obs).unwrap();
+    r.engine.run_gains(&gains).unwrap();
+    let ks2: u64 = r.engine.visit(|_, b, l, _| b.k[l] as u64).iter().sum();
+    assert_eq!(r.engine.control_steps(), ks + ks2);
+}

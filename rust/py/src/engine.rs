@@ -295,6 +295,10 @@ impl PyEngine {
         self.inner.config().decision_periods
     }
     #[getter]
+    fn control_steps(&self) -> u64 {
+        self.inner.control_steps()
+    }
+    #[getter]
     fn max_decisions(&self) -> u32 {
         self.inner.max_decisions()
     }
@@ -473,11 +477,7 @@ impl PyEngine {
     fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let n = self.inner.num_envs();
         let mut v = Vec::with_capacity(n * NUM_GAINS);
-        self.inner.visit(|_, b, l, _| {
-            for g in 0..NUM_GAINS {
-                v.push(b.gains[g][l]);
-            }
-        });
+        self.inner.visit(|_, _, _, sc| v.extend_from_slice(&sc.gains));
         PyArray1::from_vec(py, v).reshape([n, NUM_GAINS])
     }
 
