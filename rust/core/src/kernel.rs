@@ -514,7 +514,11 @@ fn refresh_pieces(b: &mut Block, scen: &[Scenario], stale: Mk) {
     for l in 0..W {
         if stale.get(l) {
             let path = &scen[l].path;
-            let i = path.locate(b.s[l], b.piece[l] as usize);
+            // past the cached piece: search up from the next one (its start is `pc_end`),
+            // without touching the cached piece's line again; the result is the same from
+            // any hint (the last piece starting at or before `s`)
+            let i = b.piece[l] as usize;
+            let i = path.locate(b.s[l], if b.s[l] >= b.pc_end[l] { i + 1 } else { i });
             set_piece(b, l, path, i);
         }
     }
@@ -527,6 +531,13 @@ pub fn set_piece(b: &mut Block, l: usize, path: &crate::path::Path, i: usize) {
         b.pc[j][l] = f;
     }
     b.pc_end[l] = path.pieces.get(i + 1).map_or(Real::INFINITY, |p| p.s0);
+    // the piece after next is the one the next refresh reads: start loading it now (paths of
+    // thousands of envs do not fit the caches, and this miss would stall the next refresh)
+    #[cfg(target_arch = "x86_64")]
+    if let Some(p) = path.pieces.get(i + 2) {
+        // Safety: prefetching has no effect on program state; the pointer is valid anyway.
+        unsafe { std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T1 }>((p as *const Piece).cast()) };
+    }
 }
 
 /// Guidance and control at the current state (pass B), without changing the block: fills
