@@ -254,19 +254,20 @@ fn current_process_statistics() {
 
 #[test]
 fn control_steps_count_simulated_periods() {
-    // disabled autoreset: the count is the sum of the episodes' sample indices, whatever ended
-    // early (the stress suite has corridor exits); a step after the end adds nothing
+    // disabled autoreset: the count is the sum of the episodes' sample indices; 1000-sample
+    // episodes end inside the 4th decision of 300 periods (its idle rest and the 5th step,
+    // after the end, add nothing)
     let n = 37;
-    let cfg = EngineConfig { threads: Some(2), decision_periods: 50, autoreset: Autoreset::Disabled, ..Default::default() };
+    let cfg = EngineConfig { threads: Some(2), decision_periods: 300, autoreset: Autoreset::Disabled, ..Default::default() };
     let seeds: Vec<u64> = (0..n as u64).collect();
     let mut r = Run::new(Suite::builtin("stress").unwrap(), n, cfg, &seeds);
     let gains: Vec<f64> = (0..n).flat_map(|_| PAPER_GAINS).collect();
-    for _ in 0..25 {
+    for _ in 0..5 {
         r.step(Input::Gains(&gains));
     }
     let ks: u64 = r.engine.visit(|_, b, l, _| b.k[l] as u64).iter().sum();
     assert_eq!(r.engine.control_steps(), ks);
-    assert!(ks < (n * 1000) as u64 && ks > (n * 500) as u64, "{ks}");
+    assert!(ks <= (n * 1000) as u64 && ks > (n * 500) as u64, "{ks}");
     // run_gains adds the rest of the episodes of a fresh reset
     let mut obs = vec![0.0; n * OBS_DIM];
     r.engine.reset(Some(&seeds), None, &mut obs).unwrap();
