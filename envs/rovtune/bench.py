@@ -250,16 +250,16 @@ def bench_run_gains(rovtune, suite, n, threads, min_time):
 def bench_step_gains(rovtune, suite, n, threads, n_calls):
     eng = rovtune.Engine(suite, n, threads=threads)
     eng.reset(seeds=np.arange(n, dtype=np.uint64))
-    dp = eng.decision_periods
     gains = np.ascontiguousarray(np.tile(rovtune.paper_gains(), (n, 1)))
     eng.step_gains(gains)  # warm-up
-    t0 = time.perf_counter()
+    s0, t0 = eng.control_steps, time.perf_counter()
     for _ in range(n_calls):
         eng.step_gains(gains)
     secs = time.perf_counter() - t0
+    steps = eng.control_steps - s0  # simulated periods (not n * dp * n_calls)
     actual_threads = eng.threads
     eng.close()
-    return _record("engine.step_gains", n, actual_threads, n_calls, n * dp * n_calls, secs)
+    return _record("engine.step_gains", n, actual_threads, n_calls, steps, secs)
 
 
 def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
@@ -278,7 +278,15 @@ def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
         eng.step(pool[0])  # warm-up
         envs.step(pool[0])
         chunk = max(1, n_calls // 10)
+        inner = getattr(envs, "engine", None)
+        dp_v = getattr(inner, "decision_periods", eng.decision_periods)
+
+        def simulated(e, calls_made, dp):
+            # the engine's own count of simulated periods; n * dp per call if it has none
+            return e.control_steps if e is not None else n * dp * calls_made
+
         calls, t_eng, t_vec = 0, 0.0, 0.0
+        s_eng0, s_vec0 = eng.control_steps, simulated(inner, 0, dp_v)
         while calls < n_calls or t_eng + t_vec < min_time:
             t0 = time.perf_counter()
             for i in range(chunk):
@@ -288,16 +296,16 @@ def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
                 envs.step(pool[(calls + i) % len(pool)])
             t2 = time.perf_counter()
             t_eng, t_vec, calls = t_eng + (t1 - t0), t_vec + (t2 - t1), calls + chunk
-        dp_e = eng.decision_periods
-        dp_v = getattr(getattr(envs, "engine", None), "decision_periods", dp_e)
+        s_eng = eng.control_steps - s_eng0
+        s_vec = simulated(inner, calls, dp_v) - s_vec0
         actual_e = eng.threads
         actual_v = getattr(getattr(envs, "engine", None), "threads", threads)
     finally:
         eng.close()
         envs.close()
     return [
-        _record("engine.step", n, actual_e, calls, n * dp_e * calls, t_eng),
-        _record("vector_env", n, actual_v, calls, n * dp_v * calls, t_vec),
+        _record("engine.step", n, actual_e, calls, s_eng, t_eng),
+        _record("vector_env", n, actual_v, calls, s_vec, t_vec),
     ]
 
 

@@ -1,8 +1,13 @@
 //! Control steps per second of the batch engine (one control period of one vehicle, RK4
-//! included), for N = 1, 64, 4096, 65536 at 1 and 2 threads, on the `train` suite with fixed
-//! paper gains (episodes autoreset in the step they end, so resets and path building are
-//! included). Only simulated periods count ([`Engine::control_steps`]): a calibration run of
-//! two episodes per benchmark measures them per `step` call (about 0.99 of `N x 50`: an
+//! included), on the `train` suite with fixed paper gains, in two groups:
+//! - `control_steps`: the RL interface, `step` with 50-period decisions (observations and
+//!   rewards every decision; episodes autoreset in the step they end, so resets and path
+//!   building are included), N = 1, 64, 4096, 65536 at 1 and 2 threads;
+//! - `batch_eval`: the evaluation path, `reset` of every env then `run_gains` to the end of
+//!   every episode, N = 4096 and 65536 at 1 and 2 threads.
+//!
+//! Only simulated periods count ([`Engine::control_steps`]): a calibration run measures them
+//! per iteration (one episode's worth of `step` calls: about 0.99 of `N x 50` per call, as an
 //! episode that leaves the corridor idles for the rest of its decision), and criterion's
 //! element count is that. Also prints the bytes of state per environment.
 //!
@@ -38,8 +43,8 @@ fn bench(c: &mut Criterion) {
             let seeds: Vec<u64> = (0..n as u64).collect();
             e.reset(Some(&seeds), None, &mut obs).unwrap();
             let gains: Vec<f64> = (0..n).flat_map(|_| PAPER_GAINS).collect();
-            // calibration: simulated periods per call over two episodes (42 calls)
-            let (calls, s0) = (42, e.control_steps());
+            // calibration: simulated periods per call over one episode (21 calls)
+            let (calls, s0) = (21, e.control_steps());
             for _ in 0..calls {
                 let out = Outputs { obs: &mut obs, reward: &mut rew, terminated: &mut term, truncated: &mut trunc, final_obs: &mut fin };
                 e.step(Input::Gains(&gains), out).unwrap();
@@ -53,6 +58,33 @@ fn bench(c: &mut Criterion) {
                     e.step(Input::Gains(&gains), out).unwrap();
                 })
             });
+        }
+    }
+    g.finish();
+    let mut g = c.benchmark_group("batch_eval");
+    g.sample_size(10);
+    if quick {
+        g.measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
+    }
+    for threads in [1usize, 2] {
+        for n in [4096usize, 65536] {
+            let suite = Suite::builtin("train").unwrap();
+            let cfg = EngineConfig { threads: Some(threads), autoreset: Autoreset::Disabled, ..Default::default() };
+            let mut e = Engine::new(suite, n, cfg).unwrap();
+            let mut obs = vec![0f32; n * OBS_DIM];
+            let seeds: Vec<u64> = (0..n as u64).collect();
+            let gains: Vec<f64> = (0..n).flat_map(|_| PAPER_GAINS).collect();
+            let mut once = |e: &mut Engine| {
+                e.reset(Some(&seeds), None, &mut obs).unwrap();
+                e.run_gains(&gains).unwrap();
+            };
+            // the same seeds every iteration: the same episodes, so the same count each time
+            let s0 = e.control_steps();
+            once(&mut e);
+            let per_iter = e.control_steps() - s0;
+            println!("batch_eval threads {threads} N {n}: {per_iter} control steps per reset + run_gains");
+            g.throughput(Throughput::Elements(per_iter));
+            g.bench_with_input(BenchmarkId::new(format!("threads{threads}"), n), &n, |b, _| b.iter(|| once(&mut e)));
         }
     }
     g.finish();
