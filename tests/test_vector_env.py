@@ -83,6 +83,12 @@ def test_vector_equals_single_envs_with_autoreset(overrides):
             else:
                 assert "_metrics" not in infos or not infos["_metrics"][i]
         prev_done = term | trunc
+        for group in ("metrics", "scenario"):
+            if "_" + group in infos:  # every flag of a group is the group's (read-only) mask
+                flags = infos["_" + group]
+                assert all(np.array_equal(v, flags) for k, v in infos[group].items() if k.startswith("_"))
+                with pytest.raises(ValueError):
+                    flags[0] = not flags[0]
     assert ends["autoreset"] > 0
     assert ends["truncated" if overrides is None else "terminated"] > 0
     venv.close()

@@ -311,30 +311,32 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
         # was most of the Python layer's cost per step at N = 256)
         scenarios = self.engine.scenarios()
         others = ~mask
+        flags = _read_only(mask)
         nested: dict[str, Any] = {}
         for key, values in scenarios.items():
             np.putmask(values, others, 0)
             nested[key] = values
-            nested["_" + key] = mask.copy()
+            nested["_" + key] = flags
         infos["scenario"] = nested
-        infos["_scenario"] = mask.copy()
+        infos["_scenario"] = flags
 
     def _add_episode_end(self, infos: dict[str, Any], done: np.ndarray) -> None:
         metrics = self.engine.episode_metrics()
         others = ~done
+        flags = _read_only(done)
         nested: dict[str, Any] = {}
         for key, values in metrics.items():
             np.putmask(values, others, 0.0)
             nested[key] = values
-            nested["_" + key] = done.copy()
+            nested["_" + key] = flags
         infos["metrics"] = nested
-        infos["_metrics"] = done.copy()
+        infos["_metrics"] = flags
         reasons = np.full(self.num_envs, None, dtype=object)
         codes = self.engine.info()["end_reason"]
         idx = np.flatnonzero(done)
         reasons[idx] = end_reason_names(codes[idx])
         infos["end_reason"] = reasons
-        infos["_end_reason"] = done.copy()
+        infos["_end_reason"] = flags
 
     def _restart_trajectories(self, mask: np.ndarray, record: bool = True) -> None:
         assert self._trajectories is not None
@@ -366,3 +368,12 @@ def _is_int(value: Any) -> bool:
 
 
 FuzzyPidTuningVectorEnv.__doc__ = fill_doc(FuzzyPidTuningVectorEnv.__doc__)
+
+
+def _read_only(mask: np.ndarray) -> np.ndarray:
+    """A read-only copy of ``mask``: one array shared by every ``_key`` flag of an info dict
+    (a copy per key was a measurable part of a step at N = 256; read-only, so a caller that
+    writes to one flag array gets an error instead of changing the others)."""
+    flags = mask.copy()
+    flags.flags.writeable = False
+    return flags
