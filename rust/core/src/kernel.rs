@@ -2,7 +2,8 @@
 //!
 //! State lives in a [`Block`]: a struct of `[f64; W]` lanes, one lane per environment
 //! (struct-of-arrays within the block, an array of blocks for the batch). The period runs in
-//! passes over the lanes: (A) path geometry at the virtual target (per lane: piece lookup),
+//! passes over the lanes: (A) path geometry at the virtual target (the block caches each lane's
+//! path piece; only lanes that left theirs look the path up),
 //! (B) errors, guidance, controller, rudder, surge force, disturbance and the metrics of the
 //! sample, (C) RK4 over the period with inputs held, the virtual target and the wrap of `s`,
 //! (D) the ocean-current processes (vectorised xoshiro256++ and Box-Muller noise) and the
