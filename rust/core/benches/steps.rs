@@ -7,9 +7,9 @@
 //!   every episode, N = 4096 and 65536 at 1 and 2 threads.
 //!
 //! Only simulated periods count ([`Engine::control_steps`]): a calibration run measures them
-//! per iteration (one episode's worth of `step` calls: about 0.99 of `N x 50` per call, as an
-//! episode that leaves the corridor idles for the rest of its decision), and criterion's
-//! element count is that. Also prints the bytes of state per environment.
+//! per iteration (one episode's worth of `step` calls: at most `N x 50` per call, less when
+//! an episode leaves the corridor and idles for the rest of its decision; printed, 1.0000 of
+//! it on `train` at N = 4096), and criterion's element count is that. Also prints the bytes of state per environment.
 //!
 //! `cargo bench -p rovtune-core` (criterion); `ROVTUNE_BENCH_QUICK=1` for a short run.
 

@@ -1021,7 +1021,6 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
         periods: 0,
     };
     let mut running = [false; W];
-    let mut skipped = [false; W];
     for l in 0..W {
         let i = base + l;
         if i >= sh.n {
@@ -1032,7 +1031,6 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
                 Autoreset::NextStep => {
                     let (seed, episode) = (sc[l].seed, sc[l].episode + 1);
                     reset_one(b, l, &mut sc[l], sh, seed, episode);
-                    skipped[l] = true;
                 }
                 _ => {
                     res.term[l] = matches!(b.end_reason[l], kernel::END_CORRIDOR | kernel::END_NON_FINITE);
@@ -1100,7 +1098,6 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
         // recorded sample is finite)
         res.reward[l] = if r.is_nan() { -1e30 } else { r.clamp(-1e30, 1e30) } as f32;
     }
-    let _ = skipped;
     res.periods = periods_since(b, &k0);
     res.obs = observe_block(b, sc, sh, coeffs.as_ref());
     if sh.cfg.autoreset == Autoreset::SameStep {

@@ -320,7 +320,7 @@ pub struct Block {
     pub r: Lane,
     /// Virtual-target arc length (m).
     pub s: Lane,
-    /// Path piece of the virtual target (search hint).
+    /// Path piece of the virtual target (its index; the fields are cached in `pc`).
     pub piece: [u32; W],
     /// That piece in lanes, for the path pass: `[s0, x0, y0, psi0, kappa, sin0, cos0]` (see
     /// [`Piece`]), refreshed only when `s` leaves `[s0, pc_end)`.
