@@ -243,3 +243,41 @@ def test_sb3_policy_evaluates_batch_independent(sb3_model, suite, tmp_path):
     harness.evaluate(suite, f"sb3:{path}", tmp_path / "b", batch_size=4, progress=False, plots=False)
     assert (tmp_path / "a" / "episodes.csv").read_bytes() == (tmp_path / "b" / "episodes.csv").read_bytes()
     assert a["episodes"] == EPISODES
+
+
+# --------------------------------------------------------------------------- provenance
+
+
+def _is_digests(d):
+    return isinstance(d, dict) and d and all(
+        isinstance(v, str) and len(v) == 64 and int(v, 16) >= 0 for v in d.values())
+
+
+def test_provenance_follows_content_not_names(tmp_path, monkeypatch):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(json.dumps({"gains": {"K": 3.0}}))
+    b.write_text(json.dumps({"gains": {"K": 3.0}, "method": "by hand"}))
+    pa, pb = make_policy(f"optimized:{a}"), make_policy(f"optimized:{b}")
+    assert _is_digests(pa.provenance()) and pa.provenance() == pb.provenance()
+    a.write_text(json.dumps({"gains": {"K": 3.5}}))
+    assert make_policy(f"optimized:{a}").provenance() != pb.provenance()
+    assert make_policy("paper").provenance() != make_policy("pid").provenance()
+    # schedules: the table content
+    s = make_policy("schedule")
+    d = s.to_dict()
+    (tmp_path / "s.json").write_text(json.dumps(d))
+    assert make_policy(f"schedule:{tmp_path / 's.json'}").provenance() == s.provenance()
+    d["gains"]["K"][0][0] += 1.0
+    (tmp_path / "s.json").write_text(json.dumps(d))
+    assert make_policy(f"schedule:{tmp_path / 's.json'}").provenance() != s.provenance()
+    # a callable schedule: its module's source
+    mod = tmp_path / "prov_sched_mod.py"
+    mod.write_text("def gains(u, c):\n    return None\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    p1 = make_policy("schedule:prov_sched_mod:gains").provenance()
+    assert _is_digests(p1) and "source" in p1
+    from rovtune.policies import file_digest
+    assert p1["source"] == file_digest(mod)
+    # the base default digests describe()
+    o = make_policy("oracle:9")
+    assert _is_digests(o.provenance()) and o.provenance() != make_policy("oracle:10").provenance()

@@ -35,6 +35,7 @@ User code may subclass :class:`Policy` directly and pass the object to
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import json
 import math
@@ -159,6 +160,32 @@ class GainSpace:
         return out
 
 
+def sha256_hex(data: bytes) -> str:
+    """The sha256 digest of ``data`` as 64 hex characters."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def file_digest(path: str | os.PathLike) -> str:
+    """The sha256 hex digest of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def array_digest(*arrays) -> str:
+    """sha256 of float64 arrays (shape and little-endian bytes of each, in order)."""
+    import numpy as np
+
+    h = hashlib.sha256()
+    for a in arrays:
+        a = np.ascontiguousarray(np.asarray(a, dtype="<f8"))
+        h.update(repr(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
 def current_speed(state: dict):
     """Current speed (m/s) from :meth:`Engine.state` (``current_x``, ``current_y``)."""
     import numpy as np
@@ -189,6 +216,15 @@ class Policy:
     def describe(self) -> dict[str, Any]:
         """A JSON-able description written to ``run.json`` and summaries."""
         return {"spec": self.spec, "controller": self.controller}
+
+    def provenance(self) -> dict[str, str]:
+        """Content digests (sha256 hex) of everything that determines this policy's actions,
+        keyed by what they digest; written to ``run.json`` so that a resumed or compared run
+        is identified by content, not by file names. The default digests
+        :meth:`describe` (``json.dumps(..., sort_keys=True)``); subclasses whose actions
+        depend on more than their description (files, weights, code) override it."""
+        text = json.dumps(self.describe(), sort_keys=True, default=str)
+        return {"describe": sha256_hex(text.encode())}
 
     def episode_gains(self, suite, seeds, *, threads: int | None = None):
         """Constant gains for the episodes ``seeds`` (episode 0 of each stream), shape
@@ -225,6 +261,10 @@ class FixedGains(Policy):
         d["gains"] = dict(zip(_core().GAIN_NAMES, map(float, self.gains)))
         d.update({k: v for k, v in self.meta.items() if k not in d})
         return d
+
+    def provenance(self) -> dict[str, str]:
+        """The gain values (float64 bytes) and the controller."""
+        return {"gains": array_digest(self.gains), "controller": sha256_hex(self.controller.encode())}
 
     def episode_gains(self, suite, seeds, *, threads=None):
         import numpy as np
@@ -335,6 +375,10 @@ class ScheduleTable(Policy):
         d.update({k: v for k, v in self.meta.items() if k not in d})
         return d
 
+    def provenance(self) -> dict[str, str]:
+        """The grid nodes and the gain table (float64 bytes)."""
+        return {"schedule_table": array_digest(self.u_nodes, self.c_nodes, self.table)}
+
     def to_dict(self) -> dict[str, Any]:
         """The table in file format (every gain of ``GAIN_NAMES``)."""
         names = _core().GAIN_NAMES
@@ -440,6 +484,22 @@ class CallableSchedule(Policy):
 
     def __setstate__(self, state):
         self.target, self.spec, self._fn = state["target"], state["spec"], None
+
+    def provenance(self) -> dict[str, str]:
+        """The source file of the callable's module (bytes), and the target name."""
+        import inspect
+        import sys
+
+        fn = self._resolve()
+        files = []
+        for mod in (inspect.getmodule(fn), sys.modules.get(self.target.partition(":")[0])):
+            f = getattr(mod, "__file__", None)
+            if f and f not in files and Path(f).is_file():
+                files.append(f)
+        out = {"target": sha256_hex(self.target.encode())}
+        for i, f in enumerate(files):
+            out["source" if i == 0 else f"source_{i}"] = file_digest(f)
+        return out
 
     def act(self, engine, obs):
         import numpy as np
@@ -648,6 +708,17 @@ class SB3Policy(Policy):
         except yaml.YAMLError as e:
             raise PolicyError(f"{cfg_path}: invalid YAML ({e})") from None
         return cfg if isinstance(cfg, dict) else {}
+
+    def provenance(self) -> dict[str, str]:
+        """The model's weights, normalisation statistics and config (file bytes)."""
+        folder = self._folder()
+        zip_path = self.path if self.path.is_file() else self.path / "model.zip"
+        out = {}
+        for key, f in (("weights", zip_path), ("normalization", folder / "vecnormalize.pkl"),
+                       ("config", folder / "config.yaml")):
+            if f.is_file():
+                out[key] = file_digest(f)
+        return out
 
     def engine_kwargs(self) -> dict[str, Any]:
         cfg = self._config
