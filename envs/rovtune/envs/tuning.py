@@ -144,7 +144,7 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     ## Description
 
     Online retuning of a hybrid fuzzy P+ID heading controller of an underwater vehicle that
-    follows a path (SPEC section 9; the controller of "Path-following control of remotely
+    follows a path (docs/model.md section 9; the controller of "Path-following control of remotely
     operated vehicle based on improved hybrid fuzzy PID control"). Every step the agent picks
     the fuzzy gains `K`, `lambda`, `Ge`, `Gu` (more in the extended mode); the simulator then
     runs `decision_periods` control periods of `T = 0.1 s` (default 10, one second) of the
@@ -206,7 +206,7 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     2. Truncation: the episode time limit (`suite.duration`, 100 s = 100 decision steps by
        default; `info["end_reason"] == "time_limit"`).
 
-    At the end of an episode `info["metrics"]` holds the SPEC section 8 metrics
+    At the end of an episode `info["metrics"]` holds the docs/model.md section 8 metrics
     (`rovtune.METRIC_NAMES`) of the episode. Stepping a finished episode raises
     `rovtune.StateError` (call `reset()`).
 
