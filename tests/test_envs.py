@@ -17,12 +17,6 @@ import rovtune
 from rovtune.envs import FuzzyPidTuningEnv
 
 ENV_ID = "rovtune/FuzzyPidTuning-v0"
-#: The observation space is Box(-inf, inf) by design (the spec); Gymnasium's checker warns
-#: about unbounded boxes. Exactly these two messages are allowed.
-INF_BOX_WARNINGS = [
-    "ignore:.*A Box observation space minimum value is -infinity:UserWarning",
-    "ignore:.*A Box observation space maximum value is infinity:UserWarning",
-]
 STEPS = 120  # more than one 100-step episode of the default suites
 
 
@@ -60,13 +54,49 @@ def env():
 
 
 # --------------------------------------------------------------------------- checkers
-@pytest.mark.filterwarnings(*INF_BOX_WARNINGS)
 def test_gymnasium_check_env():
+    """No warning at all (pytest turns warnings into errors): bounded observation space."""
     from gymnasium.utils.env_checker import check_env
 
     made = gym.make(ENV_ID)
     check_env(made.unwrapped)
     made.close()
+
+
+def test_observation_space_is_the_engine_clamp():
+    """The declared bounds are the engine's clamp: an entry far beyond its scale (a start
+    500 m beside the path, cross-track / 10 = 50) sits exactly on the bound, inside the box."""
+    e = FuzzyPidTuningEnv(suite="paper")
+    assert e.observation_space == gym.spaces.Box(-10, 10, (len(rovtune.OBS_NAMES),), np.float32)
+    obs, _ = e.reset(seed=0, options={"scenario": {"start.lateral_offset": 500.0}})
+    j = rovtune.OBS_NAMES.index("cross_track")
+    assert obs[j] == 10.0 and e.observation_space.contains(obs)
+    obs, *_ = e.step(np.zeros(e.action_space.shape, np.float32))
+    assert e.observation_space.contains(obs)
+    e.close()
+
+
+@pytest.mark.parametrize("suite, periods", [("train", 10), ("paper", 7), ("paper", 1000)])
+def test_spec_max_episode_steps_is_the_episode_length(suite, periods):
+    """gymnasium.make's spec carries the number of steps of an episode that runs to its time
+    limit (paper: 1000 samples), and no TimeLimit wrapper is added (the engine truncates)."""
+    made = gym.make(ENV_ID, suite=suite, decision_periods=periods)
+    want = -(-1000 // periods)
+    assert made.spec.max_episode_steps == want == made.unwrapped.max_episode_steps
+    assert made.unwrapped.spec.max_episode_steps == want
+    assert "TimeLimit" not in str(made)
+    made.reset(seed=0, options={"scenario": {"corridor": 1e6}})
+    steps, trunc = 0, False
+    while not trunc:
+        _, _, term, trunc, _ = made.step(np.zeros(made.action_space.shape, np.float32))
+        steps += 1
+        assert not term
+    assert steps == want
+    made.close()
+    assert FuzzyPidTuningEnv().spec is None  # not made by gymnasium.make: no spec
+    limited = gym.make(ENV_ID, max_episode_steps=5)  # an explicit limit still wins
+    assert limited.spec.max_episode_steps == 5
+    limited.close()
 
 
 def test_sb3_check_env(env):

@@ -121,10 +121,17 @@ def test_make_vec_returns_native_vector_env():
     assert envs.action_space.shape == (5, envs.engine.act_dim)
     assert envs.observation_space.shape == (5, envs.engine.obs_dim)
     assert envs.spec is not None and envs.spec.id == ENV_ID
-    envs.reset(seed=0)
-    envs.step(envs.action_space.sample())
+    assert envs.spec.max_episode_steps == 100 == envs.max_episode_steps  # train: 100 s, 1 s steps
+    assert envs.single_observation_space == gym.spaces.Box(-10, 10, (envs.engine.obs_dim,), np.float32)
+    obs, _ = envs.reset(seed=0)
+    assert envs.observation_space.contains(obs)
+    obs, *_ = envs.step(envs.action_space.sample())
+    assert envs.observation_space.contains(obs)
     envs.close()
     envs.close()  # twice is safe
+    paper = gym.make_vec(ENV_ID, num_envs=2, suite="paper", decision_periods=3)
+    assert paper.spec.max_episode_steps == 334  # ceil(1000 / 3)
+    paper.close()
 
 
 def test_thread_count_does_not_change_results():

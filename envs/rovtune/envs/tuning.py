@@ -18,6 +18,8 @@ the native code.
 
 from __future__ import annotations
 
+import copy
+import math
 import os
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple, SupportsFloat
@@ -41,6 +43,44 @@ from rovtune.envs.options import (
 RENDER_MODES = ("rgb_array",)
 
 _OBS_TABLE_MARK = "{observation_table}"
+
+#: Bound of every observation entry: the engine scales each entry to order one and clamps it to
+#: ``[-OBS_BOUND, OBS_BOUND]`` (non-finite values become 0), see ``observe_block`` in
+#: ``rust/core/src/engine.rs``.
+OBS_BOUND = 10.0
+
+
+def observation_box(obs_dim: int) -> spaces.Box:
+    """The observation space of one environment: ``Box(-10, 10, (obs_dim,), float32)``."""
+    return spaces.Box(-OBS_BOUND, OBS_BOUND, (int(obs_dim),), np.float32)
+
+
+def episode_steps(suite: rovtune.Suite, decision_periods: int) -> int:
+    """Decision steps of an episode of ``suite`` that is not ended early.
+
+    An episode has ``round(duration / control_period)`` samples (rounded half up, as the
+    engine does) and a step simulates ``decision_periods`` of them; the last step may be
+    shorter.
+    """
+    samples = math.floor(suite.duration / suite.control_period + 0.5)
+    return -(-samples // int(decision_periods))
+
+
+def spec_with_steps(spec: Any, steps: int | None) -> Any:
+    """``spec`` (a :class:`gymnasium.envs.registration.EnvSpec` or ``None``) with
+    ``max_episode_steps`` filled in by ``steps`` when it is unset.
+
+    ``gymnasium.make`` and ``make_vec`` assign the environment a spec whose
+    ``max_episode_steps`` is ``None`` (the registration cannot know it: it depends on the
+    suite and ``decision_periods``); the environments' ``spec`` setter passes it through this
+    function, so ``env.spec.max_episode_steps`` tells the length of the episodes of the base
+    suite. No ``TimeLimit`` wrapper is added: the engine truncates by itself.
+    """
+    if spec is None or steps is None or getattr(spec, "max_episode_steps", 0) is not None:
+        return spec
+    spec = copy.copy(spec)
+    spec.max_episode_steps = int(steps)
+    return spec
 
 
 def observation_table() -> str:
@@ -173,7 +213,8 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     ## Observation Space
 
-    `Box(-inf, inf, (engine.obs_dim,), float32)`, entries scaled to order one:
+    `Box(-10, 10, (engine.obs_dim,), float32)`: every entry is a physical value divided by a
+    fixed scale, then clamped by the engine to [-10, 10] (non-finite values become 0):
 
     {observation_table}
 
@@ -204,7 +245,11 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
        or its state becomes non-finite (`info["end_reason"]` is `"corridor"` or
        `"non_finite"`).
     2. Truncation: the episode time limit (`suite.duration`, 100 s = 100 decision steps by
-       default; `info["end_reason"] == "time_limit"`).
+       default; `info["end_reason"] == "time_limit"`). The engine truncates by itself (no
+       `TimeLimit` wrapper); `env.spec.max_episode_steps` (set when the environment comes
+       from `gymnasium.make`) and `env.unwrapped.max_episode_steps` give the number of steps,
+       `ceil(round(duration / T) / decision_periods)`, of the base suite (a reset option
+       changing `duration` or `control_period` changes it for that episode only).
 
     At the end of an episode `info["metrics"]` holds the docs/model.md section 8 metrics
     (`rovtune.METRIC_NAMES`) of the episode. Stepping a finished episode raises
@@ -282,7 +327,9 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.render_mode = render_mode
         self._scenario = ScenarioOverrides(base)
         self.action_space = spaces.Box(-1.0, 1.0, (self.engine.act_dim,), np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (self.engine.obs_dim,), np.float32)
+        self.observation_space = observation_box(self.engine.obs_dim)
+        #: Decision steps of an episode of the base suite that does not end early.
+        self.max_episode_steps = episode_steps(base, self.engine.decision_periods)
         period = base.control_period * self.engine.decision_periods
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / period}
         self._act_shape = (self.engine.act_dim,)
@@ -296,6 +343,16 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             from rovtune.envs.render import TrajectoryRecorder
 
             self._trajectory = TrajectoryRecorder()
+
+    @property  # type: ignore[override]
+    def spec(self) -> Any:
+        """The Gymnasium spec (``None`` unless made by ``gymnasium.make``), with
+        ``max_episode_steps`` filled in (see :func:`spec_with_steps`)."""
+        return self.__dict__.get("_spec")
+
+    @spec.setter
+    def spec(self, value: Any) -> None:
+        self.__dict__["_spec"] = spec_with_steps(value, self.__dict__.get("max_episode_steps"))
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(

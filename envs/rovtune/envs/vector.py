@@ -29,7 +29,16 @@ from rovtune.envs.options import (
     seed_array,
     suite_label,
 )
-from rovtune.envs.tuning import RENDER_MODES, build_engine, check_batch_args, end_reason_names, fill_doc
+from rovtune.envs.tuning import (
+    RENDER_MODES,
+    build_engine,
+    check_batch_args,
+    end_reason_names,
+    episode_steps,
+    fill_doc,
+    observation_box,
+    spec_with_steps,
+)
 
 
 class FuzzyPidTuningVectorEnv(VectorEnv):
@@ -51,7 +60,8 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
 
     ## Observation Space
 
-    `Box(-inf, inf, (num_envs, obs_dim), float32)`, rows as in the single environment:
+    `Box(-10, 10, (num_envs, obs_dim), float32)`, rows as in the single environment (entries
+    clamped to [-10, 10] by the engine):
 
     {observation_table}
 
@@ -66,7 +76,8 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
     ## Episode End
 
     Termination (corridor, non-finite state) and truncation (time limit) per sub-environment,
-    as the single environment. **Autoreset mode: `AutoresetMode.NEXT_STEP`**
+    as the single environment (`spec.max_episode_steps` and `max_episode_steps` as there).
+    **Autoreset mode: `AutoresetMode.NEXT_STEP`**
     (`metadata["autoreset_mode"]`): the step after a sub-environment ended resets it
     instead, ignores its action and returns its first observation, reward 0 and no done;
     `infos["scenario"]` (masked by `infos["_scenario"]`) then holds its new scenario.
@@ -154,9 +165,9 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
         self.step_info = bool(step_info)
         self._scenario = ScenarioOverrides(base)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.engine.act_dim,), np.float32)
-        self.single_observation_space = spaces.Box(
-            -np.inf, np.inf, (self.engine.obs_dim,), np.float32
-        )
+        self.single_observation_space = observation_box(self.engine.obs_dim)
+        #: Decision steps of an episode of the base suite that does not end early.
+        self.max_episode_steps = episode_steps(base, self.engine.decision_periods)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         period = base.control_period * self.engine.decision_periods
@@ -171,6 +182,16 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
             from rovtune.envs.render import TrajectoryRecorder
 
             self._trajectories = [TrajectoryRecorder() for _ in range(self.num_envs)]
+
+    @property  # type: ignore[override]
+    def spec(self) -> Any:
+        """The Gymnasium spec (``None`` unless made by ``gymnasium.make_vec``), with
+        ``max_episode_steps`` filled in (see :func:`rovtune.envs.tuning.spec_with_steps`)."""
+        return self.__dict__.get("_spec")
+
+    @spec.setter
+    def spec(self, value: Any) -> None:
+        self.__dict__["_spec"] = spec_with_steps(value, self.__dict__.get("max_episode_steps"))
 
     # ------------------------------------------------------------------ Gymnasium API
     def reset(
