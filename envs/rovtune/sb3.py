@@ -24,7 +24,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvS
 
 import rovtune
 from rovtune.envs.options import SINGLE_ENV_OPTIONS, ScenarioOverrides, parse_options, suite_label
-from rovtune.envs.tuning import build_engine, check_batch_args, end_reason_names
+from rovtune.envs.tuning import build_engine, check_batch_args, end_reason_names, observation_box
 
 __all__ = ["RovtuneVecEnv"]
 
@@ -102,7 +102,7 @@ class RovtuneVecEnv(VecEnv):
         self.monitor = bool(monitor)
         self._scenario = ScenarioOverrides(base)
         self._closed = False
-        observation_space = spaces.Box(-np.inf, np.inf, (self.engine.obs_dim,), np.float32)
+        observation_space = observation_box(self.engine.obs_dim)  # Box(-10, 10): the engine's clamp
         action_space = spaces.Box(-1.0, 1.0, (self.engine.act_dim,), np.float32)
         super().__init__(self.num_envs, observation_space, action_space)
         self._actions: np.ndarray | None = None
