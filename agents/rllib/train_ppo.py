@@ -1,4 +1,4 @@
-"""Train the rovtune gain tuner with Ray RLlib PPO (thin script over ``ppo_config.py``).
+"""Train the rovtune gain tuner with Ray RLlib PPO (thin script over :mod:`rovtune.rllib`).
 
     python agents/rllib/train_ppo.py --iterations 50 --num-env-runners 2 --envs-per-runner 64
     python agents/rllib/train_ppo.py --address auto ...   # an existing Ray cluster
@@ -14,18 +14,16 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from ppo_config import build_config, register  # noqa: E402
+from rovtune.rllib import SB3_PPO, build_config, register
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--iterations", type=int, default=20)
     parser.add_argument("--num-env-runners", type=int, default=1)
-    parser.add_argument("--envs-per-runner", type=int, default=64)
+    parser.add_argument("--envs-per-runner", type=int, default=SB3_PPO["n_envs"])
     parser.add_argument("--suite", default="train")
-    parser.add_argument("--action-mode", default="residual", choices=("absolute", "residual", "extended"))
+    parser.add_argument("--action-mode", default="absolute", choices=("absolute", "residual", "extended"))
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--address", default=None, help="Ray cluster address (default: start a local Ray)")
     parser.add_argument("--num-cpus", type=int, default=2)
