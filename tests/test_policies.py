@@ -42,11 +42,17 @@ def test_paper_and_pid():
     ("paper:x", "no argument"),
     ("optimized:/nonexistent/g.json", "cannot read"),
     ("schedule:/nonexistent/t.json", "cannot read"),
-    ("schedule:not a module", "neither"),
+    ("schedule:not a module", "accepted forms"),
+    ("schedule:mysched.py", "needs the function.*schedule:FILE.py:FUNCTION"),
+    ("schedule:./mysched.py:", "accepted forms"),
+    ("policy:", "accepted forms: policy:FILE.py:CLASS"),
+    ("policy:mypolicy.py", "accepted forms"),
+    ("policy:/nonexistent/p.py:P", "no such Python file"),
     ("schedule:no_such_module_xyz:f", "cannot import"),
     ("oracle:abc", "integer"),
     ("oracle:0", ">= 1"),
-    ("sb3:", "model folder"),
+    ("sb3:", "sb3:FOLDER or sb3:NAME"),
+    ("sb3:no_such_model_name", "no shipped model of that name.*ppo_fuzzy_tuner"),
     ("sb3:/nonexistent/model", "no such"),
 ])
 def test_bad_specs(spec, words):
@@ -191,12 +197,16 @@ def test_oracle_beats_paper_and_is_batch_independent(suite):
 
 @pytest.fixture(scope="module")
 def sb3_model(tmp_path_factory):
-    """An untrained PPO saved like ``rovtune train`` (model.zip, vecnormalize.pkl, config.yaml)."""
+    """An untrained PPO saved like ``rovtune train`` (safe format: policy.pt, model.json,
+    normalization.json, config.yaml) and, in ``pickled/``, as SB3's own pickles
+    (model.zip, vecnormalize.pkl)."""
     pytest.importorskip("stable_baselines3")
     import gymnasium as gym
     import yaml
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from rovtune import model_io
 
     eng = rt.Engine(rt.Suite.builtin("test"), 1, action_mode="absolute")
     obs_dim, act_dim = eng.obs_dim, eng.act_dim
@@ -219,13 +229,17 @@ def sb3_model(tmp_path_factory):
     venv.obs_rms.mean = rng.normal(size=obs_dim)
     venv.obs_rms.var = rng.uniform(0.5, 2.0, size=obs_dim)
     model = PPO("MlpPolicy", venv, n_steps=16, batch_size=16, seed=0, device="cpu",
-                policy_kwargs=dict(net_arch=[16]))
-    model.save(str(out / "model.zip"))
-    venv.save(str(out / "vecnormalize.pkl"))
-    (out / "config.yaml").write_text(yaml.safe_dump({
+                policy_kwargs=dict(net_arch=[16], activation_fn=__import__("torch").nn.ReLU))
+    config = yaml.safe_dump({
         "algo": "ppo", "normalize": {"norm_obs": True, "norm_reward": False},
         "env": {"suite": "train", "action_mode": "absolute", "decision_periods": 10, "controller": "fuzzy"},
-    }))
+    })
+    model_io.save_safe(model, venv, out, algo="ppo")
+    (out / "config.yaml").write_text(config)
+    (out / "pickled").mkdir()
+    model.save(str(out / "pickled" / "model.zip"))
+    venv.save(str(out / "pickled" / "vecnormalize.pkl"))
+    (out / "pickled" / "config.yaml").write_text(config)
     return out, venv
 
 
@@ -234,7 +248,34 @@ def test_sb3_policy_normalises_like_vecnormalize(sb3_model):
     p = make_policy(f"sb3:{path}")
     assert p.output == "actions" and p.engine_kwargs()["action_mode"] == "absolute"
     obs = np.random.default_rng(1).normal(size=(5, venv.observation_space.shape[0])).astype(np.float32)
-    np.testing.assert_allclose(p.normalize(obs), venv.normalize_obs(obs), rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(p.normalize(obs), venv.normalize_obs(obs))
+
+
+def test_sb3_safe_and_trusted_pickle_give_identical_actions(sb3_model):
+    from rovtune.model_io import TrustedModelWarning
+
+    path, venv = sb3_model
+    with pytest.raises(PolicyError, match="--trust-model"):
+        make_policy(f"sb3:{path / 'pickled'}")
+    with pytest.warns(TrustedModelWarning):
+        trusted = make_policy(f"sb3:{path / 'pickled'}", trust=True)
+    safe = make_policy(f"sb3:{path}")
+    obs = np.random.default_rng(2).normal(size=(300, venv.observation_space.shape[0])).astype(np.float32) * 3
+    np.testing.assert_array_equal(safe.predict(obs), trusted.predict(obs))
+    assert set(safe.provenance()) == {"weights", "architecture", "normalization", "config"}
+    assert p_differs(safe, path)
+
+
+def p_differs(policy, path):
+    """Changing one weight changes the provenance."""
+    before = policy.provenance()["weights"]
+    w = path / "policy.pt"
+    data = w.read_bytes()
+    try:
+        w.write_bytes(data[:-1] + bytes([data[-1] ^ 1]))
+        return policy.provenance()["weights"] != before
+    finally:
+        w.write_bytes(data)
 
 
 def test_sb3_policy_evaluates_batch_independent(sb3_model, suite, tmp_path):
@@ -281,3 +322,54 @@ def test_provenance_follows_content_not_names(tmp_path, monkeypatch):
     # the base default digests describe()
     o = make_policy("oracle:9")
     assert _is_digests(o.provenance()) and o.provenance() != make_policy("oracle:10").provenance()
+
+
+# --------------------------------------------------------------------------- code from files
+
+
+def test_schedule_and_policy_from_python_files(tmp_path, monkeypatch, suite):
+    (tmp_path / "sched.py").write_text(textwrap.dedent("""
+        import numpy as np
+        def gains(u_cmd, current_speed):
+            n = len(u_cmd)
+            return np.c_[np.full(n, 5.0), np.full(n, 0.9), np.full(n, 0.1745), 0.2 + 0.1 * u_cmd]
+    """))
+    (tmp_path / "mypolicy.py").write_text(textwrap.dedent("""
+        import numpy as np
+        import rovtune
+        from rovtune.policies import Policy
+
+        class Online(Policy):
+            spec = "my-online"
+            output = "gains"
+            def act(self, engine, obs):
+                g = np.tile(rovtune.paper_gains(), (engine.num_envs, 1))
+                g[:, 0] = 4.0 + obs[:, 0].clip(-1, 1)
+                return g
+
+        class Constant(Policy):
+            def episode_gains(self, suite, seeds, *, threads=None):
+                return np.tile(rovtune.paper_gains(), (len(seeds), 1))
+
+        class NotAPolicy:
+            pass
+    """))
+    monkeypatch.chdir(tmp_path)  # relative paths, no PYTHONPATH
+    s = make_policy("schedule:./sched.py:gains")
+    assert s.target == f"{tmp_path / 'sched.py'}:gains"  # absolute: workers find it
+    assert len(harness.run_batch(suite, pickle.loads(pickle.dumps(s)), [0, 1], threads=1)) == 2
+    assert s.provenance()["source"] == policies.file_digest(tmp_path / "sched.py")
+    online = make_policy("policy:./mypolicy.py:Online")
+    assert online.spec == "policy:./mypolicy.py:Online" and online.episode_gains(suite, [0]) is None
+    lines = harness.run_batch(suite, pickle.loads(pickle.dumps(online)), [0, 1], threads=1)
+    assert lines == harness.run_batch(suite, online, [0, 1], threads=1)
+    const = make_policy("policy:mypolicy.py:Constant")
+    assert const.episode_gains(suite, [0, 1]).shape == (2, rt.NUM_GAINS)
+    assert const.provenance()["source"] == policies.file_digest(tmp_path / "mypolicy.py")
+    with pytest.raises(PolicyError, match="NotAPolicy is not a subclass.*accepted forms"):
+        make_policy("policy:./mypolicy.py:NotAPolicy")
+    with pytest.raises(PolicyError, match="has no attribute 'Missing'"):
+        make_policy("policy:./mypolicy.py:Missing")
+    (tmp_path / "broken.py").write_text("raise RuntimeError('boom')\n")
+    with pytest.raises(PolicyError, match="running .*broken.py failed: RuntimeError: boom"):
+        make_policy("schedule:broken.py:f")

@@ -17,14 +17,25 @@ Policies are built from spec strings with :func:`make_policy`::
     pid                           conventional PID, eq. 8 (engine controller "pid")
     optimized[:PATH.json]         fixed fuzzy gains from a JSON file (``rovtune tune`` output;
                                   default: the shipped CMA-ES result in rovtune/data)
-    schedule[:PATH|module:func]   gain table over (commanded speed, current speed) bins with
-                                  bilinear interpolation (JSON or TOML), or a Python callable
-                                  ``func(u_cmd, current_speed) -> gains`` (default: the
-                                  shipped optimised table in rovtune/data)
+    schedule[:TABLE.json|TABLE.toml]
+                                  gain table over (commanded speed, current speed) bins with
+                                  bilinear interpolation (default: the shipped optimised table
+                                  in rovtune/data)
+    schedule:FILE.py:FUNC         a Python callable ``FUNC(u_cmd, current_speed) -> gains``
+    schedule:MODULE:FUNC          from a file (no PYTHONPATH needed) or an importable module
+    policy:FILE.py:CLASS          any :class:`Policy` subclass (constant or online), built
+    policy:MODULE:CLASS           with no arguments
     oracle[:BUDGET]               per-episode best constant K, lambda, Ge, Gu (CMA-ES with
                                   knowledge of the episode, BUDGET simulations per episode)
     oracle-ext[:BUDGET]           the same, also searching k_N and psi_l
-    sb3:PATH                      a trained stable-baselines3 model folder
+    sb3:FOLDER | sb3:NAME         a trained stable-baselines3 model folder in the safe format
+                                  (:mod:`rovtune.model_io`), or a model shipped with the
+                                  package by name (``sb3:ppo_fuzzy_tuner``, :mod:`rovtune.zoo`);
+                                  pickled SB3 folders only with ``trust=True``
+
+``schedule:FILE.py`` and ``policy:FILE.py`` *run that file*: code by the user's explicit
+choice (docs/security.md). Every policy reports :meth:`Policy.provenance`, content digests of
+what determines its actions.
 
 Gain vectors always have :data:`rovtune.NUM_GAINS` entries in the order of
 :data:`rovtune.GAIN_NAMES`; gains a file does not mention keep the paper's values.
@@ -450,30 +461,92 @@ class ScheduleTable(Policy):
         Path(path).write_text(json.dumps(d, indent=2) + "\n")
 
 
+def load_file_module(path: str | os.PathLike, spec: str):
+    """Run the Python file ``path`` as a module (**code execution, by the user's explicit
+    choice** of a ``schedule:FILE.py:FUNCTION`` / ``policy:FILE.py:CLASS`` spec) and return
+    it. The module is registered in ``sys.modules`` under a name derived from its absolute
+    path, so that it runs once per process."""
+    import importlib.util
+    import sys
+
+    p = Path(path).expanduser().resolve()
+    if not p.is_file():
+        raise PolicyError(f"{spec}: no such Python file: {path}")
+    stem = re.sub(r"\W", "_", p.stem)
+    name = f"rovtune_user_{stem}_{sha256_hex(str(p).encode())[:12]}"
+    if name in sys.modules:
+        return sys.modules[name]
+    mspec = importlib.util.spec_from_file_location(name, p)
+    if mspec is None or mspec.loader is None:
+        raise PolicyError(f"{spec}: cannot load {p} as a Python module")
+    mod = importlib.util.module_from_spec(mspec)
+    sys.modules[name] = mod
+    try:
+        mspec.loader.exec_module(mod)
+    except Exception as e:  # noqa: BLE001 - the user's code: report it in one line
+        del sys.modules[name]
+        raise PolicyError(f"{spec}: running {p} failed: {type(e).__name__}: {e}") from None
+    return mod
+
+
+def _absolute_target(target: str, spec: str) -> str:
+    """``FILE.py:ATTR`` with an absolute file path (so that Ray workers and pickles find it)."""
+    parsed = _split_code_target(target)
+    if parsed is not None and parsed[0] == "file":
+        return f"{Path(parsed[1]).expanduser().resolve()}:{parsed[2]}"
+    return target
+
+
+def resolve_code_target(target: str, spec: str):
+    """The object named by ``FILE.py:ATTR`` or ``module:ATTR`` (``ATTR`` may be dotted)."""
+    parsed = _split_code_target(target)
+    if parsed is None:
+        raise PolicyError(f"{spec}: expected FILE.py:NAME or MODULE:NAME, got {target!r}")
+    how, where, attr = parsed
+    if how == "file":
+        mod = load_file_module(where, spec)
+    else:
+        try:
+            mod = importlib.import_module(where)
+        except ImportError as e:
+            raise PolicyError(f"{spec}: cannot import module {where!r} ({e}); "
+                              "a file path works too: FILE.py:NAME") from None
+    obj = mod
+    for part in attr.split("."):
+        obj = getattr(obj, part, None)
+        if obj is None:
+            raise PolicyError(f"{spec}: {where!r} has no attribute {attr!r}")
+    return obj
+
+
+def _module_files(*objs) -> list[str]:
+    import inspect
+
+    files: list[str] = []
+    for obj in objs:
+        mod = obj if inspect.ismodule(obj) else inspect.getmodule(obj)
+        f = getattr(mod, "__file__", None)
+        if f and f not in files and Path(f).is_file():
+            files.append(f)
+    return files
+
+
 class CallableSchedule(Policy):
-    """A user gain schedule ``module:function``, called at every decision as
-    ``function(u_cmd, current_speed)`` with float64 arrays of shape ``(n,)``; it returns
-    ``(n, 4)`` (``K, lambda, Ge, Gu``; the rest paper values) or ``(n, NUM_GAINS)`` gains.
-    The module must be importable (by Ray workers too)."""
+    """A user gain schedule ``module:function`` or ``FILE.py:function``, called at every
+    decision as ``function(u_cmd, current_speed)`` with float64 arrays of shape ``(n,)``; it
+    returns ``(n, 4)`` (``K, lambda, Ge, Gu``; the rest paper values) or ``(n, NUM_GAINS)``
+    gains. A module must be importable (by Ray workers too); a file is run by path (its
+    absolute path is kept, so workers on the same machine find it)."""
 
     def __init__(self, target: str, *, spec: str | None = None):
-        self.target = target
         self.spec = spec or f"schedule:{target}"
+        self.target = _absolute_target(target, self.spec)
         self._fn = None
         self._resolve()
 
     def _resolve(self) -> Callable:
         if self._fn is None:
-            mod_name, _, attr = self.target.partition(":")
-            try:
-                mod = importlib.import_module(mod_name)
-            except ImportError as e:
-                raise PolicyError(f"{self.spec}: cannot import module {mod_name!r} ({e})") from None
-            fn = mod
-            for part in attr.split("."):
-                fn = getattr(fn, part, None)
-                if fn is None:
-                    raise PolicyError(f"{self.spec}: module {mod_name!r} has no attribute {attr!r}")
+            fn = resolve_code_target(self.target, self.spec)
             if not callable(fn):
                 raise PolicyError(f"{self.spec}: {self.target} is not callable")
             self._fn = fn
@@ -487,16 +560,11 @@ class CallableSchedule(Policy):
 
     def provenance(self) -> dict[str, str]:
         """The source file of the callable's module (bytes), and the target name."""
-        import inspect
         import sys
 
         fn = self._resolve()
-        files = []
-        for mod in (inspect.getmodule(fn), sys.modules.get(self.target.partition(":")[0])):
-            f = getattr(mod, "__file__", None)
-            if f and f not in files and Path(f).is_file():
-                files.append(f)
-        out = {"target": sha256_hex(self.target.encode())}
+        files = _module_files(fn, *(m for m in (sys.modules.get(self.target.rpartition(":")[0]),) if m))
+        out = {"target": sha256_hex(self.target.rpartition(":")[2].encode())}
         for i, f in enumerate(files):
             out["source" if i == 0 else f"source_{i}"] = file_digest(f)
         return out
@@ -516,6 +584,71 @@ class CallableSchedule(Policy):
         if out.shape != (n, ng):
             raise PolicyError(f"{self.spec}: returned shape {out.shape}, expected ({n}, 4) or ({n}, {ng})")
         return np.ascontiguousarray(out)
+
+
+class CodePolicy(Policy):
+    """``policy:FILE.py:CLASS`` or ``policy:MODULE:CLASS``: an instance of a user
+    :class:`Policy` subclass (constant or online), built with no arguments.
+
+    Wraps the instance so that it pickles by its target (a worker re-runs the file), and
+    forwards every :class:`Policy` method to it. Its :meth:`provenance` digests the class's
+    source file besides the instance's own provenance."""
+
+    def __init__(self, target: str, *, spec: str | None = None):
+        self.spec = spec or f"policy:{target}"
+        self.target = _absolute_target(target, self.spec)
+        self._inner = self._build()
+
+    def _build(self) -> Policy:
+        cls = resolve_code_target(self.target, self.spec)
+        if not (isinstance(cls, type) and issubclass(cls, Policy)):
+            raise PolicyError(f"{self.spec}: {self.target.rpartition(':')[2]} is not a subclass of "
+                              f"rovtune.policies.Policy; accepted forms: {POLICY_FORMS}")
+        try:
+            inner = cls()
+        except Exception as e:  # noqa: BLE001 - the user's constructor
+            raise PolicyError(f"{self.spec}: {cls.__name__}() failed: {type(e).__name__}: {e}") from None
+        if getattr(inner, "output", "gains") not in ("gains", "actions"):
+            raise PolicyError(f"{self.spec}: output must be 'gains' or 'actions', got {inner.output!r}")
+        return inner
+
+    def __getstate__(self):
+        return {"target": self.target, "spec": self.spec}
+
+    def __setstate__(self, state):
+        self.target, self.spec = state["target"], state["spec"]
+        self._inner = self._build()
+
+    @property
+    def controller(self) -> str:  # type: ignore[override]
+        return str(getattr(self._inner, "controller", "fuzzy"))
+
+    @property
+    def output(self) -> str:  # type: ignore[override]
+        return str(getattr(self._inner, "output", "gains"))
+
+    def engine_kwargs(self):
+        return self._inner.engine_kwargs()
+
+    def describe(self):
+        d = dict(self._inner.describe())
+        d.update(spec=self.spec, controller=self.controller, code=self.target)
+        return d
+
+    def provenance(self):
+        out = {f"inner_{k}": v for k, v in self._inner.provenance().items()}
+        for i, f in enumerate(_module_files(type(self._inner))):
+            out["source" if i == 0 else f"source_{i}"] = file_digest(f)
+        return out
+
+    def episode_gains(self, suite, seeds, *, threads=None):
+        return self._inner.episode_gains(suite, seeds, threads=threads)
+
+    def start(self, engine, obs):
+        return self._inner.start(engine, obs)
+
+    def act(self, engine, obs):
+        return self._inner.act(engine, obs)
 
 
 # --------------------------------------------------------------------------- oracle
@@ -658,66 +791,89 @@ _ENGINE_KEYS = ("decision_periods", "action_mode", "gain_ranges", "residual_scal
 
 
 class SB3Policy(Policy):
-    """A trained stable-baselines3 model folder (``rovtune train`` output): ``model.zip``,
-    optional ``vecnormalize.pkl`` (observations are normalised with its ``obs_rms``) and
-    ``config.yaml`` (engine keyword arguments such as ``action_mode`` and
-    ``decision_periods`` under ``env``; the algorithm under ``algo``). Loaded with
-    :func:`rovtune.train.load_policy` when that is importable, else directly with
-    stable-baselines3. Actions are ``model.predict(obs, deterministic=True)`` fed to
-    :meth:`Engine.step`; the model runs on fixed-size padded chunks so that an episode's
+    """A trained stable-baselines3 model: a ``rovtune train`` output folder, or the name of
+    a model shipped with the package (:mod:`rovtune.zoo`, e.g. ``ppo_fuzzy_tuner``).
+
+    By default only the safe format of :mod:`rovtune.model_io` is loaded (``policy.pt``
+    weights read with ``weights_only=True``, ``model.json``, ``normalization.json``): nothing
+    in the folder can run code. A folder (or ``.zip`` path) holding only pickled SB3 files
+    (``model.zip``, ``vecnormalize.pkl``) is refused unless ``trust=True`` (CLI
+    ``--trust-model``), which loads it with a :class:`~rovtune.model_io.TrustedModelWarning`.
+    ``config.yaml`` (``yaml.safe_load``; in the folder or its parent) gives the engine keyword
+    arguments (``action_mode``, ``decision_periods``, ... under ``env``). Actions are
+    ``predict(obs, deterministic=True)`` of the normalised observations, fed to
+    :meth:`Engine.step`; the network runs on fixed-size padded chunks so that an episode's
     actions never depend on the batch it runs in."""
 
     output = "actions"
-    #: Rows per ``model.predict`` call (the last chunk is padded).
+    #: Rows per ``predict`` call (the last chunk is padded).
     CHUNK = 256
 
-    def __init__(self, path: str | os.PathLike, *, spec: str | None = None):
-        self.path = Path(path)
+    def __init__(self, path: str | os.PathLike, *, spec: str | None = None, trust: bool = False):
         self.spec = spec or f"sb3:{path}"
-        if not self.path.exists():
-            raise PolicyError(f"{self.spec}: no such model folder or file: {self.path}")
+        self.trust = bool(trust)
+        self.path = _resolve_model_path(path, self.spec)
         self._model = None
         self._norm = None
         self._config = self._read_config()
         self._load()  # fail early, in the caller's process
 
     def __getstate__(self):
-        return {"path": str(self.path), "spec": self.spec}
+        return {"path": str(self.path), "spec": self.spec, "trust": self.trust}
 
     def __setstate__(self, state):
         self.path, self.spec = Path(state["path"]), state["spec"]
+        self.trust = bool(state.get("trust", False))
         self._model = self._norm = None
         self._config = self._read_config()
 
     def _folder(self) -> Path:
         if self.path.is_dir():
             return self.path
-        folder = self.path.parent
-        if not (folder / "config.yaml").exists() and (folder.parent / "config.yaml").exists():
-            folder = folder.parent  # a checkpoint under checkpoints/
-        return folder
+        return self.path.parent
+
+    def _config_path(self) -> Path | None:
+        folder = self._folder()
+        for f in (folder / "config.yaml", folder.parent / "config.yaml"):  # a checkpoint/best folder
+            if f.is_file():
+                return f
+        return None
 
     def _read_config(self) -> dict:
-        cfg_path = self._folder() / "config.yaml"
-        if not cfg_path.exists():
+        cfg_path = self._config_path()
+        if cfg_path is None:
             return {}
         import yaml
 
         try:
-            cfg = yaml.safe_load(cfg_path.read_text()) or {}
+            cfg = yaml.safe_load(cfg_path.read_bytes()) or {}
         except yaml.YAMLError as e:
-            raise PolicyError(f"{cfg_path}: invalid YAML ({e})") from None
-        return cfg if isinstance(cfg, dict) else {}
+            where = getattr(e, "problem_mark", None)
+            raise PolicyError(f"{cfg_path}: invalid YAML" + (f" (line {where.line + 1})" if where else "")) from None
+        if not isinstance(cfg, dict):
+            raise PolicyError(f"{cfg_path}: expected a mapping, got {type(cfg).__name__}")
+        return cfg
+
+    def _safe(self) -> bool:
+        from rovtune import model_io
+
+        return self.path.is_dir() and model_io.is_safe_folder(self.path)
 
     def provenance(self) -> dict[str, str]:
-        """The model's weights, normalisation statistics and config (file bytes)."""
+        """The model's weights, normalisation statistics and architecture/config (file bytes)."""
+        from rovtune import model_io as mio
+
         folder = self._folder()
-        zip_path = self.path if self.path.is_file() else self.path / "model.zip"
-        out = {}
-        for key, f in (("weights", zip_path), ("normalization", folder / "vecnormalize.pkl"),
-                       ("config", folder / "config.yaml")):
-            if f.is_file():
-                out[key] = file_digest(f)
+        if self._safe():
+            files = (("weights", folder / mio.POLICY_FILE), ("architecture", folder / mio.MODEL_FILE),
+                     ("normalization", folder / mio.NORM_FILE))
+        else:
+            zip_path = self.path if self.path.is_file() else self.path / "model.zip"
+            files = (("weights", zip_path), ("normalization", folder / "vecnormalize.pkl"))
+        out = {key: file_digest(f) for key, f in files if f.is_file()}
+        cfg = self._config_path()
+        if cfg is not None:
+            out["config"] = file_digest(cfg)
         return out
 
     def engine_kwargs(self) -> dict[str, Any]:
@@ -729,6 +885,8 @@ class SB3Policy(Policy):
                 break
         merged = {k: v for k, v in merged.items() if v is not None and k != "controller"}
         if "gain_ranges" in merged:
+            if not isinstance(merged["gain_ranges"], dict):
+                raise PolicyError(f"{self.spec}: config.yaml: env.gain_ranges must be a mapping")
             merged["gain_ranges"] = {k: tuple(v) for k, v in merged["gain_ranges"].items()}
         return merged
 
@@ -741,54 +899,38 @@ class SB3Policy(Policy):
         d = super().describe()
         d["engine_kwargs"] = self.engine_kwargs()
         d["algo"] = self._config.get("algo")
+        d["format"] = "safe" if self._safe() else "pickle (trusted)"
         return d
 
     def _load(self):
         if self._model is not None:
             return
         try:
-            train = importlib.import_module("rovtune.train")
-        except ImportError:
-            train = None
-        if train is not None and hasattr(train, "load_policy"):
-            try:
-                model, norm, _cfg = train.load_policy(str(self.path))
-            except ImportError as e:
-                raise PolicyError(
-                    f"{self.spec}: needs stable-baselines3 (pip install 'rovtune[agents]'): {e}") from None
-            except (ValueError, OSError, KeyError) as e:
-                raise PolicyError(f"{self.spec}: cannot load the model: {e}") from None
-        else:
-            model, norm = self._load_plain()
-        self._model, self._norm = model, norm
-
-    def _load_vecnormalize(self):
-        vn = self._folder() / "vecnormalize.pkl"
-        if not vn.exists():
-            return None
-        import pickle
-
-        with open(vn, "rb") as f:
-            return pickle.load(f)  # VecNormalize without its venv (SB3 pickles it so)
-
-    def _load_plain(self):
+            from rovtune import model_io
+        except ImportError as e:  # numpy only; kept for symmetry with the torch import below
+            raise PolicyError(f"{self.spec}: {e}") from None
         try:
-            import stable_baselines3 as sb3
+            import stable_baselines3  # noqa: F401
+            import torch  # noqa: F401
         except ImportError:
-            raise PolicyError(f"{self.spec}: needs stable-baselines3 (pip install 'rovtune[agents]')") from None
-        zip_path = self.path if self.path.is_file() else self.path / "model.zip"
-        if not zip_path.exists():
-            raise PolicyError(f"{self.spec}: no model.zip in {self.path}")
-        algo = str(self._config.get("algo", "")).lower()
-        classes = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "a2c": sb3.A2C, "ddpg": sb3.DDPG}
-        order = [classes[algo]] if algo in classes else list(classes.values())
-        last = None
-        for cls in order:
-            try:
-                return cls.load(str(zip_path), device="cpu"), self._load_vecnormalize()
-            except Exception as e:  # wrong algorithm class: try the next one
-                last = e
-        raise PolicyError(f"{self.spec}: cannot load {zip_path}: {last}")
+            raise PolicyError(f"{self.spec}: needs stable-baselines3 and torch "
+                              "(pip install \"rovtune[agents]\")") from None
+        try:
+            if self._safe():
+                self._model, self._norm, _meta = model_io.load_safe(self.path)
+                return
+            zip_path = self.path if self.path.is_file() else self.path / "model.zip"
+            if not zip_path.is_file():
+                raise PolicyError(f"{self.spec}: no model in {self.path} (expected {model_io.MODEL_FILE} "
+                                  f"and {model_io.POLICY_FILE}, or a trusted model.zip)")
+            if not self.trust:
+                raise PolicyError(model_io.untrusted_message(self.spec, self.path))
+            stats = self._folder() / "vecnormalize.pkl"
+            algo = self._config.get("algo")
+            model, norm = model_io.load_trusted(zip_path, stats if stats.is_file() else None, algo)
+            self._model, self._norm = model.policy, norm
+        except model_io.ModelFormatError as e:
+            raise PolicyError(f"{self.spec}: {e}") from None
 
     def normalize(self, obs):
         """Observations as the model saw them in training: ``clip((obs - mean) /
@@ -829,10 +971,22 @@ class SB3Policy(Policy):
         return np.ascontiguousarray(np.clip(a, -1.0, 1.0))
 
 
+def _resolve_model_path(path: str | os.PathLike, spec: str) -> Path:
+    """A model folder/file path, or the folder of a shipped model called ``path``."""
+    p = Path(path)
+    if p.exists():
+        return p
+    from rovtune import zoo
+
+    text = str(path)
+    if zoo.is_name(text):
+        if text in zoo.model_names():
+            return zoo.model_path(text)
+        raise PolicyError(f"{spec}: no model folder {text!r} here and no shipped model of that name "
+                          f"(shipped: {', '.join(zoo.model_names()) or 'none'})")
+    raise PolicyError(f"{spec}: no such model folder or file: {p}")
+
 # --------------------------------------------------------------------------- parser
-
-_MODULE_FUNC = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
-
 
 def parse_policy_list(text: str) -> list[tuple[str, str]]:
     """``"paper,tuned=optimized:g.json"`` -> ``[("paper", "paper"), ("tuned", "optimized:g.json")]``."""
@@ -857,13 +1011,34 @@ def parse_policy_list(text: str) -> list[tuple[str, str]]:
     return out
 
 
-KINDS = ("paper", "pid", "optimized", "schedule", "oracle", "oracle-ext", "sb3")
+KINDS = ("paper", "pid", "optimized", "schedule", "oracle", "oracle-ext", "sb3", "policy")
+
+SCHEDULE_FORMS = ("schedule (the shipped table), schedule:TABLE.json, schedule:TABLE.toml, "
+                  "schedule:FILE.py:FUNCTION, schedule:MODULE:FUNCTION")
+POLICY_FORMS = ("policy:FILE.py:CLASS, policy:MODULE:CLASS (a rovtune.policies.Policy subclass "
+                "built with no arguments)")
 
 
-def make_policy(spec: str) -> Policy:
+def _split_code_target(arg: str):
+    """``("file", path, attr)`` for ``PATH.py:ATTR``, ``("module", module, attr)`` for
+    ``module:attr``, else ``None``."""
+    left, sep, attr = arg.rpartition(":")
+    if not sep or not re.match(r"^[A-Za-z_][\w.]*$", attr):
+        return None
+    if left.lower().endswith(".py"):
+        return "file", left, attr
+    if re.match(r"^[A-Za-z_][\w.]*$", left):
+        return "module", left, attr
+    return None
+
+
+def make_policy(spec: str, *, trust: bool = False) -> Policy:
     """Build a policy from a spec string (see the module docstring).
 
-    Raises :class:`PolicyError` naming the problem (unknown kind, missing file, bad file)."""
+    ``trust=True`` (CLI ``--trust-model``) allows ``sb3:`` models stored only as pickles
+    (``model.zip``/``vecnormalize.pkl``), whose loading can run code; without it they are
+    refused. Raises :class:`PolicyError` naming the problem (unknown kind, missing file, bad
+    file) and, for malformed specs, the accepted forms."""
     if isinstance(spec, Policy):
         return spec
     spec = str(spec).strip()
@@ -885,11 +1060,21 @@ def make_policy(spec: str) -> Policy:
     if kind == "schedule":
         if not arg:
             return ScheduleTable.load(DEFAULT_SCHEDULE, spec="schedule")
-        if Path(arg).suffix.lower() in (".json", ".toml") or Path(arg).exists():
+        suffix = Path(arg).suffix.lower()
+        if suffix in (".json", ".toml"):
             return ScheduleTable.load(arg, spec=spec)
-        if _MODULE_FUNC.match(arg):
+        target = _split_code_target(arg)
+        if target is not None:
             return CallableSchedule(arg, spec=spec)
-        raise PolicyError(f"schedule: {arg!r} is neither a .json/.toml file nor module:function")
+        if suffix == ".py":
+            raise PolicyError(f"{spec}: a Python file needs the function to call; accepted forms: {SCHEDULE_FORMS}")
+        if Path(arg).is_file():
+            return ScheduleTable.load(arg, spec=spec)
+        raise PolicyError(f"{spec}: {arg!r} is not a schedule; accepted forms: {SCHEDULE_FORMS}")
+    if kind == "policy":
+        if not arg or _split_code_target(arg) is None:
+            raise PolicyError(f"{spec}: accepted forms: {POLICY_FORMS}")
+        return CodePolicy(arg, spec=spec)
     if kind in ("oracle", "oracle-ext"):
         budget = ORACLE_BUDGET
         if arg:
@@ -903,6 +1088,6 @@ def make_policy(spec: str) -> Policy:
         return Oracle(budget, names=names, spec=spec)
     if kind == "sb3":
         if not arg:
-            raise PolicyError("sb3 needs a model folder: sb3:PATH")
-        return SB3Policy(arg, spec=spec)
+            raise PolicyError("sb3 needs a model: sb3:FOLDER or sb3:NAME of a shipped model")
+        return SB3Policy(arg, spec=spec, trust=trust)
     raise PolicyError(f"unknown policy kind {kind!r}; kinds: {', '.join(KINDS)}")
