@@ -7,7 +7,7 @@
 * ``get_attr``/``set_attr``/``env_method``/``env_is_wrapped``, ``seed``/``set_options``;
 * a short PPO run through ``rovtune train`` that trains, saves, reloads with identical
   deterministic actions, and resumes with the step counter continuing;
-* the ``python -m rl_zoo3.train`` smoke run of issue 4 with ``agents/hyperparams/ppo.yml``.
+* the ``python -m rl_zoo3.train`` smoke run of issue 4 with the package's ``ppo.yml``.
 """
 
 from __future__ import annotations
@@ -243,32 +243,34 @@ def test_ppo_train_save_reload_resume(tmp_path):
     hyperparams.write_text(SMALL_PPO)
     out = tmp_path / "run"
     assert train.run(_train_args(out, hyperparams, 2000)) == 0
-    for name in ("model.zip", "vecnormalize.pkl", "config.yaml", "command.txt", "train_log.json"):
+    for name in ("policy.pt", "model.json", "normalization.json", "optimizer.pt", "config.yaml", "command.txt",
+                 "train_log.json"):
         assert (out / name).is_file(), name
+    assert not list(out.rglob("*.pkl")) and not list(out.rglob("*.zip"))  # nothing pickled
     log = json.loads((out / "train_log.json").read_text())
     assert 0 < log["env_time_fraction"] < 1 and log["num_timesteps"] >= 2000
-    assert len(log["validation"]["history"]) >= 2 and (out / "best_model.zip").is_file()
-    assert (out / "last_model.zip").is_file()  # model.zip is the best validated policy
+    assert len(log["validation"]["history"]) >= 2 and (out / "best_model" / "policy.pt").is_file()
+    assert (out / "last_model" / "policy.pt").is_file()  # the folder's model is the best validated policy
     assert log["final_eval"]["n"] == 8
     assert (out / "command.txt").read_text().startswith("rovtune train")
 
-    model, norm, config = train.load_policy(out)
+    policy, norm, config = train.load_policy(out)
     assert config["env"]["action_mode"] == "residual" and config["algo"] == "ppo"
     assert config["hyperparams"]["n_envs"] == 4
     assert np.allclose(config["init_gains"]["gains"], rovtune.paper_gains())
     obs = RovtuneVecEnv("test", 8, seed=9).reset()
-    a1, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
-    model2, norm2, _ = train.load_policy(out / "model.zip")
-    a2, _ = model2.predict(norm2.normalize_obs(obs), deterministic=True)
+    a1, _ = policy.predict(norm.normalize_obs(obs), deterministic=True)
+    best, norm_b, _ = train.load_policy(out / "best_model")
+    a2, _ = best.predict(norm_b.normalize_obs(obs), deterministic=True)
     assert np.array_equal(a1, a2)
 
-    checkpoints = sorted((out / "checkpoints").glob("model_*_steps.zip"))
-    assert checkpoints and list((out / "checkpoints").glob("model_vecnormalize_*_steps.pkl"))
-    before = model.num_timesteps
+    checkpoints = sorted((out / "checkpoints").glob("model_*_steps"))
+    assert checkpoints and all((c / "policy.pt").is_file() for c in checkpoints)
+    before = json.loads((out / "last_model" / "model.json").read_text())["num_timesteps"]
     out2 = tmp_path / "resumed"
-    assert train.run(_train_args(out2, hyperparams, 800, resume=str(out / "model.zip"))) == 0
-    resumed, _, _ = train.load_policy(out2)
-    assert resumed.num_timesteps >= before + 800
+    assert train.run(_train_args(out2, hyperparams, 800, resume=str(out / "last_model"))) == 0
+    after = json.loads((out2 / "model.json").read_text())["num_timesteps"]
+    assert after >= before + 800
 
 
 @pytest.mark.parametrize("mode", ["absolute", "residual", "extended"])
@@ -284,13 +286,14 @@ def test_actions_for_gains_inverts_the_engine_mapping(mode):
     engine.close()
 
 
-@pytest.mark.skipif(not (REPO / "agents" / "hyperparams" / "ppo.yml").is_file(), reason="no zoo file")
 def test_rl_zoo3_smoke(tmp_path):
     """``python -m rl_zoo3.train --gym-packages rovtune --env rovtune/FuzzyPidTuning-v0 --algo ppo``."""
     pytest.importorskip("rl_zoo3")
+    from rovtune.zoo import hyperparams_file
+
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--gym-packages", "rovtune",
            "--env", "rovtune/FuzzyPidTuning-v0", "--algo", "ppo", "-n", "400",
-           "-conf", str(REPO / "agents" / "hyperparams" / "ppo.yml"),
+           "-conf", str(hyperparams_file("ppo")),
            "--n-eval-envs", "1", "--eval-freq", "-1", "--log-folder", str(tmp_path / "zoo"),
            "--hyperparams", "n_envs:2", "n_steps:100", "batch_size:50", "--vec-env", "dummy",
            "--seed", "0", "--device", "cpu"]
@@ -298,3 +301,16 @@ def test_rl_zoo3_smoke(tmp_path):
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240, env=env, cwd=REPO)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert list((tmp_path / "zoo").rglob("*.zip"))
+
+
+def test_train_without_the_agents_extra_names_the_extra_and_exits_2(tmp_path):
+    """``rovtune train`` where torch and stable-baselines3 cannot be imported (blocked in
+    ``sys.modules``): one line naming the extra, exit code 2, no traceback."""
+    code = ("import sys; sys.modules['torch'] = None; sys.modules['stable_baselines3'] = None\n"
+            "from rovtune.cli import main\n"
+            f"sys.exit(main(['train', '--timesteps', '10', '--out', {str(tmp_path / 'run')!r}]))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'pip install "rovtune[agents]"' in lines[0] and "torch" in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -1,6 +1,6 @@
 """Paired evaluation of trained tuners against fixed gains on a suite (thin script).
 
-    python agents/scripts/evaluate_paired.py agents/models/ppo_residual --suite test
+    python agents/scripts/evaluate_paired.py ppo_fuzzy_tuner --suite test
     python agents/scripts/evaluate_paired.py RUN_DIR --constant envs/rovtune/data/optimized_gains.json
 
 Every policy runs the same episodes (episode i: seed ``suite.base_seed + i``). Prints, for
@@ -45,7 +45,9 @@ def _line(label: str, s: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("model", help="rovtune train output folder or model .zip")
+    parser.add_argument("model", help="rovtune train output folder, or the name of a shipped model")
+    parser.add_argument("--trust-model", action="store_true",
+                        help="allow a pickled SB3 model.zip (unpickling can run code)")
     parser.add_argument("--suite", default="test")
     parser.add_argument("--episodes", type=int, default=None)
     parser.add_argument("--constant", default=None, help="gains JSON ('gain_vector') to compare with too")
@@ -53,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
 
-    model, norm, config = load_policy(args.model)
+    model, norm, config = load_policy(args.model, trust=args.trust_model)
     suite = resolve_suite(args.suite)
     result = evaluate_on_suite(model, norm, config, suite, args.episodes, threads=args.threads)
     n = result["episodes"]

@@ -1,17 +1,21 @@
 #!/usr/bin/env bash
-# Reproduce the shipped tuners (agents/models/*), bit for bit: same seed, same numbers.
+# Reproduce the shipped tuners (rovtune/data/models/*), bit for bit: same seed, same numbers.
 # Run from the repository root. The 4-gain tuner takes 5-7 minutes on one core (engine and torch
-# on one thread each), the extended one about 3 minutes.
+# on one thread each), the extended one about 3 minutes. The hyperparameter files and the warm
+# start are package data (rovtune/data/hyperparams); the output is the safe model format.
 set -euo pipefail
-rovtune train --algo ppo --seed 0 --hyperparams agents/hyperparams/ppo.yml \
-    --init-gains agents/hyperparams/ppo_init_gains.json \
+hp="$(python -c "import rovtune.zoo as z; print(z.HYPERPARAMS_DIR)")"
+models="$(python -c "import rovtune.zoo as z; print(z.MODELS_DIR)")"
+rovtune train --algo ppo --seed 0 --hyperparams "$hp/ppo.yml" \
+    --init-gains "$hp/ppo_init_gains.json" \
     --val-every 200000 --val-episodes 2000 --checkpoint-every 0 --no-tensorboard --no-progress \
     --threads 1 --torch-threads 1 \
-    --out agents/models/ppo_fuzzy_tuner
+    --out "$models/ppo_fuzzy_tuner"
 # the extended tuner keeps the previous recipe (ppo_extended.yml = the old ppo.yml)
-rovtune train --algo ppo --seed 0 --hyperparams agents/hyperparams/ppo_extended.yml --action-mode extended \
-    --init-gains agents/hyperparams/ppo_init_gains.json \
+rovtune train --algo ppo --seed 0 --hyperparams "$hp/ppo_extended.yml" --action-mode extended \
+    --init-gains "$hp/ppo_init_gains.json" \
     --val-every 200000 --val-episodes 500 --checkpoint-every 0 --no-tensorboard --no-progress \
-    --out agents/models/ppo_extended_tuner
-# the validation-selected policy is model.zip; the run also leaves best_*/last_* copies
-rm -f agents/models/ppo_*_tuner/best_* agents/models/ppo_*_tuner/last_*
+    --out "$models/ppo_extended_tuner"
+# the validation-selected policy is the folder's model; the run also leaves best_model/ and
+# last_model/ copies and the optimiser state, which the package does not ship
+rm -rf "$models"/ppo_*_tuner/best_model "$models"/ppo_*_tuner/last_model "$models"/ppo_*_tuner/optimizer.pt

@@ -5,27 +5,29 @@ Usage (also ``python -m rovtune.train``)::
     rovtune train --algo ppo --timesteps 500000 --num-envs 32 --seed 0 --out runs/ppo
 
 Hyperparameters come from rl-zoo3-style YAML keyed by the environment id
-(``rovtune/FuzzyPidTuning-v0``): ``--hyperparams FILE``, else ``agents/hyperparams/{algo}.yml``
-relative to the working directory when it exists, else the built-in defaults of this module
-(:data:`DEFAULT_HYPERPARAMS`; the package never imports from ``agents/``). The section's
-``env_kwargs`` give the environment defaults that ``--suite``, ``--action-mode`` and
-``--decision-periods`` override.
+(``rovtune/FuzzyPidTuning-v0``): ``--hyperparams FILE``, else the file shipped in the package,
+``rovtune/data/hyperparams/{algo}.yml`` (the path read is printed). Strings such as
+``policy_kwargs: "dict(net_arch=[64, 64])"`` are parsed by :mod:`rovtune.hyperparams`, never
+evaluated. The section's ``env_kwargs`` give the environment defaults that ``--suite``,
+``--action-mode`` and ``--decision-periods`` override.
 
 The output folder receives ``config.yaml`` (everything needed to rebuild the environment and
 the agent: algorithm, hyperparameters, engine keyword arguments, the suite's full TOML),
-``command.txt``, ``checkpoints/`` (periodic model and ``VecNormalize`` snapshots), ``tb/``
-(TensorBoard, when ``tensorboard`` is importable), ``model.zip``, ``vecnormalize.pkl`` and
-``train_log.json`` (wall time, fraction of it spent inside the engine, final evaluation on
-held-out episodes of ``--eval-suite`` paired against the paper's fixed settings).
+``command.txt``, the model in the safe format of :mod:`rovtune.model_io` (``policy.pt``,
+``model.json``, ``normalization.json``, ``optimizer.pt``; loading it runs no code),
+``checkpoints/model_<steps>_steps/`` (periodic snapshots in the same format), with
+``--val-every`` also ``best_model/`` and ``last_model/``, ``tb/`` (TensorBoard, when
+``tensorboard`` is importable) and ``train_log.json`` (wall time, fraction of it spent inside
+the engine, final evaluation on held-out episodes of ``--eval-suite`` paired against the
+paper's fixed settings).
 
-:func:`load_policy` loads such a folder for the evaluation harness. stable-baselines3 and
-torch are imported only when training or loading (extra ``rovtune[agents]``).
+:func:`load_policy` loads such a folder. stable-baselines3 and torch are imported only when
+training or loading (extra ``rovtune[agents]``).
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
 import importlib.util
 import json
 import math
@@ -40,10 +42,10 @@ import numpy as np
 import yaml
 
 import rovtune
+from rovtune import hyperparams as _hp
 from rovtune.envs.options import resolve_suite, suite_label
+from rovtune.hyperparams import ENV_ID
 
-#: Gymnasium id the hyperparameter files are keyed by (rl-zoo3 layout).
-ENV_ID = "rovtune/FuzzyPidTuning-v0"
 #: Algorithms ``rovtune train`` knows.
 ALGOS = ("ppo", "sac", "td3")
 #: Engine keyword arguments recorded in ``config.yaml`` and accepted in ``env_kwargs``.
@@ -56,8 +58,6 @@ ENV_KWARGS = (
     "controller",
     "reward_weights",
 )
-#: Keys of a hyperparameter section that are not arguments of the algorithm.
-_NON_ALGO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "noise_type", "noise_std")
 #: rl-zoo3 keys ``rovtune train`` does not support (it raises rather than ignore them).
 _UNSUPPORTED_KEYS = ("env_wrapper", "vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs")
 
@@ -71,152 +71,42 @@ _ENV_DEFAULTS: dict[str, Any] = {
     "reward_weights": None,
 }
 
-#: Built-in hyperparameters (the same content as ``agents/hyperparams/{algo}.yml``).
-DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
-    "ppo": {
-        "n_envs": 256,
-        "n_timesteps": 12000000,
-        "policy": "MlpPolicy",
-        "normalize": "dict(norm_obs=True, norm_reward=True)",
-        "n_steps": 100,
-        "batch_size": 3200,
-        "n_epochs": 5,
-        "gamma": 0.99,
-        "gae_lambda": 0.92,
-        "learning_rate": "lin_5e-4",
-        "clip_range": 0.2,
-        "ent_coef": 0.0,
-        "vf_coef": 0.5,
-        "max_grad_norm": 0.5,
-        "policy_kwargs": "dict(log_std_init=-2.0, ortho_init=True, net_arch=dict(pi=[64, 64], vf=[64, 64]))",
-        "env_kwargs": {"suite": "train", "action_mode": "absolute", "decision_periods": 10},
-    },
-    "sac": {
-        "n_envs": 16,
-        "n_timesteps": 200000,
-        "policy": "MlpPolicy",
-        "normalize": "dict(norm_obs=True, norm_reward=False)",
-        "learning_rate": 0.0003,
-        "buffer_size": 200000,
-        "batch_size": 256,
-        "learning_starts": 2000,
-        "gamma": 0.98,
-        "tau": 0.02,
-        "train_freq": 1,
-        "gradient_steps": 4,
-        "ent_coef": "auto",
-        "policy_kwargs": "dict(net_arch=[64, 64], log_std_init=-1.0)",
-        "env_kwargs": {"suite": "train", "action_mode": "residual", "decision_periods": 10},
-    },
-    "td3": {
-        "n_envs": 16,
-        "n_timesteps": 200000,
-        "policy": "MlpPolicy",
-        "normalize": "dict(norm_obs=True, norm_reward=False)",
-        "learning_rate": 0.001,
-        "buffer_size": 200000,
-        "batch_size": 256,
-        "learning_starts": 2000,
-        "gamma": 0.98,
-        "train_freq": 1,
-        "gradient_steps": 4,
-        "noise_type": "normal",
-        "noise_std": 0.1,
-        "policy_kwargs": "dict(net_arch=[64, 64])",
-        "env_kwargs": {"suite": "train", "action_mode": "residual", "decision_periods": 10},
-    },
-}
-
-
-class LinearSchedule:
-    """``progress_remaining * initial`` (rl-zoo3's ``lin_<value>`` strings); picklable."""
-
-    def __init__(self, initial: float) -> None:
-        self.initial = float(initial)
-
-    def __call__(self, progress_remaining: float) -> float:
-        return progress_remaining * self.initial
-
-    def __repr__(self) -> str:
-        return f"LinearSchedule({self.initial!r})"
-
-
-# ---------------------------------------------------------------------------- hyperparameters
-def hyperparams_path(algo: str, path: str | os.PathLike[str] | None) -> Path | None:
-    """The YAML file to read: ``path``, else ``agents/hyperparams/{algo}.yml`` if it exists."""
-    if path is not None:
-        return Path(path)
-    candidate = Path("agents") / "hyperparams" / f"{algo}.yml"
-    return candidate if candidate.is_file() else None
-
 
 def load_hyperparams(algo: str, path: str | os.PathLike[str] | None = None) -> tuple[dict[str, Any], str]:
-    """The hyperparameter section for :data:`ENV_ID` and where it came from.
-
-    rl-zoo3 layout: the file maps environment ids (or ``default``) to sections.
-    """
+    """The hyperparameter section for :data:`ENV_ID` and the file it came from:
+    ``path``, else the package's ``rovtune/data/hyperparams/{algo}.yml``
+    (:func:`rovtune.hyperparams.load_hyperparams`)."""
     if algo not in ALGOS:
         raise rovtune.ConfigError(f"algo: {algo!r} is not one of {list(ALGOS)}")
-    file = hyperparams_path(algo, path)
-    if file is None:
-        return copy.deepcopy(DEFAULT_HYPERPARAMS[algo]), "builtin"
-    if not file.is_file():
-        raise rovtune.ConfigError(f"hyperparams: file {str(file)!r} does not exist")
-    with open(file) as f:
-        data = yaml.safe_load(f) or {}
-    if not isinstance(data, dict):
-        raise rovtune.ConfigError(f"hyperparams: {file}: expected a mapping of env ids")
-    section = data.get(ENV_ID, data.get("default"))
-    if not isinstance(section, dict):
-        raise rovtune.ConfigError(f"hyperparams: {file}: no section {ENV_ID!r} (or 'default')")
-    return copy.deepcopy(section), str(file)
-
-
-def _eval_python(text: str, field: str) -> Any:
-    """Evaluate rl-zoo3's ``dict(...)`` strings with nothing but ``dict``, ``nn`` and ``th``."""
-    import torch
-
-    namespace = {"__builtins__": {}, "dict": dict, "list": list, "tuple": tuple,
-                 "nn": torch.nn, "th": torch, "True": True, "False": False, "None": None}
-    try:
-        return eval(text, namespace)  # noqa: S307 - restricted namespace, config files only
-    except Exception as exc:  # pragma: no cover - message path
-        raise rovtune.ConfigError(f"hyperparams: {field}: cannot evaluate {text!r}: {exc}") from exc
+    return _hp.load_hyperparams(algo, path)
 
 
 def prepare_hyperparams(
     algo: str, section: dict[str, Any], act_dim: int
 ) -> tuple[str, dict[str, Any], dict[str, Any] | None]:
     """Split a section into ``(policy, algorithm kwargs, VecNormalize kwargs or None)``."""
-    hp = copy.deepcopy(section)
     for key in _UNSUPPORTED_KEYS:
-        if key in hp:
+        if key in section:
             raise rovtune.ConfigError(f"hyperparams: {key!r} is not supported by rovtune train")
+    hp = _hp.parse_section(section)  # safe parser: literals, dict(...), whitelisted names
     policy = hp.pop("policy", "MlpPolicy")
+    if not isinstance(policy, str):
+        raise rovtune.ConfigError(f"hyperparams: policy: expected a policy name such as 'MlpPolicy', got {policy!r}")
     normalize = hp.pop("normalize", False)
     noise_type = hp.pop("noise_type", None)
     noise_std = hp.pop("noise_std", 0.1)
     for key in ("n_envs", "n_timesteps", "env_kwargs"):
         hp.pop(key, None)
     norm_kwargs: dict[str, Any] | None = None
-    if isinstance(normalize, str):
-        normalize = _eval_python(normalize, "normalize")
     if isinstance(normalize, dict):
         norm_kwargs = dict(normalize)
     elif normalize:
         norm_kwargs = {}
     if norm_kwargs is not None and "gamma" in hp:
         norm_kwargs["gamma"] = hp["gamma"]
-    for key in ("learning_rate", "clip_range", "clip_range_vf"):
-        value = hp.get(key)
-        if isinstance(value, str):
-            kind, _, number = value.partition("_")
-            if kind != "lin":
-                raise rovtune.ConfigError(f"hyperparams: {key}: unknown schedule {value!r}")
-            hp[key] = LinearSchedule(float(number))
     for key in ("policy_kwargs", "replay_buffer_kwargs"):
-        if isinstance(hp.get(key), str):
-            hp[key] = _eval_python(hp[key], key)
+        if key in hp and not isinstance(hp[key], dict):
+            raise rovtune.ConfigError(f"hyperparams: {key}: expected dict(...) or a mapping")
     if isinstance(hp.get("train_freq"), list):
         hp["train_freq"] = tuple(hp["train_freq"])
     if noise_type is not None:
@@ -254,8 +144,8 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--algo", choices=ALGOS, default="ppo", help="algorithm (default: ppo)")
     parser.add_argument("--hyperparams", default=None, metavar="YAML",
-                        help="rl-zoo3-style hyperparameter file (default: agents/hyperparams/{algo}.yml "
-                        "if it exists, else built-in defaults)")
+                        help="rl-zoo3-style hyperparameter file (default: the package's "
+                        "rovtune/data/hyperparams/{algo}.yml; the file read is printed)")
     parser.add_argument("--timesteps", type=positive_int, default=None,
                         help="environment steps to train (default: n_timesteps of the YAML; "
                         "with --resume: steps to add)")
@@ -271,7 +161,11 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="control periods per decision step (default: env_kwargs of the YAML)")
     parser.add_argument("--out", default=None, type=output_dir, help="output folder (default: logs/{algo}_s{seed})")
     parser.add_argument("--resume", default=None, metavar="CHECKPOINT",
-                        help="continue training from a model .zip (a checkpoint or a run's model.zip)")
+                        help="continue training from a model folder (a run's output folder or one "
+                        "of its checkpoints/model_<steps>_steps); a pickled SB3 .zip needs --trust-model")
+    parser.add_argument("--trust-model", action="store_true",
+                        help="allow --resume from a pickled SB3 model.zip/vecnormalize.pkl (unpickling "
+                        "can run code: only for files you trust)")
     parser.add_argument("--init-gains", default=None, metavar="paper|JSON",
                         help="PPO only: start the policy's mean action at these gains ('paper' or a "
                         "gains JSON with 'gain_vector', e.g. from rovtune tune)")
@@ -289,7 +183,7 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
                         "base_seed (default: 5000000, disjoint from train and test seeds)")
     parser.add_argument("--keep-last", action="store_true",
                         help="with --val-every: save the last model as model.zip (default: the "
-                        "best validated one; the other is kept as last_model.zip / best_model.zip)")
+                        "best validated one; both are kept in last_model/ and best_model/)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
     parser.add_argument("--verbose", type=non_negative_int, default=0, help="SB3 verbosity (default: 0)")
@@ -320,15 +214,23 @@ def _command_line(args: argparse.Namespace) -> str:
 
 # ---------------------------------------------------------------------------- training
 def run(args: argparse.Namespace) -> int:
-    """Execute ``rovtune train`` with parsed ``args``; returns the exit code."""
+    """Execute ``rovtune train`` with parsed ``args``; returns the exit code (2 when the
+    agents extra is not installed)."""
+    missing = [m for m in ("torch", "stable_baselines3") if importlib.util.find_spec(m) is None]
+    if missing:
+        print(f"rovtune train: error: needs {' and '.join(missing)}, which {'is' if len(missing) == 1 else 'are'} "
+              'not installed: install the agents extra: pip install "rovtune[agents]"', file=sys.stderr)
+        return 2
     import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from rovtune import model_io
     from rovtune.sb3 import RovtuneVecEnv
 
     torch.set_num_threads(max(1, int(args.torch_threads)))
     section, source = load_hyperparams(args.algo, args.hyperparams)
+    print(f"rovtune train: hyperparameters from {source}")
     env_kwargs = {**_ENV_DEFAULTS, **(section.get("env_kwargs") or {})}
     unknown = sorted(set(env_kwargs) - set(ENV_KWARGS))
     if unknown:
@@ -380,17 +282,43 @@ def run(args: argparse.Namespace) -> int:
         tb_dir = str(out / "tb")
     if args.resume:
         checkpoint = Path(args.resume)
-        if not checkpoint.is_file():
-            raise rovtune.ConfigError(f"resume: checkpoint {str(checkpoint)!r} does not exist")
-        stats = _vecnormalize_for(checkpoint)
-        if norm_kwargs is not None:
-            if stats is None:
-                raise rovtune.ConfigError(
-                    f"resume: no VecNormalize statistics found next to {str(checkpoint)!r}"
-                )
-            env = VecNormalize.load(str(stats), venv)
-            env.training = True
-        model = algo_cls.load(str(checkpoint), env=env, device="cpu", tensorboard_log=tb_dir)
+        if checkpoint.is_dir() and model_io.is_safe_folder(checkpoint):
+            if norm_kwargs is not None:
+                stats = model_io.load_normalization(checkpoint)
+                if stats is None:
+                    raise rovtune.ConfigError(f"resume: no {model_io.NORM_FILE} in {str(checkpoint)!r}")
+                env = VecNormalize(venv, **norm_kwargs)
+                model_io.restore_vecnormalize(env, stats)
+                env.training = True
+            model = algo_cls(policy, env, seed=args.seed, verbose=args.verbose, device="cpu",
+                             tensorboard_log=tb_dir, **algo_kwargs)
+            try:
+                model_io.restore_training(model, checkpoint)
+            except model_io.ModelFormatError as e:
+                raise rovtune.ConfigError(f"resume: {e}") from None
+        elif checkpoint.is_file() and checkpoint.suffix == ".zip":
+            if not getattr(args, "trust_model", False):
+                raise rovtune.ConfigError(f"resume: {model_io.untrusted_message(str(checkpoint), checkpoint)}")
+            stats = _vecnormalize_for(checkpoint)
+            if norm_kwargs is not None:
+                if stats is None:
+                    raise rovtune.ConfigError(
+                        f"resume: no VecNormalize statistics found next to {str(checkpoint)!r}"
+                    )
+                import warnings
+
+                warnings.warn(f"loading pickled statistics {stats} (trusted)", model_io.TrustedModelWarning,
+                              stacklevel=2)
+                env = VecNormalize.load(str(stats), venv)
+                env.training = True
+            import warnings
+
+            warnings.warn(f"loading pickled model {checkpoint} (trusted)", model_io.TrustedModelWarning,
+                          stacklevel=2)
+            model = algo_cls.load(str(checkpoint), env=env, device="cpu", tensorboard_log=tb_dir)
+        else:
+            raise rovtune.ConfigError(f"resume: {str(checkpoint)!r} is not a model folder "
+                                      f"({model_io.MODEL_FILE} + {model_io.POLICY_FILE}) or a model .zip")
         model.set_random_seed(args.seed + model.num_timesteps)
     else:
         if norm_kwargs is not None:
@@ -424,14 +352,8 @@ def run(args: argparse.Namespace) -> int:
         with open(out / "config.yaml", "w") as f:
             yaml.safe_dump(config, f, sort_keys=False)
     if args.checkpoint_every > 0:
-        callbacks.append(
-            CheckpointCallback(
-                save_freq=max(int(args.checkpoint_every) // num_envs, 1),
-                save_path=str(out / "checkpoints"),
-                name_prefix="model",
-                save_vecnormalize=True,
-            )
-        )
+        callbacks.append(SafeCheckpointCallback(max(int(args.checkpoint_every) // num_envs, 1),
+                                                out / "checkpoints", args.algo))
     progress = not args.no_progress and _progress_bar_available()
     t0 = time.perf_counter()
     model.learn(
@@ -445,20 +367,12 @@ def run(args: argparse.Namespace) -> int:
     trained_steps = int(model.num_timesteps)
     if validation is not None:
         validation.validate(model)  # the final policy competes too
-    model.save(str(out / "model.zip"))
-    if isinstance(env, VecNormalize):
-        env.save(str(out / "vecnormalize.pkl"))
-    if validation is not None and not args.keep_last and validation.best_step is not None:
-        import shutil
-
-        shutil.move(str(out / "model.zip"), str(out / "last_model.zip"))
-        shutil.copyfile(str(out / "best_model.zip"), str(out / "model.zip"))
-        if isinstance(env, VecNormalize):
-            shutil.move(str(out / "vecnormalize.pkl"), str(out / "last_vecnormalize.pkl"))
-            shutil.copyfile(str(out / "best_vecnormalize.pkl"), str(out / "vecnormalize.pkl"))
-        model = algo_cls.load(str(out / "model.zip"), device="cpu")
-        if isinstance(env, VecNormalize):
-            env = VecNormalize.load(str(out / "vecnormalize.pkl"), venv)
+    norm_env = env if isinstance(env, VecNormalize) else None
+    model_io.save_safe(model, norm_env, out, algo=args.algo)  # the last policy, with optimiser state
+    if validation is not None:
+        model_io.copy_safe(out, out / "last_model")
+        if not args.keep_last and validation.best_step is not None:
+            model_io.copy_safe(out / "best_model", out)
     log: dict[str, Any] = {
         "algo": args.algo,
         "wall_time_s": train_time,
@@ -480,10 +394,8 @@ def run(args: argparse.Namespace) -> int:
     episodes = args.eval_episodes
     if episodes is None or episodes > 0:
         t1 = time.perf_counter()
-        norm = env if isinstance(env, VecNormalize) else None
-        if norm is not None:
-            norm.training = False
-        result = evaluate_on_suite(model, norm, config, args.eval_suite, episodes, threads=args.threads)
+        saved, norm, _meta = model_io.load_safe(out)  # evaluate exactly what was saved
+        result = evaluate_on_suite(saved, norm, config, args.eval_suite, episodes, threads=args.threads)
         log["final_eval"] = summarize_paired(result["learned"], result["paper"])
         log["final_eval"].update({"suite": suite_label(args.eval_suite), "episodes": result["episodes"],
                                   "time_s": time.perf_counter() - t1})
@@ -619,14 +531,34 @@ def init_policy_mean(model: Any, action: np.ndarray) -> None:
         net.bias.copy_(torch.as_tensor(action, dtype=net.bias.dtype))
 
 
+def SafeCheckpointCallback(every_calls: int, folder: Path, algo: str) -> Any:  # noqa: N802
+    """An SB3 callback saving the model every ``every_calls`` steps of the vectorised env
+    in the safe format (with optimiser state, to resume from) to
+    ``folder/model_<steps>_steps/``."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from rovtune import model_io
+
+    class _SafeCheckpoint(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.n_calls % every_calls == 0:
+                target = Path(folder) / f"model_{self.num_timesteps}_steps"
+                model_io.save_safe(self.model, self.model.get_vec_normalize_env(), target, algo=algo)
+            return True
+
+    return _SafeCheckpoint()
+
+
 def ValidationCallback(  # noqa: N802 - factory named like the class it builds
     config: dict[str, Any], suite: rovtune.Suite, every: int, out: Path, *, threads: int | None = None
 ) -> Any:
     """An SB3 callback that evaluates the deterministic policy every ``every`` steps on the
     fixed validation episodes of ``suite`` and saves the best one (lowest mean
-    ``iae_cross_track``) as ``best_model.zip`` / ``best_vecnormalize.pkl`` in ``out``."""
+    ``iae_cross_track``) in the safe format to ``out/best_model/``."""
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
+
+    from rovtune import model_io
 
     class _Validation(BaseCallback):
         def __init__(self) -> None:
@@ -656,9 +588,7 @@ def ValidationCallback(  # noqa: N802 - factory named like the class it builds
                 self.logger.record("validation/success_rate", success)
             if iae < self.best:
                 self.best, self.best_step = iae, int(model.num_timesteps)
-                model.save(str(out / "best_model.zip"))
-                if norm is not None:
-                    norm.save(str(out / "best_vecnormalize.pkl"))
+                model_io.save_safe(model, norm, out / "best_model", algo=str(config["algo"]))
             self.time += time.perf_counter() - t0
             return iae
 
@@ -783,41 +713,49 @@ def _jsonable(value: Any) -> Any:
 
 
 # ---------------------------------------------------------------------------- loading
-def load_policy(path: str | os.PathLike[str]) -> tuple[Any, Any, dict[str, Any]]:
-    """Load a trained agent: ``(model, vecnormalize_or_None, config)``.
+def load_policy(path: str | os.PathLike[str], *, trust: bool = False) -> tuple[Any, Any, dict[str, Any]]:
+    """Load a trained agent: ``(policy, normalizer_or_None, config)``.
 
-    ``path`` is a ``rovtune train`` output folder or a model ``.zip`` inside it (a checkpoint
-    under ``checkpoints/`` works too). The ``VecNormalize`` object comes back with
-    ``training=False`` and ``norm_reward=False`` and without a wrapped env: use
-    ``vecnormalize.normalize_obs(obs)`` before ``model.predict``. ``config`` is the run's
-    ``config.yaml``; ``config["env"]`` holds the engine keyword arguments (``suite`` label
-    included) and ``config["suite_toml"]`` the exact training suite.
+    ``path`` is a ``rovtune train`` output folder, one of its ``checkpoints/model_<N>_steps``
+    or ``best_model``/``last_model`` folders, or the name of a shipped model
+    (:mod:`rovtune.zoo`). The safe format (:mod:`rovtune.model_io`) is loaded without
+    unpickling: ``policy`` is the SB3 policy network and the normalizer has
+    ``normalize_obs(obs)``; use ``policy.predict(normalizer.normalize_obs(obs),
+    deterministic=True)``. A pickled SB3 ``model.zip`` (with ``vecnormalize.pkl``) is loaded
+    only with ``trust=True`` (it can run code); then ``policy`` is the SB3 model.
+    ``config`` is the run's ``config.yaml``; ``config["env"]`` holds the engine keyword
+    arguments (``suite`` label included) and ``config["suite_toml"]`` the exact training suite.
     """
-    import pickle
+    from rovtune import model_io, zoo
 
     target = Path(path)
-    if target.is_dir():
-        folder, model_file = target, target / "model.zip"
-    else:
-        folder, model_file = target.parent, target
-        if not (folder / "config.yaml").is_file() and (folder.parent / "config.yaml").is_file():
-            folder = folder.parent
-    if not model_file.is_file():
-        raise rovtune.ConfigError(f"load_policy: no model file {str(model_file)!r}")
-    config_file = folder / "config.yaml"
-    if not config_file.is_file():
-        raise rovtune.ConfigError(f"load_policy: no config.yaml in {str(folder)!r}")
-    with open(config_file) as f:
-        config = yaml.safe_load(f)
-    model = _algo_class(config["algo"]).load(str(model_file), device="cpu")
-    stats = _vecnormalize_for(model_file)
-    vecnormalize = None
-    if stats is not None and config.get("normalize") is not None:
-        with open(stats, "rb") as f:
-            vecnormalize = pickle.load(f)
-        vecnormalize.training = False
-        vecnormalize.norm_reward = False
-    return model, vecnormalize, config
+    if not target.exists() and zoo.is_name(str(path)) and str(path) in zoo.model_names():
+        target = zoo.model_path(str(path))
+    folder = target if target.is_dir() else target.parent
+    config_file = next((f for f in (folder / "config.yaml", folder.parent / "config.yaml") if f.is_file()), None)
+    if config_file is None:
+        raise rovtune.ConfigError(f"load_policy: no config.yaml in {str(folder)!r} or its parent")
+    try:
+        config = yaml.safe_load(config_file.read_bytes())
+    except yaml.YAMLError:
+        raise rovtune.ConfigError(f"load_policy: {config_file}: invalid YAML") from None
+    if not isinstance(config, dict):
+        raise rovtune.ConfigError(f"load_policy: {config_file}: expected a mapping")
+    try:
+        if target.is_dir() and model_io.is_safe_folder(target):
+            policy, norm, _meta = model_io.load_safe(target)
+            return policy, norm, config
+        model_file = target / "model.zip" if target.is_dir() else target
+        if not model_file.is_file():
+            raise rovtune.ConfigError(f"load_policy: no model in {str(target)!r}")
+        if not trust:
+            raise rovtune.ConfigError(f"load_policy: {model_io.untrusted_message(str(target), target)}")
+        stats = _vecnormalize_for(model_file)
+        model, norm = model_io.load_trusted(model_file, stats if config.get("normalize") is not None else None,
+                                            config.get("algo"))
+        return model, norm, config
+    except model_io.ModelFormatError as e:
+        raise rovtune.ConfigError(f"load_policy: {e}") from None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,7 +1,7 @@
-# PPO hyperparameters of the shipped extended tuner (agents/models/ppo_extended_tuner), rl-zoo3
-# layout. This is the previous agents/hyperparams/ppo.yml, kept unchanged so that the extended
+# PPO hyperparameters of the shipped extended tuner (rovtune/data/models/ppo_extended_tuner), rl-zoo3
+# layout. This is the previous ppo.yml, kept unchanged so that the extended
 # model's command.txt still reproduces it bit for bit; the 4-gain tuner moved on to ppo.yml.
-# Trained with --action-mode extended --init-gains agents/hyperparams/ppo_init_gains.json
+# Trained with --action-mode extended --init-gains ppo_init_gains.json
 #   --val-every 200000 --val-episodes 500 (see docs/agents.md).
 rovtune/FuzzyPidTuning-v0:
   n_envs: 256

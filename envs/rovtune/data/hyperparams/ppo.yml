@@ -1,9 +1,9 @@
 # PPO hyperparameters for rovtune (rl-zoo3 layout: keyed by Gymnasium env id).
-# Used by `rovtune train --algo ppo` (looked up here relative to the working directory) and by
+# Shipped in the package (rovtune/data/hyperparams): the default of `rovtune train --algo ppo`; also
 # `python -m rl_zoo3.train --gym-packages rovtune --env rovtune/FuzzyPidTuning-v0 --algo ppo
-#  -conf agents/hyperparams/ppo.yml`. `env_kwargs` are the environment's constructor arguments.
-# The shipped tuner (agents/models/ppo_fuzzy_tuner) was trained with this file plus
-#   --init-gains agents/hyperparams/ppo_init_gains.json --val-every 200000 --val-episodes 2000
+#  -conf $(python -c 'import rovtune.zoo as z; print(z.hyperparams_file("ppo"))')`. `env_kwargs` are the environment's constructor arguments.
+# The shipped tuner (rovtune/data/models/ppo_fuzzy_tuner, `sb3:ppo_fuzzy_tuner`) was trained with this file plus
+#   --init-gains ppo_init_gains.json (beside this file) --val-every 200000 --val-episodes 2000
 # (see its command.txt and docs/agents.md for the measurements behind these choices). Against
 # the previous settings (kept as ppo_extended.yml for the extended tuner): small exploration
 # noise around the warm start (log_std_init -2, std 0.14 instead of 0.37), gamma 0.99 and 12 M

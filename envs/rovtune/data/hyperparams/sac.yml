@@ -1,5 +1,5 @@
 # SAC hyperparameters for rovtune (rl-zoo3 layout: keyed by Gymnasium env id).
-# `rovtune train --algo sac`; also usable with rl_zoo3 (`-conf agents/hyperparams/sac.yml`).
+# `rovtune train --algo sac`; also usable with rl_zoo3 (`-conf` this file, rovtune/data/hyperparams/sac.yml).
 rovtune/FuzzyPidTuning-v0:
   n_envs: 16
   n_timesteps: !!float 2e5

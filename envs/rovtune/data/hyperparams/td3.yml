@@ -1,5 +1,5 @@
 # TD3 hyperparameters for rovtune (rl-zoo3 layout: keyed by Gymnasium env id).
-# `rovtune train --algo td3`; also usable with rl_zoo3 (`-conf agents/hyperparams/td3.yml`).
+# `rovtune train --algo td3`; also usable with rl_zoo3 (`-conf` this file, rovtune/data/hyperparams/td3.yml).
 rovtune/FuzzyPidTuning-v0:
   n_envs: 16
   n_timesteps: !!float 2e5
