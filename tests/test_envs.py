@@ -364,3 +364,32 @@ def test_observation_units_and_scales_match_the_engine():
             np.testing.assert_allclose(obs[:, j], want, rtol=1e-6, atol=1e-6, err_msg=name)
     finally:
         eng.close()
+
+
+def test_rl_zoo3_train_then_record_video(tmp_path):
+    """docs/envs.md's rl_zoo3 recipe: ``rl_zoo3.train --gym-packages rovtune`` trains, and
+    ``record_video`` (which has no ``--gym-packages``) works once ``import rovtune`` ran in the
+    same interpreter, through ``runpy``."""
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip("rl_zoo3")
+    pytest.importorskip("moviepy")
+    (tmp_path / "ppo.yml").write_text(
+        "rovtune/FuzzyPidTuning-v0:\n  n_envs: 2\n  n_timesteps: 200\n  policy: 'MlpPolicy'\n"
+        "  normalize: true\n  n_steps: 100\n  batch_size: 100\n  n_epochs: 1\n"
+    )
+    env = {**os.environ, "PYTHONWARNINGS": "ignore", "MPLBACKEND": "Agg"}
+
+    def run(*args: str) -> None:
+        proc = subprocess.run([sys.executable, *args], cwd=tmp_path, env=env, capture_output=True,
+                              text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+
+    run("-m", "rl_zoo3.train", "--gym-packages", "rovtune", "--env", ENV_ID, "--algo", "ppo",
+        "-conf", "ppo.yml", "-f", "logs", "--seed", "0", "--eval-freq", "-1")
+    run("-c", "import runpy, rovtune; runpy.run_module('rl_zoo3.record_video', run_name='__main__')",
+        "--algo", "ppo", "--env", ENV_ID, "-f", "logs", "-n", "10", "-o", "videos")
+    videos = list((tmp_path / "videos").glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 1000
