@@ -60,6 +60,8 @@ def output_dir(text: str) -> str:
     if not text:
         raise argparse.ArgumentTypeError("expected a folder path, got ''")
     path = os.path.abspath(text)
+    if os.path.islink(path) and not os.path.exists(path):
+        raise argparse.ArgumentTypeError(f"{text!r} is a symbolic link to a missing target")
     if os.path.exists(path):
         if not os.path.isdir(path):
             raise argparse.ArgumentTypeError(f"{text!r} exists and is not a directory")

@@ -15,6 +15,14 @@ message naming the argument (``rovtune COMMAND: error: ...``; argparse's checks,
 shared argument types of :mod:`rovtune.argtypes`, come first); multi-line messages of the
 native module, e.g. a TOML parse error with its source excerpt, are joined into that one
 line by :func:`one_line`. A command whose optional dependencies are missing says which.
+
+Every command with ``--out`` runs holding the exclusive lock of that folder
+(:func:`rovtune.outputs.output_lock`): a second process writing into the same folder exits
+with code 2 naming the folder and the holder. Errors of files the user hands in (unreadable,
+not UTF-8, corrupt archives, invalid YAML/JSON/TOML), of the output folder (full disk,
+``/proc``, a dangling symlink) and of the Ray backend are the same one line and exit code 2,
+without the file's content; anything else is an internal error: one line, exit code 1
+(``ROVTUNE_DEBUG=1`` shows the traceback).
 Subcommand modules are imported only when their command runs (``train`` and ``bench``
 only then), so ``rovtune --help`` is quick and works without stable-baselines3.
 """
@@ -23,7 +31,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import re
+import shlex
 import sys
 from typing import Sequence
 
@@ -47,23 +57,33 @@ class UsageError(Exception):
 
 #: A line of a TOML parse error's source excerpt (``  |``, ``1 | name = "x``, ``  |   ^``).
 _EXCERPT_LINE = re.compile(r"^\s*\d*\s*\|")
+#: A caret line under an excerpt line (YAML's and Python's error snippets).
+_CARET_LINE = re.compile(r"^\s*\^+\s*$")
+#: ANSI escape sequences (colours, cursor movement).
+_ANSI = re.compile(r"\x1b(\[[0-?]*[ -/]*[@-~]|[@-Z\\-_])")
 
 
 def one_line(message: object) -> str:
-    """``message`` on one line: blank lines and source-excerpt lines dropped, the rest joined
-    with ``": "`` (serde's ``in `field``` continuation with a space)."""
-    out = ""
-    for line in str(message).splitlines():
-        line = line.strip()
-        if not line or _EXCERPT_LINE.match(line):
+    """``message`` on one line: blank lines, ANSI escapes and source-excerpt lines (a TOML
+    excerpt's ``|`` lines; a line followed by a ``^`` marker, and the marker) dropped, the
+    rest joined with ``": "`` (serde's ``in `field``` continuation with a space)."""
+    lines = [ln.strip() for ln in _ANSI.sub("", str(message)).splitlines()]
+    keep = []
+    for i, line in enumerate(lines):
+        if not line or _EXCERPT_LINE.match(line) or _CARET_LINE.match(line):
             continue
+        if i + 1 < len(lines) and _CARET_LINE.match(lines[i + 1]):
+            continue  # the source line a caret points into: file content, not message
+        keep.append(line)
+    out = ""
+    for line in keep:
         if not out:
             out = line
         elif line.startswith("in `"):
             out += " " + line
         else:
             out += ": " + line
-    return out
+    return "".join(ch for ch in out if ch.isprintable())
 
 
 def _selected(argv: Sequence[str]) -> str | None:
@@ -89,13 +109,21 @@ def _unavailable(name: str, module: str, exc: BaseException):
     return run
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``PROG: error: MESSAGE (see PROG --help)``, exit code 2
+    (no usage block; subcommand parsers inherit the class)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
+
+
 def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     """The full parser; optional commands are imported only if ``argv`` selects them."""
     try:
         from rovtune import __version__ as version
     except Exception:  # pragma: no cover - the native module failed to import
         version = "unknown"
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="rovtune", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"rovtune {version}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
@@ -122,9 +150,82 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
 def _error_types():
     import rovtune
     from rovtune.harness import HarnessError
+    from rovtune.outputs import OutputError
     from rovtune.policies import PolicyError
 
-    return (UsageError, HarnessError, PolicyError, rovtune.ConfigError)
+    return (UsageError, HarnessError, PolicyError, OutputError, rovtune.ConfigError)
+
+
+def _input_error_types() -> tuple[type[BaseException], ...]:
+    """Errors of files and folders the user hands in (reported like bad arguments)."""
+    import zipfile
+
+    types: list[type[BaseException]] = [OSError, ValueError, zipfile.BadZipFile, EOFError]
+    try:
+        import yaml
+
+        types.append(yaml.YAMLError)
+    except ImportError:  # pragma: no cover - pyyaml is a dependency
+        pass
+    try:
+        import pickle
+
+        types.append(pickle.UnpicklingError)
+    except ImportError:  # pragma: no cover
+        pass
+    return tuple(types)
+
+
+#: Local variable names that hold the file a loader was reading (see :func:`_file_of`).
+_PATH_LOCALS = ("path", "p", "cfg_path", "zip_path", "file", "filename", "vn", "src")
+
+
+def _file_of(exc: BaseException) -> str | None:
+    """The file an exception is about: ``OSError.filename``, else the innermost frame of its
+    traceback with a local variable naming an existing file (a decode error of a file
+    read with ``Path.read_text`` carries no path of its own)."""
+    name = getattr(exc, "filename", None)
+    if name:
+        return os.fsdecode(name)
+    tb, found = exc.__traceback__, None
+    while tb is not None:
+        loc = tb.tb_frame.f_locals
+        for k in _PATH_LOCALS:
+            v = loc.get(k)
+            if isinstance(v, (str, os.PathLike)):
+                try:
+                    if os.path.isfile(v):
+                        found = os.fsdecode(v)
+                        break
+                except (TypeError, ValueError):
+                    pass
+        tb = tb.tb_next
+    return found
+
+
+def describe_error(exc: BaseException) -> str:
+    """One line for an input error, naming the file but never quoting its content."""
+    if isinstance(exc, UnicodeDecodeError):
+        where = _file_of(exc)
+        msg = (f"not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start})"
+               if isinstance(exc.object, (bytes, bytearray)) and exc.start < len(exc.object) else "not UTF-8 text")
+        return f"{where}: {msg}" if where else msg
+    if isinstance(exc, OSError) and not type(exc).__module__.startswith("rovtune"):
+        what = exc.strerror or one_line(exc) or type(exc).__name__
+        where = _file_of(exc)
+        return f"{where}: {what}" if where else what
+    text = one_line(exc)
+    if type(exc).__module__.startswith(("zipfile", "yaml", "pickle", "_pickle")) or isinstance(exc, EOFError):
+        where = _file_of(exc)
+        problem = getattr(exc, "problem", None)  # yaml's MarkedYAMLError: the message without the snippet
+        text = f"{type(exc).__name__}: {problem or text or 'file ends early'}"
+        return f"{where}: {text}" if where else text
+    return text or type(exc).__name__
+
+
+def _out_folder(args) -> str | None:
+    out = getattr(args, "out", None)
+    return str(out) if isinstance(out, (str, os.PathLike)) and str(out) else None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -138,14 +239,49 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     errors = _error_types()
+    inputs = _input_error_types()
+    debug = bool(os.environ.get("ROVTUNE_DEBUG"))
+    import warnings
+
+    def show_warning(message, category, filename, lineno, file=None, line=None):
+        print(f"rovtune {args.command}: warning: {one_line(message)}", file=sys.stderr)
+
+    saved_show, warnings.showwarning = warnings.showwarning, show_warning  # one line per warning
     try:
-        code = args.func(args)
+        return _dispatch(parser, args, argv, errors, inputs, debug)
+    finally:
+        warnings.showwarning = saved_show
+
+
+def _dispatch(parser, args, argv, errors, inputs, debug: bool) -> int:
+    try:
+        out = _out_folder(args)
+        if out is not None and not parser.get_default("_unavailable"):
+            from rovtune.outputs import output_lock
+
+            with output_lock(out, shlex.join(["rovtune", *argv])):
+                code = args.func(args)
+        else:
+            code = args.func(args)
     except errors as exc:
+        if debug:
+            raise
         print(f"rovtune {args.command}: error: {one_line(exc) or type(exc).__name__}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"rovtune {args.command}: interrupted", file=sys.stderr)
         return 130
+    except inputs as exc:
+        if debug:
+            raise
+        print(f"rovtune {args.command}: error: {describe_error(exc)}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug, not a bad input: still one line
+        if debug:
+            raise
+        print(f"rovtune {args.command}: internal error: {type(exc).__name__}: {one_line(exc)} "
+              "(ROVTUNE_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return 1
     return int(code or 0)
 
 

@@ -141,13 +141,13 @@ def compare(
     progress: bool = True,
     plots: bool = True,
     log=None,
+    trust_model: bool = False,
 ) -> dict[str, Any]:
     """Evaluate ``policies`` (``[(label, spec or Policy)]`` or ``"P1,P2,LABEL=SPEC"``) and
     write the comparison; returns the comparison record (with ``markdown``)."""
     import rovtune as rt
 
-    from rovtune import harness, plots as P
-    from rovtune.harness import HarnessError, load_suite, read_episodes, write_atomic, write_json
+    from rovtune.harness import HarnessError, load_suite
     from rovtune.policies import make_policy, parse_policy_list
 
     log = log or (lambda msg: print(msg, file=sys.stderr))
@@ -161,12 +161,63 @@ def compare(
             raise HarnessError(f"reference policy {reference!r} is not among --policies ({', '.join(labels)})")
         log("compare: adding 'paper' as the reference of the paired comparison")
         pols = [("paper", "paper")] + pols
-    built = [(lab, make_policy(spec)) for lab, spec in pols]  # fail on bad specs before running anything
+    # fail on bad specs before running anything
+    built = [(lab, make_policy(spec, trust=True) if trust_model else make_policy(spec)) for lab, spec in pols]
     slugs = [slug(lab) for lab, _ in built]
     if len(set(slugs)) != len(slugs):
         raise HarnessError(f"policy labels collide as folder names: {slugs}")
-    outdir = Path(out)
-    outdir.mkdir(parents=True, exist_ok=True)
+    from rovtune.outputs import output_lock
+
+    with output_lock(out):
+        return _compare_locked(suite, built, slugs, Path(out), reference=reference, metric=metric,
+                               batch_size=batch_size, threads=threads, backend=backend, ray_address=ray_address,
+                               ray_num_cpus=ray_num_cpus, resume=resume, progress=progress, plots=plots, log=log)
+
+
+#: The manifest of a compare folder: the files and policy folders the last run wrote.
+MANIFEST = "manifest.json"
+
+
+def _clean_previous(outdir: Path, slugs: Sequence[str], plots: bool, resume: bool) -> list[str]:
+    """Remove what the previous compare run in ``outdir`` wrote and this one will not rewrite:
+    its comparison files (without ``--resume``: every file of its manifest) and the policy
+    folders of policies no longer compared (the files their ``run.json`` lists). Returns
+    this run's planned outputs."""
+    from rovtune.harness import LEGACY_OUTPUTS
+    from rovtune.outputs import read_json_object, remove_folder_outputs, remove_outputs
+
+    planned = ["comparison.md", "comparison.csv", "comparison.json"]
+    if plots:
+        planned += ["comparison.png", "iae_by_current.png"]
+    try:
+        old = read_json_object(outdir / MANIFEST) or {}
+    except (OSError, ValueError):
+        old = {}
+    old_files = old.get("outputs") if isinstance(old.get("outputs"), list) else []
+    old_folders = old.get("policies") if isinstance(old.get("policies"), list) else []
+    remove_outputs(outdir, old_files, keep=planned if resume else ())
+    for folder in old_folders:
+        if not isinstance(folder, str) or folder in slugs or folder != slug(folder):
+            continue  # still compared, or not a folder name this command makes
+        sub = outdir / folder
+        if not sub.is_dir():
+            continue
+        try:
+            rec = read_json_object(sub / "run.json") or {}
+        except (OSError, ValueError):
+            rec = {}
+        listed = rec.get("outputs") if isinstance(rec.get("outputs"), list) else list(LEGACY_OUTPUTS)
+        remove_folder_outputs(sub, [*listed, "run.json"])  # and the folder, if nothing else is in it
+    return planned
+
+
+def _compare_locked(suite, built, slugs, outdir: Path, *, reference, metric, batch_size, threads, backend,
+                    ray_address, ray_num_cpus, resume, progress, plots, log) -> dict[str, Any]:
+    from rovtune import harness, plots as P
+    from rovtune.harness import read_episodes, write_atomic, write_json
+
+    planned = _clean_previous(outdir, slugs, plots, resume)
+    write_json(outdir / MANIFEST, {"command": "compare", "outputs": [MANIFEST, *planned], "policies": list(slugs)})
     results, timing = {}, {}
     for (lab, pol), sl in zip(built, slugs):
         t0 = time.perf_counter()
@@ -239,6 +290,9 @@ def _common_eval_args(p) -> None:
     p.add_argument("--resume", action="store_true", help="keep finished episodes of an interrupted run in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-plots", action="store_true", help="no figures")
+    p.add_argument("--trust-model", action="store_true",
+                   help="allow sb3: models stored only as pickles (model.zip, vecnormalize.pkl): loading them "
+                        "can run code from the folder; use only for models you made (see docs/security.md)")
 
 
 def run(args) -> int:
@@ -249,7 +303,7 @@ def run(args) -> int:
                   batch_size=args.batch_size, threads=args.threads, backend=args.backend,
                   ray_address=args.ray_address, ray_num_cpus=args.ray_num_cpus, resume=args.resume,
                   progress=not args.no_progress,
-                  plots=not args.no_plots)
+                  plots=not args.no_plots, trust_model=args.trust_model)
     print(cmp["markdown"])
     print(f"wrote {Path(args.out) / 'comparison.md'}, comparison.csv, comparison.png")
     return 0

@@ -10,7 +10,7 @@ In order, everything under ``--out`` (default ``results``):
 4. ``compare/``: ``paper``, ``pid``, ``optimized`` (the CMA-ES gains of step 2),
    ``optimized-tpe``, ``schedule`` (the shipped optimised gain table), ``oracle``
    (per-episode best constant) and the learned tuners (the shipped model(s) under
-   ``agents/models/`` and the one trained in step 3) on the held-out ``test`` suite,
+   ``rovtune/data/models/``, in the safe format, and the one trained in step 3) on the held-out ``test`` suite,
    paired per episode; the table is printed and saved with ``demo.md``.
 
 The defaults fit in 10 minutes on a 2-core machine; ``--quick`` shrinks everything to a
@@ -35,11 +35,17 @@ def _say(msg: str) -> None:
     print(msg, flush=True)
 
 
-def find_models(root: Path = Path("agents/models")) -> list[Path]:
-    """Shipped trained models: folders under ``agents/models`` with ``model.zip``."""
-    if not root.is_dir():
-        return []
-    return sorted(p.parent for p in root.glob("*/model.zip"))
+def find_models(root: Path | None = None) -> list[Path]:
+    """Shipped trained models in the safe format (a folder with ``model.json``, loaded without
+    unpickling; see docs/security.md): under ``root``, by default the package's
+    ``rovtune/data/models`` and then ``agents/models`` (a name found in both: the package's)."""
+    roots = [root] if root is not None else [Path(__file__).resolve().parent / "data" / "models", Path("agents/models")]
+    found: dict[str, Path] = {}
+    for r in roots:
+        if r.is_dir():
+            for p in sorted(r.glob("*/model.json")):
+                found.setdefault(p.parent.name, p.parent)
+    return [found[k] for k in sorted(found)]
 
 
 def _train(out: Path, timesteps: int, threads, progress: bool = True) -> tuple[Path | None, str]:
@@ -132,7 +138,7 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
     for m in shipped[:3]:
         pols.append((f"learned:{m.name}", f"sb3:{m}"))
     if not shipped:
-        _say("compare: no shipped model under agents/models/ (the learned tuner of issue 4)")
+        _say("compare: no shipped model in rovtune/data/models/ or agents/models/ (the learned tuner of issue 4)")
     if trained is not None:
         pols.append(("learned-demo", f"sb3:{trained}"))
     _say(f"\n== 4/4 compare on `test` ({suite.episodes} episodes): " + ", ".join(lab for lab, _ in pols))

@@ -81,7 +81,80 @@ def load_suite(spec, episodes: int | None = None):
 
 
 def suite_hash(suite) -> str:
+    """sha256 of the suite's TOML text (as written by :meth:`Suite.to_toml`)."""
     return hashlib.sha256(suite.to_toml().encode()).hexdigest()
+
+
+#: Suite fields left out of the ``suite`` digest of a run identity: they do not change an
+#: episode's numbers (name, description), are identity fields of their own (episodes,
+#: base_seed) or are replaced by the resolved parameters (vehicle: a name or a file path).
+_SUITE_FIELDS_NOT_DIGESTED = ("name", "description", "episodes", "base_seed", "vehicle")
+
+_engine_build: str | None = None
+
+
+def engine_build_id() -> str:
+    """An id of the native engine build: ``rovtune._core.ENGINE_BUILD_ID`` when the module
+    has one, else ``sha256:`` of the extension file's bytes (any rebuild changes it)."""
+    global _engine_build
+    if _engine_build is None:
+        from rovtune import _core
+        from rovtune.outputs import sha256_file
+
+        bid = getattr(_core, "ENGINE_BUILD_ID", None)
+        if not bid:
+            f = getattr(_core, "__file__", None)
+            bid = "sha256:" + sha256_file(f) if f and os.path.isfile(f) else "unknown"
+        _engine_build = str(bid)
+    return _engine_build
+
+
+def policy_provenance(policy) -> dict[str, str]:
+    """Content digests of a policy's inputs: :meth:`Policy.provenance` when the policy has
+    it, else the sha256 of its :meth:`Policy.describe` as JSON."""
+    from rovtune.outputs import sha256_text
+
+    fn = getattr(policy, "provenance", None)
+    if callable(fn):
+        return {str(k): str(v) for k, v in fn().items()}
+    return {"describe": sha256_text(json.dumps(policy.describe(), sort_keys=True, default=str))}
+
+
+def run_identity(suite, policy, cols: Sequence[str]) -> dict[str, Any]:
+    """What determines the numbers of a run, by content (``run.json["identity"]``): a resume
+    whose identity differs in any field is refused, naming the fields.
+
+    ``format``, ``columns`` (digest of the column names), ``suite`` (digest of the parsed
+    suite without name, description, episodes, base_seed and vehicle name/path),
+    ``vehicle`` (digest of the resolved vehicle parameters), ``episodes``, ``base_seed``,
+    ``engine_kwargs`` (digest of the engine arguments and controller the policy uses),
+    ``package_version``, ``engine_build`` (:func:`engine_build_id`) and ``policy.<key>``
+    for every entry of :func:`policy_provenance`."""
+    import rovtune as rt
+    from rovtune.outputs import sha256_text
+
+    content = {k: v for k, v in suite.to_dict().items() if k not in _SUITE_FIELDS_NOT_DIGESTED}
+    ident: dict[str, Any] = {
+        "format": FORMAT_VERSION,
+        "columns": sha256_text(",".join(cols)),
+        "suite": sha256_text(json.dumps(content, sort_keys=True, default=str)),
+        "vehicle": sha256_text(suite.vehicle.to_toml()),
+        "episodes": int(suite.episodes),
+        "base_seed": int(suite.base_seed),
+        "engine_kwargs": sha256_text(json.dumps(engine_kwargs(policy), sort_keys=True, default=str)),
+        "package_version": str(rt.__version__),
+        "engine_build": engine_build_id(),
+    }
+    for k, v in sorted(policy_provenance(policy).items()):
+        ident[f"policy.{k}"] = v
+    return ident
+
+
+def identity_changes(old: Any, new: dict[str, Any]) -> list[str]:
+    """Names of the identity fields that differ (``format`` for a record without one)."""
+    if not isinstance(old, dict):
+        return ["format"]
+    return [k for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
 
 
 # --------------------------------------------------------------------------- rows
@@ -119,7 +192,18 @@ def _path_name(kind: float) -> str:
 
 
 def seeds_of(suite, episodes: Sequence[int]) -> np.ndarray:
-    return np.asarray([suite.base_seed + int(i) for i in episodes], dtype=np.uint64)
+    """The seeds ``base_seed + i`` of episodes ``i`` of ``suite``; :class:`ValueError` naming
+    the index for a negative one or one whose seed exceeds ``2**64 - 1``."""
+    out = []
+    for i in episodes:
+        i = int(i)
+        if i < 0:
+            raise ValueError(f"episode index must be >= 0, got {i}")
+        seed = suite.base_seed + i
+        if seed >= 2**64:
+            raise ValueError(f"episode index {i}: seed base_seed + {i} = {seed} exceeds 2**64 - 1")
+        out.append(seed)
+    return np.asarray(out, dtype=np.uint64)
 
 
 def engine_kwargs(policy) -> dict[str, Any]:
@@ -193,37 +277,41 @@ def _ray_task(suite_toml: str, policy, episodes, threads):
 
 # --------------------------------------------------------------------------- files
 
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(str(path), os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+# atomic writes live in rovtune.outputs; re-exported here for the other commands
+from rovtune.outputs import fsync_dir as _fsync_dir  # noqa: E402
+from rovtune.outputs import write_atomic, write_json  # noqa: E402,F401
 
 
-def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file, fsync, rename."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data.encode() if isinstance(data, str) else data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
+def _parse_rows(lines: Sequence[str], header: str, suite, path: Path) -> tuple[dict[int, str], int]:
+    """The valid rows among ``lines`` (``episode -> line``) and the number of lines left out.
+
+    A row is valid if it ends in a newline, has the header's number of fields, its episode is
+    an index of the suite and its seed is ``base_seed + episode``; two valid rows of the same
+    episode must be identical (else :class:`HarnessError`)."""
+    ncol = header.count(",")
+    n, base = suite.episodes, suite.base_seed
+    rows: dict[int, str] = {}
+    bad = 0
+    for line in lines:
+        if not line.endswith("\n") or line.count(",") != ncol:
+            bad += 1
+            continue
+        ep_text, seed_text, _ = line.split(",", 2)
+        try:
+            ep, seed = int(ep_text), int(seed_text)
+        except ValueError:
+            bad += 1
+            continue
+        if not 0 <= ep < n or seed != base + ep:
+            bad += 1
+            continue
+        if ep in rows and rows[ep] != line:
+            raise HarnessError(f"{path}: episode {ep} appears twice with different results")
+        rows[ep] = line
+    return rows, bad
 
 
-def write_json(path, obj) -> None:
-    write_atomic(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
-
-
-def _read_part(path: Path, header: str) -> dict[int, str]:
+def _read_part(path: Path, header: str, suite=None) -> dict[int, str]:
     """Finished rows of a part file (``episode -> line``); a torn last line is dropped and
     the file truncated to its last complete line."""
     if not path.exists():
@@ -236,21 +324,24 @@ def _read_part(path: Path, header: str) -> dict[int, str]:
             f.flush()
             os.fsync(f.fileno())
         data = data[:end]
-    lines = data.decode().splitlines(keepends=True)
+    lines = data.decode("utf-8", errors="replace").splitlines(keepends=True)
     if not lines:
         return {}
     if lines[0] != header:
         raise HarnessError(f"{path}: columns differ from this version's; remove it or drop --resume")
-    rows: dict[int, str] = {}
-    ncol = header.count(",")
-    for line in lines[1:]:
-        if line.count(",") != ncol:
-            continue  # cannot happen with whole-line appends; be safe
-        ep = int(line.split(",", 1)[0])
-        if ep in rows and rows[ep] != line:
-            raise HarnessError(f"{path}: episode {ep} appears twice with different results")
-        rows[ep] = line
-    return rows
+    if suite is None:
+        ncol = header.count(",")
+        return {int(line.split(",", 1)[0]): line for line in lines[1:] if line.count(",") == ncol}
+    return _parse_rows(lines[1:], header, suite, path)[0]
+
+
+def _read_final(path: Path, header: str, suite) -> tuple[dict[int, str], int]:
+    """Rows of a finished ``episodes.csv`` that can be kept, and how many lines could not:
+    a file cut mid-line loses its last (partial) row, never glues it to the next one."""
+    lines = path.read_bytes().decode("utf-8", errors="replace").splitlines(keepends=True)
+    if not lines or lines[0] != header:
+        return {}, max(len(lines) - 1, 0) + (1 if lines else 0)
+    return _parse_rows(lines[1:], header, suite, path)
 
 
 def read_episodes(path: str | os.PathLike) -> dict[str, np.ndarray]:
@@ -360,14 +451,18 @@ def evaluate(
     trajectories: int = 4,
     label: str | None = None,
     log: Callable[[str], None] | None = None,
+    command: str | None = None,
+    trust_model: bool = False,
 ) -> dict[str, Any]:
     """Evaluate ``policy`` (a :class:`rovtune.policies.Policy` or spec string) on every
     episode of ``suite`` (a :class:`Suite`, built-in name or TOML path); write the output
-    folder described in the module docstring and return the summary."""
+    folder described in the module docstring and return the summary. The folder is locked
+    for the whole run (:func:`rovtune.outputs.output_lock`; ``command`` is recorded as the
+    holder)."""
     from rovtune.policies import make_policy
 
     suite = load_suite(suite)
-    policy = make_policy(policy)
+    policy = make_policy(policy, trust=True) if trust_model else make_policy(policy)
     if batch_size < 1:
         raise HarnessError(f"batch size must be >= 1, got {batch_size}")
     if backend not in ("local", "ray"):
@@ -375,11 +470,75 @@ def evaluate(
     if threads is not None and threads < 1:
         raise HarnessError(f"threads must be >= 1, got {threads}")
     log = log or (lambda msg: print(msg, file=sys.stderr))
-    outdir = Path(out)
-    outdir.mkdir(parents=True, exist_ok=True)
+    from rovtune.outputs import output_lock
+
+    with output_lock(out, command):
+        return _evaluate_locked(suite, policy, Path(out), batch_size=batch_size, threads=threads,
+                                backend=backend, ray_address=ray_address, ray_num_cpus=ray_num_cpus,
+                                resume=resume, progress=progress, plots=plots, trajectories=trajectories,
+                                label=label, log=log)
+
+
+#: Outputs of an evaluate run recorded by older versions without a manifest.
+LEGACY_OUTPUTS = ("episodes.part.csv", "episodes.csv", "summary.json", "iae_by_current.png", "trajectories.png")
+
+
+def planned_outputs(plots: bool, trajectories: int) -> list[str]:
+    """The files an evaluate run writes into its folder (``run.json["outputs"]``)."""
+    out = ["run.json", "episodes.part.csv", "episodes.csv", "summary.json"]
+    if plots:
+        out.append("iae_by_current.png")
+        if trajectories > 0:
+            out.append("trajectories.png")
+    return out
+
+
+def _start_over_hint(outdir: Path) -> str:
+    return (f"to start over, run again without --resume (this replaces every result in {outdir}) "
+            "or use another --out")
+
+
+def _resume_rows(outdir: Path, header: str, suite, identity: dict, log) -> tuple[dict[int, str], dict | None]:
+    """Finished rows to keep for ``--resume`` and the previous ``run.json`` (``None`` for an
+    empty folder); :class:`HarnessError` when the folder's results cannot be trusted."""
+    from rovtune.outputs import read_json_object
+
+    run_path, part_path, final_path = outdir / "run.json", outdir / "episodes.part.csv", outdir / "episodes.csv"
+    try:
+        old = read_json_object(run_path)
+    except (OSError, ValueError) as e:
+        raise HarnessError(f"cannot resume: run.json is unreadable ({e}); {_start_over_hint(outdir)}") from None
+    if old is None:
+        found = [p.name for p in (part_path, final_path) if p.exists()]
+        if found:
+            raise HarnessError(f"cannot resume: {outdir} has {' and '.join(found)} but no run.json to say which run "
+                               f"they belong to; {_start_over_hint(outdir)}")
+        return {}, None
+    changed = identity_changes(old.get("identity"), identity)
+    if changed:
+        raise HarnessError(f"{outdir} holds results of a different run (changed: {', '.join(changed)}); "
+                           "use another --out or drop --resume")
+    n = suite.episodes
+    if part_path.exists():
+        return _read_part(part_path, header, suite), old
+    if final_path.exists():
+        done, bad = _read_final(final_path, header, suite)
+        if bad or len(done) != n:
+            log(f"resume: {final_path} is incomplete or damaged ({len(done)} of {n} rows usable, "
+                f"{bad} unusable lines); recomputing the missing episodes")
+        return done, old
+    return {}, old
+
+
+def _evaluate_locked(suite, policy, outdir: Path, *, batch_size, threads, backend, ray_address, ray_num_cpus,
+                     resume, progress, plots, trajectories, label, log) -> dict[str, Any]:
+    from rovtune.outputs import read_json_object, remove_outputs
+
     cols = columns()
     header = ",".join(cols) + "\n"
     n = suite.episodes
+    identity = run_identity(suite, policy, cols)
+    outputs = planned_outputs(plots, trajectories)
     meta = {
         "format": FORMAT_VERSION,
         "suite": suite.name,
@@ -388,39 +547,44 @@ def evaluate(
         "base_seed": suite.base_seed,
         "policy": policy.describe(),
         "columns": cols,
+        "identity": identity,
     }
     run_path, part_path = outdir / "run.json", outdir / "episodes.part.csv"
     final_path = outdir / "episodes.csv"
     done: dict[int, str] = {}
-    if resume and run_path.exists():
-        try:
-            old = json.loads(run_path.read_text())
-        except json.JSONDecodeError:
-            old = {}
-        mismatch = [k for k in ("format", "suite_sha256", "episodes", "policy", "columns") if old.get(k) != meta[k]]
-        if mismatch:
-            raise HarnessError(
-                f"{outdir} holds results of a different run (differs in: {', '.join(mismatch)}); "
-                "use another --out or drop --resume"
-            )
-        if final_path.exists() and not part_path.exists():
-            done = {int(line.split(",", 1)[0]): line for line in final_path.read_text().splitlines(True)[1:]}
-        else:
-            done = _read_part(part_path, header)
-        done = {k: v for k, v in done.items() if 0 <= k < n}
+    if resume:
+        done, old = _resume_rows(outdir, header, suite, identity, log)
+        if old is not None and isinstance(old.get("outputs"), list):
+            outputs = list(dict.fromkeys(outputs + [o for o in old["outputs"] if isinstance(o, str)]))
     else:
+        try:
+            old = read_json_object(run_path)
+        except (OSError, ValueError):
+            old = None
+        previous = old.get("outputs") if old is not None and isinstance(old.get("outputs"), list) else LEGACY_OUTPUTS
+        if part_path.exists():
+            kept = max(part_path.read_bytes().count(b"\n") - 1, 0)
+            if kept:
+                log(f"starting over in {outdir}: discarding {kept} finished episodes of an earlier run "
+                    "(use --resume to keep them)")
+        remove_outputs(outdir, previous, keep=("run.json",))
         for p in (part_path, final_path, outdir / "summary.json"):
-            if p.exists():
-                p.unlink()
-    meta_run = dict(meta, started=time.strftime("%Y-%m-%dT%H:%M:%S"))
+            p.unlink(missing_ok=True)
+    meta_run = dict(meta, outputs=outputs, started=time.strftime("%Y-%m-%dT%H:%M:%S"))
     write_json(run_path, meta_run)
     if not part_path.exists():
-        with open(part_path, "wb") as f:
-            f.write(header.encode())
-            for ep in sorted(done):
-                f.write(done[ep].encode())
-            f.flush()
-            os.fsync(f.fileno())
+        tmp = part_path.with_name(part_path.name + ".tmp")
+        try:
+            with open(tmp, "wb") as f:
+                f.write(header.encode())
+                for ep in sorted(done):
+                    f.write(done[ep].encode())
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, part_path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
         _fsync_dir(outdir)
 
     pending = [i for i in range(n) if i not in done]
@@ -486,10 +650,14 @@ def _run_ray(suite, policy, batches, threads, address, num_cpus, on_done) -> Non
         raise HarnessError("--backend ray needs ray (pip install 'rovtune[ray]')") from None
     started = False
     if not ray.is_initialized():
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+        try:
+            if address:
+                ray.init(address=address, log_to_driver=False)
+            else:
+                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+        except Exception as e:  # ConnectionError, RuntimeError, ValueError, ray's own errors
+            where = f"at {address}" if address else "locally"
+            raise HarnessError(f"--backend ray: cannot start or reach Ray {where}: {_first_line(e)}") from None
         started = True
     try:
         task = ray.remote(num_cpus=1)(_ray_task)
@@ -499,11 +667,22 @@ def _run_ray(suite, policy, batches, threads, address, num_cpus, on_done) -> Non
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             for ref in ready:
-                eps, lines = ray.get(ref)
+                try:
+                    eps, lines = ray.get(ref)
+                except ray.exceptions.RayError as e:
+                    cause = getattr(e, "cause", None) or e
+                    raise HarnessError(f"--backend ray: a batch failed: {type(cause).__name__}: "
+                                       f"{_first_line(cause)}; finished batches are saved, rerun with "
+                                       "--resume") from None
                 on_done(eps, lines)
     finally:
         if started:
             ray.shutdown()
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    return lines[0] if lines else type(exc).__name__
 
 
 def _jsonable(obj):
@@ -635,7 +814,7 @@ def run(args) -> int:
     s = evaluate(suite, args.policy, args.out, batch_size=args.batch_size, threads=args.threads,
                  backend=args.backend, ray_address=args.ray_address, ray_num_cpus=args.ray_num_cpus,
                  resume=args.resume, progress=not args.no_progress, plots=not args.no_plots,
-                 trajectories=args.trajectories)
+                 trajectories=args.trajectories, trust_model=args.trust_model)
     m = s["metrics"]
     sr = s["success_rate"]
     print(f"{args.policy} on {suite.name}: {s['episodes']} episodes ({s['episodes_run']} run now, "

@@ -264,11 +264,10 @@ def tune(
     quiet: bool = False,
     command: str | None = None,
 ) -> dict[str, Any]:
-    """Run one tuning job (see the module docstring); returns the result record."""
-    import rovtune as rt
-    from rovtune.harness import HarnessError, load_suite, write_json
-    from rovtune.policies import FUZZY_GAINS, GUIDANCE_GAINS, GainSpace, ScheduleTable, load_gains_json
-    from rovtune import plots, stats
+    """Run one tuning job (see the module docstring); returns the result record. The
+    output folder is locked for the run, and the files of the previous run in it (its
+    ``manifest.json``) are removed first."""
+    from rovtune.harness import HarnessError, load_suite
 
     if method not in ("cma", "optuna"):
         raise HarnessError(f"--method must be cma or optuna, got {method!r}")
@@ -288,8 +287,53 @@ def tune(
         raise HarnessError(
             f"--budget {budget} is too small: the paper's settings plus one batch of {popsize} "
             f"candidates on {episodes} episodes need {need} simulations")
-    outdir = Path(out)
-    outdir.mkdir(parents=True, exist_ok=True)
+    from rovtune.outputs import output_lock
+
+    with output_lock(out, command):
+        return _tune_locked(
+            method=method, suite=suite, budget=budget, outdir=Path(out), episodes=episodes, validate=validate,
+            schedule=schedule, extended=extended, init=init, popsize=popsize, sigma0=sigma0, seed=seed,
+            threads=threads, u_nodes=u_nodes, c_nodes=c_nodes, quiet=quiet, command=command)
+
+
+#: The manifest of a tune folder: the files the last run wrote (removed by the next run).
+MANIFEST = "manifest.json"
+#: What tune runs wrote before there was a manifest (removed when their tune.json is there).
+LEGACY_OUTPUTS = ("gains.json", "schedule.json", "tune.json", "evaluations.csv", "convergence.png",
+                  "optuna_journal.log")
+
+
+def _written(outdir: Path, planned: Sequence[str]) -> list[str]:
+    """``planned`` plus the optimiser's own files under ``cma/``."""
+    cma_dir = outdir / "cma"
+    extra = sorted(f"cma/{p.name}" for p in cma_dir.glob("outcmaes*.dat")) if cma_dir.is_dir() else []
+    return [MANIFEST, *planned, *extra]
+
+
+def _clean_previous(outdir: Path) -> None:
+    from rovtune.outputs import read_json_object, remove_outputs
+
+    try:
+        old = read_json_object(outdir / MANIFEST)
+    except (OSError, ValueError):
+        old = None
+    if old is not None and isinstance(old.get("outputs"), list):
+        remove_outputs(outdir, old["outputs"])
+    elif (outdir / "tune.json").exists():
+        remove_outputs(outdir, _written(outdir, LEGACY_OUTPUTS))
+
+
+def _tune_locked(*, method, suite, budget, outdir: Path, episodes, validate, schedule, extended, init, popsize,
+                 sigma0, seed, threads, u_nodes, c_nodes, quiet, command) -> dict[str, Any]:
+    import rovtune as rt
+    from rovtune.harness import write_json
+    from rovtune.policies import FUZZY_GAINS, GUIDANCE_GAINS, GainSpace, ScheduleTable, load_gains_json
+    from rovtune import plots, stats
+
+    _clean_previous(outdir)
+    planned = ["schedule.json" if schedule else "gains.json", "tune.json", "evaluations.csv", "convergence.png",
+               *(["optuna_journal.log"] if method == "optuna" else [])]
+    write_json(outdir / MANIFEST, {"command": "tune", "outputs": _written(outdir, planned)})
     names = FUZZY_GAINS + (GUIDANCE_GAINS if extended else ())
     probe = rt.Engine(suite, 1, autoreset="disabled")
     try:
@@ -389,6 +433,7 @@ def tune(
                       ylabel=f"mean cross-track IAE over {episodes} {suite.name} episodes (m s)",
                       title=f"rovtune tune --method {method}" + (" --schedule" if schedule else ""))
     write_json(outdir / "tune.json", record)
+    write_json(outdir / MANIFEST, {"command": "tune", "outputs": _written(outdir, planned)})
     return record
 
 

@@ -270,12 +270,15 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
         return tuple(frames)
 
     def close_extras(self, **kwargs: Any) -> None:
-        """Release the engine and the renderers (``close()`` twice is safe)."""
-        if self._renderers is not None:
+        """Release the engine and the renderers (``close()`` twice is safe, and so is the
+        ``close()`` of ``__del__`` on an object whose ``__init__`` failed half-way)."""
+        if getattr(self, "_renderers", None) is not None:
             for renderer in self._renderers:
                 renderer.close()
             self._renderers = None
-        self.engine.close()
+        engine = getattr(self, "engine", None)
+        if engine is not None:
+            engine.close()
 
     # ------------------------------------------------------------------ helpers
     def config(self) -> dict[str, Any]:
@@ -362,17 +365,18 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
     def _restart_trajectories(self, mask: np.ndarray, record: bool = True) -> None:
         assert self._trajectories is not None
         state = self.engine.state() if record else None
+        gains = self.engine.gains() if record else None
         for i in np.flatnonzero(mask):
             self._trajectories[i].clear()
             self._paths[i] = None
             if state is not None:
-                self._trajectories[i].append(state["x"][i], state["y"][i], state["psi"][i])
+                self._trajectories[i].append_state(state, gains, i)
 
     def _record_poses(self) -> None:
         assert self._trajectories is not None
-        state = self.engine.state()
+        state, gains = self.engine.state(), self.engine.gains()
         for i, traj in enumerate(self._trajectories):
-            traj.append(state["x"][i], state["y"][i], state["psi"][i])
+            traj.append_state(state, gains, i)
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
