@@ -56,15 +56,21 @@ def compare_results(results: dict[str, dict[str, np.ndarray]], *, reference: str
     bins += [(bin_label(edges, b), idx == b) for b in range(len(edges) - 1)]
     rows = []
     for bname, sel in bins:
+        r = ref[metric][sel]
         for lab, cols in results.items():
             x = cols[metric][sel]
-            d = stats.describe(x)
-            p = stats.paired(ref[metric][sel], x)
+            # the same episodes for mean, median and the paired columns: those where both the
+            # policy's and the reference's value exist (a metric such as converge_time is NaN
+            # for episodes that never converged)
+            both = np.isfinite(r) & np.isfinite(x)
+            d = stats.describe(x[both])
+            p = stats.paired(r[both], x[both])
             n = int(sel.sum())
             k = float(np.nansum(cols["success"][sel]))
             slo, shi = stats.wilson(k, n)
             rows.append({
-                "bin": bname, "policy": lab, "n": n, "mean": d["mean"], "median": d["median"],
+                "bin": bname, "policy": lab, "n": n, "n_pairs": int(both.sum()),
+                "mean": d["mean"], "median": d["median"], "ref_mean": p["ref_mean"],
                 "pct_vs_ref": p["pct"], "diff_mean": p["diff_mean"], "diff_lo": p["diff_lo"],
                 "diff_hi": p["diff_hi"], "pct_lo": p["pct_lo"], "pct_hi": p["pct_hi"],
                 "success_rate": k / n if n else math.nan, "success_lo": slo, "success_hi": shi,
@@ -75,16 +81,22 @@ def compare_results(results: dict[str, dict[str, np.ndarray]], *, reference: str
 
 def markdown(cmp: dict[str, Any], suite_name: str, n: int) -> str:
     m, ref = cmp["metric"], cmp["reference"]
+    allrows = [r for r in cmp["rows"] if r["bin"] == "all"]
     out = [f"### {m} on `{suite_name}` ({n} episodes), paired against `{ref}`", "",
-           f"| policy | mean | vs {ref} | paired diff [95% CI] | median | success rate |",
-           "|---|---:|---:|---:|---:|---:|"]
-    for r in (r for r in cmp["rows"] if r["bin"] == "all"):
+           f"| policy | n | mean | vs {ref} | paired diff [95% CI] | median | success rate |",
+           "|---|---:|---:|---:|---:|---:|---:|"]
+    for r in allrows:
         is_ref = r["policy"] == ref
         diff = f"{_pm(r['diff_mean'], '+.3f')} [{_pm(r['diff_lo'], '+.3f')}, {_pm(r['diff_hi'], '+.3f')}]"
         out.append(
-            f"| {r['policy']} | {_f(r['mean'])} | {'-' if is_ref else _pm(r['pct_vs_ref']) + ' %'} | "
+            f"| {r['policy']} | {r['n_pairs']} | {_f(r['mean'])} | {'-' if is_ref else _pm(r['pct_vs_ref']) + ' %'} | "
             f"{'-' if is_ref else diff} | "
             f"{_f(r['median'])} | {_f(100 * r['success_rate'], '.1f')} % |")
+    if any(r["n_pairs"] != r["n"] for r in allrows):
+        out += ["", f"`{m}` is missing for some episodes: n, mean, median and the paired columns of each row "
+                f"use the episodes where both that policy's and `{ref}`'s value exist (the `{ref}` row: its own); "
+                f"the success rate uses all {n}. `{ref}`'s mean over each row's episodes: "
+                + ", ".join(f"{r['policy']} {_f(r['ref_mean'])}" for r in allrows if r["policy"] != ref) + "."]
     binnames = [b for b in cmp["bins"] if b != "all"]
     if len(binnames) > 1:
         counts = {r["bin"]: r["n"] for r in cmp["rows"]}
@@ -108,7 +120,7 @@ def markdown(cmp: dict[str, Any], suite_name: str, n: int) -> str:
 
 
 def to_csv(cmp: dict[str, Any]) -> str:
-    keys = ["bin", "policy", "n", "mean", "median", "pct_vs_ref", "diff_mean", "diff_lo", "diff_hi",
+    keys = ["bin", "policy", "n", "n_pairs", "mean", "median", "ref_mean", "pct_vs_ref", "diff_mean", "diff_lo", "diff_hi",
             "pct_lo", "pct_hi", "success_rate", "success_lo", "success_hi"]
     lines = [",".join(keys)]
     for r in cmp["rows"]:

@@ -1,5 +1,5 @@
-"""Small, dependency-free statistics for the harness: t intervals, paired differences,
-Wilson intervals for rates (numpy only, no scipy).
+"""Statistics of the harness: 95 % t intervals of means, paired differences, Wilson
+intervals of rates. Quantiles and the Wilson interval come from :mod:`scipy.stats`.
 
 Every function ignores non-finite values (for ``converge_time``, NaN means "never
 converged"; its count is reported separately)."""
@@ -10,26 +10,15 @@ import math
 
 import numpy as np
 
-# two-sided 95 % quantiles of Student's t, df = 1..30
-_T975 = (12.706205, 4.302653, 3.182446, 2.776445, 2.570582, 2.446912, 2.364624, 2.306004,
-         2.262157, 2.228139, 2.200985, 2.178813, 2.160369, 2.144787, 2.131450, 2.119905,
-         2.109816, 2.100922, 2.093024, 2.085963, 2.079614, 2.073873, 2.068658, 2.063899,
-         2.059539, 2.055529, 2.051831, 2.048407, 2.045230, 2.042272)
-_Z975 = 1.959963984540054
-
 
 def t975(df: int) -> float:
-    """The 97.5 % quantile of Student's t with ``df`` degrees of freedom (table up to 30,
-    then the Cornish-Fisher expansion, accurate to about 1e-5)."""
+    """The 97.5 % quantile of Student's t with ``df`` degrees of freedom
+    (``scipy.stats.t.ppf``); NaN for ``df < 1``."""
     if df < 1:
         return math.nan
-    if df <= 30:
-        return _T975[df - 1]
-    z = _Z975
-    g1 = (z**3 + z) / 4
-    g2 = (5 * z**5 + 16 * z**3 + 3 * z) / 96
-    g3 = (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / 384
-    return z + g1 / df + g2 / df**2 + g3 / df**3
+    from scipy.stats import t
+
+    return float(t.ppf(0.975, df))
 
 
 def _finite(x) -> np.ndarray:
@@ -81,15 +70,15 @@ def paired(a, b) -> dict:
 
 
 def wilson(k: float, n: int) -> tuple[float, float]:
-    """95 % Wilson score interval of a proportion ``k / n``."""
+    """95 % Wilson score interval of a proportion ``k / n`` (``scipy.stats.binomtest(...)
+    .proportion_ci(method="wilson")``; ``k`` is rounded to a whole count)."""
     if n <= 0:
         return math.nan, math.nan
-    z = _Z975
-    p = k / n
-    den = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return max(0.0, centre - half), min(1.0, centre + half)
+    from scipy.stats import binomtest
+
+    k = min(max(int(round(k)), 0), int(n))
+    ci = binomtest(k, int(n)).proportion_ci(confidence_level=0.95, method="wilson")
+    return max(0.0, float(ci.low)), min(1.0, float(ci.high))
 
 
 def _j(v: float):
