@@ -193,3 +193,21 @@ def test_hyperparameter_grammar_accepts_the_zoo_forms():
     for algo in ("ppo", "ppo_extended", "sac", "td3"):  # every shipped file parses
         section, _ = hyperparams.load_hyperparams(algo)
         hyperparams.parse_section(section)
+
+
+def test_cli_refuses_pickled_models_unless_trusted(pickled_folder, tmp_path, capsys):
+    from rovtune.cli import main
+    from rovtune.model_io import TrustedModelWarning
+
+    argv = ["evaluate", "--suite", "test", "--episodes", "2", "--policy", f"sb3:{pickled_folder}",
+            "--threads", "1", "--no-plots", "--no-progress"]
+    assert main(argv + ["--out", str(tmp_path / "a")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--trust-model" in err and "Traceback" not in err
+    import warnings
+
+    with warnings.catch_warnings():  # the CLI prints the warning as a line; plain callers get a warning
+        warnings.simplefilter("always", TrustedModelWarning)
+        assert main(argv + ["--out", str(tmp_path / "b"), "--trust-model"]) == 0
+    assert "loading pickled model" in capsys.readouterr().err
+    assert (tmp_path / "b" / "episodes.csv").is_file()

@@ -9,7 +9,7 @@ The builder lives in the package, so it imports from anywhere (no ``sys.path`` c
     algo = build_config(num_env_runners=1, num_envs_per_env_runner=64).build_algo()
     print(algo.train()["env_runners"]["episode_return_mean"])
 
-:func:`rovtune.rllib.build_config`'s defaults mirror ``agents/hyperparams/ppo.yml`` where RLlib
+:func:`rovtune.rllib.build_config`'s defaults mirror the shipped ``ppo.yml`` (``rovtune/data/hyperparams``) where RLlib
 has the same setting; its docstring lists the mapping and what differs (reward normalisation,
 the initial exploration noise and the warm start of the shipped tuner).
 """

@@ -491,7 +491,10 @@ def load_trusted(zip_path: str | os.PathLike, vecnormalize_path: str | os.PathLi
     model, last = None, None
     for cls in order:
         try:
-            model = cls.load(str(zip_path), device="cpu")
+            # the training schedules are not needed to act (and old ones name classes
+            # that no longer exist): replaced instead of unpickled
+            model = cls.load(str(zip_path), device="cpu",
+                             custom_objects={"learning_rate": 0.0, "lr_schedule": _zero_lr})
             break
         except Exception as e:  # noqa: BLE001 - wrong class or corrupt file: report the last
             last = e
