@@ -8,7 +8,8 @@ online policies in a decision loop (:meth:`Engine.step_gains` / :meth:`Engine.st
 
 Output folder (``evaluate(..., out=DIR)``):
 
-* ``run.json``: what ran (suite file hash, policy, columns) and timing;
+* ``run.json``: what ran, its ``identity`` (:func:`run_identity`: every input that
+  determines the numbers, by content), the manifest ``outputs`` and timing;
 * ``episodes.part.csv``: finished batches, appended and fsync'ed as they finish (the
   resume point; removed at the end);
 * ``episodes.csv``: one row per episode, sorted by episode, floats as Python ``repr``
@@ -20,7 +21,12 @@ Output folder (``evaluate(..., out=DIR)``):
 
 Every final file is written to a temporary name, fsync'ed and renamed, so a run killed
 at any point leaves either the old file or the new one. ``resume=True`` keeps the
-finished episodes of the part file (dropping a torn last line) and runs only the rest.
+finished episodes of the part file (dropping a torn last line), or the valid rows of an
+``episodes.csv`` that was cut, and runs only the rest; it refuses (:class:`HarnessError`)
+a folder whose ``run.json`` is missing, unreadable or has another identity (naming the
+fields that changed). A run without ``resume`` first removes the files the previous
+run's manifest lists. The folder is locked for the whole run
+(:func:`rovtune.outputs.output_lock`). See docs/harness.md, "Run identity, resume, lock".
 """
 
 from __future__ import annotations
