@@ -211,3 +211,18 @@ def test_cli_refuses_pickled_models_unless_trusted(pickled_folder, tmp_path, cap
         assert main(argv + ["--out", str(tmp_path / "b"), "--trust-model"]) == 0
     assert "loading pickled model" in capsys.readouterr().err
     assert (tmp_path / "b" / "episodes.csv").is_file()
+
+
+def test_train_resume_from_pickled_zip_needs_trust(pickled_folder, tmp_path):
+    from rovtune import train
+
+    marker = tmp_path / "pwned_resume"
+    folder = _copy(pickled_folder, tmp_path / "m")
+    (folder / "vecnormalize.pkl").write_bytes(pickle.dumps(_Touch(marker)))
+    args = train.build_parser().parse_args(
+        ["--algo", "ppo", "--timesteps", "8", "--num-envs", "2", "--out", str(tmp_path / "run"),
+         "--resume", str(folder / "model.zip"), "--no-progress", "--no-tensorboard", "--threads", "1",
+         "--checkpoint-every", "0", "--eval-episodes", "0"])
+    with pytest.raises(rt.ConfigError, match="resume: .*--trust-model"):
+        train.run(args)
+    assert not marker.exists()

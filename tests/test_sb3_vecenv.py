@@ -236,13 +236,27 @@ def _train_args(out: Path, hyperparams: Path, timesteps: int, resume: str | None
     return train.build_parser().parse_args(argv)
 
 
-def test_ppo_train_save_reload_resume(tmp_path):
+def test_default_hyperparameters_are_package_data(tmp_path, monkeypatch):
+    from rovtune import train, zoo
+
+    monkeypatch.chdir(tmp_path)  # no agents/ folder here: the package's files are used
+    for algo in train.ALGOS:
+        section, source = train.load_hyperparams(algo)
+        assert source == str(zoo.hyperparams_file(algo).resolve()) and section["policy"] == "MlpPolicy"
+    _, source = train.load_hyperparams("ppo", "ppo_extended")  # another shipped file by name
+    assert source.endswith("ppo_extended.yml")
+    with pytest.raises(rovtune.ConfigError, match="does not exist"):
+        train.load_hyperparams("ppo", "no_such_file.yml")
+
+
+def test_ppo_train_save_reload_resume(tmp_path, capsys):
     from rovtune import train
 
     hyperparams = tmp_path / "ppo.yml"
     hyperparams.write_text(SMALL_PPO)
     out = tmp_path / "run"
     assert train.run(_train_args(out, hyperparams, 2000)) == 0
+    assert f"hyperparameters from {hyperparams.resolve()}" in capsys.readouterr().out
     for name in ("policy.pt", "model.json", "normalization.json", "optimizer.pt", "config.yaml", "command.txt",
                  "train_log.json"):
         assert (out / name).is_file(), name
