@@ -393,3 +393,31 @@ def test_rl_zoo3_train_then_record_video(tmp_path):
         "--algo", "ppo", "--env", ENV_ID, "-f", "logs", "-n", "10", "-o", "videos")
     videos = list((tmp_path / "videos").glob("*.mp4"))
     assert len(videos) == 1 and videos[0].stat().st_size > 1000
+
+
+def test_render_follows_the_vehicle_and_shows_gains_and_current():
+    """The main view is a 2 x 15 m window centred on the vehicle, with an inset of the whole
+    path; the text box has the gains in use, the corner the current (or "no current")."""
+    e = FuzzyPidTuningEnv(render_mode="rgb_array", suite="test")
+    e.reset(seed=9_000_001)
+    for _ in range(20):
+        e.step(np.zeros(e.action_space.shape, np.float32))
+    e.render()
+    ax = e._renderer._axes
+    st = e.engine.state()
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    assert (x1 - x0, y1 - y0) == pytest.approx((30.0, 30.0))
+    assert ((x0 + x1) / 2, (y0 + y1) / 2) == pytest.approx((st["y"][0], st["x"][0]))  # east, north
+    assert len(ax.child_axes) == 1  # the inset
+    texts = " ".join(t.get_text() for t in ax.texts)
+    g = e.engine.gains()[0]
+    assert f"K {g[0]:.2f}" in texts and f"Gu {g[3]:.3f}" in texts and "l_n" in texts
+    speed = float(np.hypot(st["current_x"][0], st["current_y"][0]))
+    assert (f"current {speed:.2f} m/s" if speed >= 1e-3 else "no current") in texts
+    assert ax.get_xlabel().endswith("(m)") and ax.get_ylabel().endswith("(m)")
+    e.close()
+    paper = FuzzyPidTuningEnv(render_mode="rgb_array", suite="paper")
+    paper.reset(seed=0)
+    paper.render()
+    assert "no current" in " ".join(t.get_text() for t in paper._renderer._axes.texts)
+    paper.close()

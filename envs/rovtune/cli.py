@@ -46,6 +46,7 @@ COMMANDS = {
     "train": ("rovtune.train", "train a stable-baselines3 online gain tuner (needs rovtune[agents])"),
     "bench": ("rovtune.bench", "throughput benchmarks of the engine, the vector env and the baselines"),
     "demo": ("rovtune.demo", "the main job of `make demo`: reproduce, tune, train, compare (< 10 min)"),
+    "animate": ("rovtune.animate", "an animation (.gif or .mp4) of one episode: the view follows the vehicle, gains and current shown"),
 }
 #: Commands whose modules may be missing or need optional dependencies.
 OPTIONAL = ("train", "bench")

@@ -406,7 +406,8 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return obs[0], float(reward[0]), term, trunc, info
 
     def render(self) -> np.ndarray | None:
-        """An RGB frame (``render_mode="rgb_array"``) of path, trajectory and vehicle."""
+        """An RGB frame (``render_mode="rgb_array"``): the view follows the vehicle, with an
+        inset of the whole path, the gains in use and the current (:mod:`rovtune.envs.render`)."""
         if self.render_mode is None:
             gymnasium.logger.warn(
                 "render() called without a render_mode; create the environment with "
@@ -452,9 +453,8 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         }
 
     def _record_pose(self) -> None:
-        state = self.engine.state()
         assert self._trajectory is not None
-        self._trajectory.append(state["x"][0], state["y"][0], state["psi"][0])
+        self._trajectory.append_state(self.engine.state(), self.engine.gains(), 0)
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
