@@ -226,3 +226,31 @@ def test_train_resume_from_pickled_zip_needs_trust(pickled_folder, tmp_path):
     with pytest.raises(rt.ConfigError, match="resume: .*--trust-model"):
         train.run(args)
     assert not marker.exists()
+
+
+def test_inconsistent_safe_folders_are_one_line_errors(tmp_path):
+    from rovtune import model_io, zoo
+
+    src = zoo.model_path("ppo_fuzzy_tuner")
+    cases = {
+        "activation": lambda m: m["policy_kwargs"].update(activation_fn="os.system"),
+        "policy_class": lambda m: m.update(policy_class="builtins.eval"),
+        "net_arch": lambda m: m["policy_kwargs"].update(net_arch={"pi": [32], "vf": [64, 64]}),
+        "format": lambda m: m.update(format="something else"),
+    }
+    for i, (what, change) in enumerate(cases.items()):
+        folder = _copy(src, tmp_path / f"m{i}")
+        meta = json.loads((folder / model_io.MODEL_FILE).read_text())
+        change(meta)
+        (folder / model_io.MODEL_FILE).write_text(json.dumps(meta))
+        with pytest.raises(PolicyError) as exc:
+            make_policy(f"sb3:{folder}")
+        msg = str(exc.value)
+        assert "\n" not in msg and ("model.json" in msg or "policy.pt" in msg), (what, msg)
+    folder = _copy(src, tmp_path / "short_norm")
+    norm = json.loads((folder / model_io.NORM_FILE).read_text())
+    norm["obs_rms"]["mean"] = norm["obs_rms"]["mean"][:5]
+    norm["obs_rms"]["var"] = norm["obs_rms"]["var"][:5]
+    (folder / model_io.NORM_FILE).write_text(json.dumps(norm))
+    with pytest.raises(PolicyError, match="normalization.json: statistics for 5 observations"):
+        make_policy(f"sb3:{folder}")

@@ -143,7 +143,7 @@ def _plain(v: Any, key: str) -> Any:
 
 def _kwargs_from_json(kwargs: Any) -> dict[str, Any]:
     if not isinstance(kwargs, dict):
-        raise ModelFormatError(f"{MODEL_FILE}: policy_kwargs must be a mapping")
+        raise ModelFormatError("policy_kwargs must be a mapping")
     out = dict(kwargs)
     for k in CLASS_KWARGS:
         if k in out:
@@ -397,7 +397,12 @@ def load_safe(folder: str | os.PathLike):
     folder = Path(folder)
     meta = read_model_json(folder)
     cls = _policy_class(str(meta.get("policy_class")))
-    kwargs = _kwargs_from_json(meta.get("policy_kwargs", {}))
+    if not isinstance(meta.get("policy_kwargs", {}), dict):
+        raise ModelFormatError(f"{folder / MODEL_FILE}: policy_kwargs must be a mapping")
+    try:
+        kwargs = _kwargs_from_json(meta.get("policy_kwargs", {}))
+    except ModelFormatError as e:
+        raise ModelFormatError(f"{folder / MODEL_FILE}: policy_kwargs.{e}") from None
     obs_space = _space_from_json(meta.get("observation_space"), "observation_space")
     act_space = _space_from_json(meta.get("action_space"), "action_space")
     state = _torch_load(folder / POLICY_FILE)
@@ -405,15 +410,20 @@ def load_safe(folder: str | os.PathLike):
         raise ModelFormatError(f"{folder / POLICY_FILE}: expected a state dict")
     try:
         policy = cls(obs_space, act_space, _zero_lr, **kwargs)
-    except (TypeError, ValueError) as e:
-        raise ModelFormatError(f"{folder / MODEL_FILE}: cannot build {cls.__name__}: {e}") from None
+    except (TypeError, ValueError, KeyError, AssertionError, AttributeError, RuntimeError) as e:
+        first = str(e).strip().splitlines()[0][:200] if str(e).strip() else type(e).__name__
+        raise ModelFormatError(f"{folder / MODEL_FILE}: cannot build {cls.__name__} from policy_kwargs ({first})") from None
     try:
         policy.load_state_dict(state, strict=True)
     except RuntimeError as e:
         first = str(e).strip().splitlines()[0][:200]
         raise ModelFormatError(f"{folder / POLICY_FILE}: weights do not fit {MODEL_FILE} ({first})") from None
     policy.set_training_mode(False)
-    return policy, load_normalization(folder), meta
+    norm = load_normalization(folder)
+    if norm is not None and norm.norm_obs and norm.obs_rms.mean.shape != obs_space.shape:
+        raise ModelFormatError(f"{folder / NORM_FILE}: statistics for {norm.obs_rms.mean.shape[0]} observations, "
+                               f"the model takes {obs_space.shape}")
+    return policy, norm, meta
 
 
 def training_state(model) -> dict[str, Any]:
