@@ -195,6 +195,21 @@ def test_failing_ray_backend_is_one_line(tmp_path, monkeypatch, capsys):
     assert "Ray" in lines[0] and "could not connect" in lines[0] and "\x1b" not in err
 
 
+def test_unreachable_ray_address_fails_at_once(tmp_path):
+    """ray.init(address=...) of a closed port retries for minutes, logging to stderr."""
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "o"
+    r = rovtune_cmd("evaluate", "--suite", "test", "--policy", "paper", "--episodes", "2", "--out", out,
+                    "--backend", "ray", "--ray-address", f"127.0.0.1:{port}", "--no-plots", "--no-progress",
+                    timeout=60)
+    assert_one_line_exit_2(r, "cannot reach Ray", f"127.0.0.1:{port}")
+    assert not out.exists()
+
+
 # --------------------------------------------------------------------------- messages
 
 

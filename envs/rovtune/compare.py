@@ -178,8 +178,10 @@ def compare(
     slugs = [slug(lab) for lab, _ in built]
     if len(set(slugs)) != len(slugs):
         raise HarnessError(f"policy labels collide as folder names: {slugs}")
+    from rovtune.harness import check_backend
     from rovtune.outputs import output_lock
 
+    check_backend(backend, ray_address)
     with output_lock(out):
         return _compare_locked(suite, built, slugs, Path(out), reference=reference, metric=metric,
                                batch_size=batch_size, threads=threads, backend=backend, ray_address=ray_address,

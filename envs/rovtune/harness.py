@@ -475,6 +475,7 @@ def evaluate(
         raise HarnessError(f"backend must be 'local' or 'ray', got {backend!r}")
     if threads is not None and threads < 1:
         raise HarnessError(f"threads must be >= 1, got {threads}")
+    check_backend(backend, ray_address)
     log = log or (lambda msg: print(msg, file=sys.stderr))
     from rovtune.outputs import output_lock
 
@@ -686,6 +687,36 @@ def _run_ray(suite, policy, batches, threads, address, num_cpus, on_done) -> Non
             ray.shutdown()
 
 
+def check_backend(backend: str, address: str | None) -> None:
+    """Before anything is written: ``ray`` is importable for ``backend="ray"`` and the cluster
+    at ``address`` (if given) accepts connections; else :class:`HarnessError`."""
+    if backend != "ray":
+        return
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        raise HarnessError("--backend ray needs ray (pip install 'rovtune[ray]')")
+    if address:
+        _probe_ray_address(address)
+
+
+def _probe_ray_address(address: str, timeout: float = 5.0) -> None:
+    """Fail fast (:class:`HarnessError`) when ``HOST:PORT`` (or ``ray://HOST:PORT``) of a Ray
+    cluster accepts no TCP connection: ``ray.init`` would retry for minutes, logging to stderr.
+    ``auto`` / ``local`` and addresses without a port are left to Ray."""
+    import socket
+
+    text = address[len("ray://"):] if address.startswith("ray://") else address
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        return
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            pass
+    except OSError as e:
+        raise HarnessError(f"--backend ray: cannot reach Ray at {address}: {e.strerror or e}") from None
+
+
 def _first_line(exc: BaseException) -> str:
     lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
     return lines[0] if lines else type(exc).__name__
@@ -786,10 +817,15 @@ Policy specs:
   pid                          conventional PID (eq. 8)
   optimized[:GAINS.json]       fixed gains from `rovtune tune` (default: shipped CMA-ES gains)
   schedule[:TABLE.json|.toml]  gain table over (u_cmd, current speed), bilinear interpolation
-  schedule:module:function     a Python gain schedule f(u_cmd, current_speed) -> gains
+  schedule:FILE.py:FUNC        a Python gain schedule FUNC(u_cmd, current_speed) -> gains,
+  schedule:MODULE:FUNC         from a file (runs it) or an importable module
+  policy:FILE.py:CLASS         any rovtune.policies.Policy subclass (constant or online),
+  policy:MODULE:CLASS          built with no arguments
   oracle[:BUDGET]              per-episode best constant gains (CMA-ES, BUDGET sims/episode)
   oracle-ext[:BUDGET]          the same, also searching k_N and psi_l
-  sb3:MODEL_DIR                a trained stable-baselines3 model folder
+  sb3:MODEL_DIR | sb3:NAME     a trained model folder (safe format), or a shipped model by
+                               name (ppo_fuzzy_tuner, ppo_extended_tuner); pickled SB3
+                               folders only with --trust-model (see docs/security.md)
 """
 
 
