@@ -285,6 +285,12 @@ def test_ppo_train_save_reload_resume(tmp_path, capsys):
     assert train.run(_train_args(out2, hyperparams, 800, resume=str(out / "last_model"))) == 0
     after = json.loads((out2 / "model.json").read_text())["num_timesteps"]
     assert after >= before + 800
+    # a rerun into that folder (400 steps: no checkpoint) leaves no stale checkpoint behind
+    assert list((out2 / "checkpoints").glob("model_*_steps"))
+    (out2 / "notes.txt").write_text("mine")
+    assert train.run(_train_args(out2, hyperparams, 400, resume=None)) == 0
+    assert not list((out2 / "checkpoints").glob("model_*_steps"))
+    assert (out2 / "notes.txt").read_text() == "mine"
 
 
 @pytest.mark.parametrize("mode", ["absolute", "residual", "extended"])

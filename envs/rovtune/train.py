@@ -249,6 +249,7 @@ def run(args: argparse.Namespace) -> int:
     section["env_kwargs"] = {k: env_kwargs[k] for k in ENV_KWARGS}
     out = Path(args.out or f"logs/{args.algo}_s{args.seed}")
     out.mkdir(parents=True, exist_ok=True)
+    _clear_previous_outputs(out, Path(args.resume) if args.resume else None)
 
     suite = resolve_suite(env_kwargs["suite"])
     env_args = {k: env_kwargs[k] for k in ENV_KWARGS if k != "suite"}
@@ -405,6 +406,50 @@ def run(args: argparse.Namespace) -> int:
     print(f"rovtune train: {log['num_timesteps']} steps in {train_time:.1f} s "
           f"(engine {100 * log['env_time_fraction']:.1f}% of it); output in {out}")
     return 0
+
+
+#: Files a previous ``rovtune train`` run (this version or an older, pickling one) left in
+#: its output folder; removed before a new run writes there.
+_PREVIOUS_FILES = ("train_log.json", "model.zip", "vecnormalize.pkl", "best_model.zip", "best_vecnormalize.pkl",
+                   "last_model.zip", "last_vecnormalize.pkl")
+
+
+def _clear_previous_outputs(out: Path, resume: Path | None) -> list[Path]:
+    """Remove the model files an earlier run wrote into ``out`` (so that no stale best model,
+    checkpoint or log sits beside the new run's), never anything else; nothing is removed
+    when the ``--resume`` source lies inside ``out``. Returns what was removed."""
+    from rovtune import model_io
+
+    if resume is not None:
+        try:
+            if resume.resolve().is_relative_to(out.resolve()):
+                return []
+        except OSError:
+            return []
+    removed: list[Path] = []
+
+    def drop(f: Path) -> None:
+        if f.is_file() and not f.is_symlink():
+            f.unlink()
+            removed.append(f)
+
+    for name in (*model_io.SAFE_FILES, *_PREVIOUS_FILES):
+        drop(out / name)
+    folders = [out / "best_model", out / "last_model"]
+    ckpt = out / "checkpoints"
+    if ckpt.is_dir():
+        folders += sorted(p for p in ckpt.glob("model_*_steps") if p.is_dir())
+        for f in (*ckpt.glob("model_*_steps.zip"), *ckpt.glob("model_vecnormalize_*_steps.pkl")):
+            drop(f)
+    for folder in folders:
+        if folder.is_dir() and not folder.is_symlink():
+            for name in model_io.SAFE_FILES:
+                drop(folder / name)
+            try:
+                folder.rmdir()
+            except OSError:
+                pass  # something else lives there: keep it
+    return removed
 
 
 def _progress_bar_available() -> bool:
