@@ -294,6 +294,15 @@ def _is_digests(d):
         isinstance(v, str) and len(v) == 64 and int(v, 16) >= 0 for v in d.values())
 
 
+def test_non_utf8_gain_and_schedule_files(tmp_path):
+    for kind in ("optimized", "schedule"):
+        f = tmp_path / f"{kind}.json"
+        f.write_bytes(b'{"gains": {"K": 3.0}} \xff\xfe')
+        with pytest.raises(PolicyError, match="UTF-8|utf-8") as exc:
+            make_policy(f"{kind}:{f}")
+        assert "\n" not in str(exc.value)
+
+
 def test_provenance_follows_content_not_names(tmp_path, monkeypatch):
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     a.write_text(json.dumps({"gains": {"K": 3.0}}))

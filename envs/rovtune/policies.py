@@ -290,9 +290,11 @@ def load_gains_json(path: str | os.PathLike):
 
     p = Path(path)
     try:
-        data = json.loads(p.read_text())
+        data = json.loads(p.read_bytes())
     except OSError as e:
         raise PolicyError(f"cannot read gains file {p}: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise PolicyError(f"{p}: not UTF-8 text (a gains file is JSON)") from None
     except json.JSONDecodeError as e:
         raise PolicyError(f"{p}: not valid JSON ({e})") from None
     if not isinstance(data, dict):
@@ -442,8 +444,14 @@ class ScheduleTable(Policy):
         except OSError as e:
             raise PolicyError(f"cannot read schedule file {p}: {e.strerror}") from None
         if p.suffix.lower() == ".toml":
-            import tomllib
-
+            try:
+                import tomllib
+            except ModuleNotFoundError:  # Python 3.10: the same parser as the tomli package
+                try:
+                    import tomli as tomllib  # type: ignore[no-redef]
+                except ModuleNotFoundError:
+                    raise PolicyError(f"{p}: TOML schedules need Python >= 3.11 or the tomli package "
+                                      "(or write the schedule as JSON)") from None
             try:
                 data = tomllib.loads(raw.decode())
             except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
