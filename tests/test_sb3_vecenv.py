@@ -334,3 +334,15 @@ def test_train_without_the_agents_extra_names_the_extra_and_exits_2(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and 'pip install "rovtune[agents]"' in lines[0] and "torch" in lines[0], proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_read_gains_bad_files(tmp_path):
+    from rovtune.train import read_gains
+
+    cases = {"a.json": b"\xff\xfe", "b.json": b"[1, 2]", "c.json": b'{"gain_vector": ["x"]}',
+             "d.json": b'{"gains": {"K": "fast"}}', "e.json": b'{"gain_vector": [1, 2]}'}
+    for name, data in cases.items():
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(rovtune.ConfigError, match=f"init_gains: .*{name}"):
+            read_gains(tmp_path / name)
+    assert np.array_equal(read_gains("paper"), rovtune.paper_gains())

@@ -513,16 +513,26 @@ def read_gains(source: str | os.PathLike[str]) -> np.ndarray:
     path = Path(source)
     if not path.is_file():
         raise rovtune.ConfigError(f"init_gains: {str(source)!r} is neither 'paper' nor a JSON file")
-    with open(path) as f:
-        data = json.load(f)
+    try:
+        data = json.loads(path.read_bytes())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise rovtune.ConfigError(f"init_gains: {path}: not a readable JSON file ({type(e).__name__})") from None
+    if not isinstance(data, dict):
+        raise rovtune.ConfigError(f"init_gains: {path}: expected a JSON object")
     if "gain_vector" in data:
-        vector = np.asarray(data["gain_vector"], dtype=np.float64)
+        try:
+            vector = np.asarray(data["gain_vector"], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise rovtune.ConfigError(f"init_gains: {path}: 'gain_vector' must be numbers") from None
     elif isinstance(data.get("gains"), dict):
         base = np.asarray(rovtune.paper_gains(), dtype=np.float64)
         for name, value in data["gains"].items():
             if name not in rovtune.GAIN_NAMES:
                 raise rovtune.ConfigError(f"init_gains: {path}: unknown gain {name!r}")
-            base[rovtune.GAIN_NAMES.index(name)] = float(value)
+            try:
+                base[rovtune.GAIN_NAMES.index(name)] = float(value)
+            except (TypeError, ValueError):
+                raise rovtune.ConfigError(f"init_gains: {path}: gain {name!r} must be a number") from None
         vector = base
     else:
         raise rovtune.ConfigError(f"init_gains: {path}: no 'gain_vector' or 'gains'")
