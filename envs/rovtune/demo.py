@@ -69,7 +69,7 @@ def _train(out: Path, timesteps: int, threads, progress: bool = True) -> tuple[P
         argv.append("--no-progress")
     args = parser.parse_args(argv)
     code = train.run(args)
-    if code != 0 or not (out / "model.zip").exists():
+    if code != 0 or not (out / "model.json").exists():
         return None, f"rovtune train exited with {code}; no model"
     return out, "trained"
 
