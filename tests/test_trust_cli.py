@@ -88,6 +88,7 @@ def test_full_disk_is_one_line_and_leaves_no_tmp(tmp_path, monkeypatch, capsys, 
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert code == 2, err
     assert len(lines) == 1 and "No space left on device" in lines[0] and "Traceback" not in err, err
+    assert str(out / target.removesuffix(".tmp")) in lines[0], err  # says where
     no_tmp(out)
 
 
@@ -96,9 +97,9 @@ def test_full_disk_is_one_line_and_leaves_no_tmp(tmp_path, monkeypatch, capsys, 
 
 @pytest.mark.parametrize("content, words", [
     (b'{"gains": {"K": "fast"}, "note": "' + SECRET.encode() + b'"}', ["gain 'K' must be a number"]),
-    (b'{"gains": {"K": -1.0}}', ["K"]),
-    (b'{"gains": {"Ge": 0.0}}', ["Ge"]),
-    (b'\xff\xfe{"gains": {"K": 5}} ' + SECRET.encode(), ["gains.json", "UTF-8"]),
+    (b'{"gains": {"K": -1.0}}', ["gains.json", "K = -1"]),
+    (b'{"gains": {"Ge": 0.0}}', ["gains.json", "Ge"]),
+    (b'{"gains": {"K": 5}, "note": "caf\xe9 ' + SECRET.encode() + b'"}', ["gains.json", "UTF-8"]),
     (b'{"gains": ' + SECRET.encode(), ["gains.json"]),
 ])
 def test_bad_gains_file(tmp_path, content, words):
@@ -113,7 +114,7 @@ def test_bad_gains_file(tmp_path, content, words):
     ("s.json", b'\xff{"u_cmd": [1, 2]} ' + SECRET.encode(), ["s.json", "UTF-8"]),
     ("s.toml", b'u_cmd = [1.0, 2.0]\n\xff\xfe = 1 # ' + SECRET.encode(), ["s.toml"]),
     ("s.json", json.dumps({"u_cmd": [1.0, 2.0], "current_speed": [0.0, 0.5],
-                           "gains": {"K": [[5.0, -1.0], [5.0, 5.0]]}}).encode(), ["K"]),
+                           "gains": {"K": [[5.0, -1.0], [5.0, 5.0]]}}).encode(), ["s.json", "K"]),
     ("s.json", json.dumps({"u_cmd": [1.0, 2.0], "current_speed": [0.0, 0.5], "gains": {"Ge": 0.0}}).encode(), ["Ge"]),
     ("s.toml", b'u_cmd = [1.0, 2.0\n# ' + SECRET.encode(), ["s.toml"]),
 ])
@@ -173,7 +174,7 @@ def test_model_with_other_action_mode(model, tmp_path):
     cfg = (model / "config.yaml").read_text()
     assert "action_mode: absolute" in cfg
     (model / "config.yaml").write_text(cfg.replace("action_mode: absolute", "action_mode: extended"))
-    assert_one_line_exit_2(evaluate(f"sb3:{model}", tmp_path / "o"), "action")
+    assert_one_line_exit_2(evaluate(f"sb3:{model}", tmp_path / "o"), "action", str(model))
 
 
 # --------------------------------------------------------------------------- ray

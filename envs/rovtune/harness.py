@@ -231,11 +231,14 @@ def run_batch(suite, policy, episodes: Sequence[int], threads: int | None = None
     try:
         obs = eng.reset(seeds)
         scen = eng.scenarios()
-        if gains is not None:
-            used = np.ascontiguousarray(gains, dtype=np.float64)
-            eng.run_gains(used)
-        else:
-            used = _decision_loop(eng, policy, obs)
+        try:
+            if gains is not None:
+                used = np.ascontiguousarray(gains, dtype=np.float64)
+                eng.run_gains(used)
+            else:
+                used = _decision_loop(eng, policy, obs)
+        except rt.ActionError as e:  # the policy's gains or actions: name the policy (and its file)
+            raise HarnessError(f"policy {policy.spec}: {e}") from None
         if not eng.done().all():
             raise RuntimeError(f"episodes {episodes[0]}..{episodes[-1]} did not end (engine bug?)")
         mets = eng.episode_metrics()
@@ -602,10 +605,15 @@ def _evaluate_locked(suite, policy, outdir: Path, *, batch_size, threads, backen
         log(f"resume: {len(done)} of {n} episodes already done, {len(pending)} to go")
 
     def on_done(eps: list[int], lines: list[str]) -> None:
-        with open(part_path, "ab") as f:
-            f.write("".join(lines).encode())
-            f.flush()
-            os.fsync(f.fileno())
+        try:
+            with open(part_path, "ab") as f:
+                f.write("".join(lines).encode())
+                f.flush()
+                os.fsync(f.fileno())
+        except OSError as e:
+            if e.filename is None:
+                e.filename = str(part_path)  # a full disk: say where
+            raise
         for ep, line in zip(eps, lines):
             done[ep] = line
         bar.update(len(eps))
