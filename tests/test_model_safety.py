@@ -148,6 +148,7 @@ def test_shipped_models_load_by_name_without_any_unpickling(monkeypatch, tmp_pat
 
 
 @pytest.mark.parametrize("text, key", [
+    ("dict(net_arch=th.os.system('touch {m}'))", "policy_kwargs"),  # ran the command before the fix
     ("__import__('os').system('touch {m}')", "policy_kwargs"),
     ("dict(net_arch=[64], activation_fn=__import__('os').system('touch {m}'))", "policy_kwargs"),
     ("dict(activation_fn=os.system)", "policy_kwargs"),
