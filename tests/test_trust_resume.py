@@ -270,3 +270,30 @@ def test_compare_rerun_removes_stale_plots_and_policy_folders(suite_file, tmp_pa
     assert not (out / "oracle_8").exists()
     assert not (out / "pid" / "iae_by_current.png").exists()
     assert (out / "mine.txt").exists() and (out / "comparison.md").exists()
+
+
+def test_reproduce_rerun_without_plots_removes_the_figures(tmp_path):
+    from rovtune.reproduce import FIGURES, reproduce
+
+    reproduce(tmp_path, plots=True)
+    assert all((tmp_path / f).exists() for f in FIGURES)
+    (tmp_path / "mine.png").write_bytes(b"x")
+    reproduce(tmp_path, plots=False)
+    assert not any((tmp_path / f).exists() for f in FIGURES)
+    assert (tmp_path / "metrics.json").exists() and (tmp_path / "mine.png").exists()
+
+
+def test_failed_plot_write_leaves_no_tmp(tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    from rovtune import plots
+
+    def broken_savefig(self, fname, *a, **kw):
+        with open(fname, "wb") as f:
+            f.write(b"half a png")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", broken_savefig)
+    with pytest.raises(OSError):
+        plots.convergence({"cma": ([1, 2], [3.0, 2.0])}, tmp_path / "c.png")
+    assert list(tmp_path.iterdir()) == []

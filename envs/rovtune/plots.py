@@ -26,9 +26,15 @@ _STYLE = {"fuzzy": dict(color="C0", linestyle="-", linewidth=1.6, label="hybrid 
 def _save(fig, path) -> None:
     fig.tight_layout()
     tmp = f"{path}.tmp.png"
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        fig.savefig(tmp, dpi=120)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)  # a failed write (full disk) leaves no temporary file
+        raise
+    finally:
+        plt.close(fig)
 
 
 # --------------------------------------------------------------------------- paper figures

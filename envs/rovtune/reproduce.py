@@ -77,22 +77,40 @@ def table(results: dict) -> str:
     return "\n".join(lines)
 
 
+#: The figures :func:`rovtune.plots.paper_figures` writes.
+FIGURES = ("fig2_trajectory.png", "fig3_position_error.png", "fig4_heading.png", "fig5_velocity.png")
+#: The manifest of a reproduce folder (the files the last run wrote; the next run removes them).
+MANIFEST = "manifest.json"
+
+
 def reproduce(out: str | os.PathLike, *, plots: bool = True) -> dict:
-    """Run both controllers, write metrics and figures to ``out``; return the metrics."""
+    """Run both controllers, write metrics and figures to ``out``; return the metrics. The
+    folder is locked for the run; the files of the previous run's manifest are removed first
+    (no stale figures beside new metrics with ``plots=False``)."""
     from rovtune.harness import write_json
+    from rovtune.outputs import output_lock, read_json_object, remove_outputs
 
-    outdir = Path(out)
-    outdir.mkdir(parents=True, exist_ok=True)
-    traces = run_paper()
-    results = {c: json_metrics(tr["metrics"]) for c, tr in traces.items()}
-    write_json(outdir / "metrics.json", results)
-    if plots:
-        import numpy as np
+    with output_lock(out) as outdir:
+        try:
+            old = read_json_object(outdir / MANIFEST)
+        except (OSError, ValueError):
+            old = None
+        if old is not None and isinstance(old.get("outputs"), list):
+            remove_outputs(outdir, old["outputs"])
+        elif (outdir / "metrics.json").exists():  # an older version's folder
+            remove_outputs(outdir, FIGURES)
+        planned = [MANIFEST, "metrics.json", *(FIGURES if plots else ())]
+        write_json(outdir / MANIFEST, {"command": "reproduce", "outputs": planned})
+        traces = run_paper()
+        results = {c: json_metrics(tr["metrics"]) for c, tr in traces.items()}
+        write_json(outdir / "metrics.json", results)
+        if plots:
+            import numpy as np
 
-        from rovtune import plots as P
+            from rovtune import plots as P
 
-        tr = {c: {k: np.asarray(v) for k, v in t.items() if k != "metrics"} for c, t in traces.items()}
-        P.paper_figures(tr, paper_path(), outdir)
+            tr = {c: {k: np.asarray(v) for k, v in t.items() if k != "metrics"} for c, t in traces.items()}
+            P.paper_figures(tr, paper_path(), outdir)
     return results
 
 
