@@ -297,3 +297,24 @@ def test_failed_plot_write_leaves_no_tmp(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         plots.convergence({"cma": ([1, 2], [3.0, 2.0])}, tmp_path / "c.png")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_lock_refuses_another_thread_of_the_same_process(tmp_path):
+    import threading
+
+    errors = []
+
+    def other():
+        try:
+            with output_lock(tmp_path / "o"):
+                pass
+        except OutputError as e:
+            errors.append(str(e))
+
+    with output_lock(tmp_path / "o"):
+        t = threading.Thread(target=other)
+        t.start()
+        t.join()
+    assert errors and "another thread" in errors[0]
+    with output_lock(tmp_path / "o"):  # free again
+        pass

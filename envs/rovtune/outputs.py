@@ -6,8 +6,9 @@
   on POSIX) on ``OUT/.rovtune.lock`` for as long as a command writes into ``OUT``. The
   holder's pid, host and command are in ``OUT/.rovtune.lock.holder.json``, so a second
   process fails at once with :class:`OutputError` naming the folder and the holder. The
-  lock is re-entrant within a process (the CLI takes it, then ``evaluate`` takes it again)
-  and released by the OS when the process dies.
+  lock is re-entrant within a thread (the CLI takes it, then ``evaluate`` takes it again;
+  another thread of the same process is refused like another process) and released by the
+  OS when the process dies.
 * :func:`remove_outputs`: delete the files a previous run listed in its manifest (and only
   those), so that a rerun never leaves stale outputs beside new results.
 * :func:`sha256_text` / :func:`sha256_file`: the content digests of run identities.
@@ -196,9 +197,13 @@ def output_lock(folder: str | os.PathLike, command: str | None = None) -> Iterat
     key = os.path.realpath(folder)
     with _held_guard:
         entry = _held.get(key)
-        if entry is not None:
+        if entry is not None and entry[2] == threading.get_ident():
             entry[1] += 1
-    if entry is not None:  # re-entrant within this process
+    if entry is not None and entry[2] != threading.get_ident():
+        _remove_created(created)
+        raise OutputError(f"{folder} is in use by another thread of this process; "
+                          "wait for it to finish or use another folder")
+    if entry is not None:  # re-entrant within this thread
         try:
             yield folder
         finally:
@@ -216,7 +221,7 @@ def output_lock(folder: str | os.PathLike, command: str | None = None) -> Iterat
     except OSError as e:
         _remove_created(created)
         raise OutputError(f"cannot lock the output folder {folder}: {e.strerror or e}") from None
-    entry = [lock, 1]
+    entry = [lock, 1, threading.get_ident()]
     with _held_guard:
         _held[key] = entry
     holder = Path(key) / HOLDER_NAME
