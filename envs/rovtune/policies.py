@@ -28,6 +28,11 @@ Policies are built from spec strings with :func:`make_policy`::
     oracle[:BUDGET]               per-episode best constant K, lambda, Ge, Gu (CMA-ES with
                                   knowledge of the episode, BUDGET simulations per episode)
     oracle-ext[:BUDGET]           the same, also searching k_N and psi_l
+    oracle-schedule[:PHASES[:BUDGET]]
+    oracle-schedule-ext[:PHASES[:BUDGET]]
+                                  per-episode clairvoyant piecewise-constant schedule (PHASES
+                                  equal phases, CMA-ES started at the oracle constant,
+                                  :mod:`rovtune.oracle_schedule`)
     sb3:FOLDER | sb3:NAME         a trained stable-baselines3 model folder in the safe format
                                   (:mod:`rovtune.model_io`), or a model shipped with the
                                   package by name (``sb3:ppo_fuzzy_tuner``, :mod:`rovtune.zoo`);
@@ -1019,7 +1024,8 @@ def parse_policy_list(text: str) -> list[tuple[str, str]]:
     return out
 
 
-KINDS = ("paper", "pid", "optimized", "schedule", "oracle", "oracle-ext", "sb3", "policy")
+KINDS = ("paper", "pid", "optimized", "schedule", "oracle", "oracle-ext", "oracle-schedule",
+         "oracle-schedule-ext", "sb3", "policy")
 
 SCHEDULE_FORMS = ("schedule (the shipped table), schedule:TABLE.json, schedule:TABLE.toml, "
                   "schedule:FILE.py:FUNCTION, schedule:MODULE:FUNCTION")
@@ -1083,6 +1089,10 @@ def make_policy(spec: str, *, trust: bool = False) -> Policy:
         if not arg or _split_code_target(arg) is None:
             raise PolicyError(f"{spec}: accepted forms: {POLICY_FORMS}")
         return CodePolicy(arg, spec=spec)
+    if kind in ("oracle-schedule", "oracle-schedule-ext"):
+        from rovtune.oracle_schedule import parse_spec
+
+        return parse_spec(kind, arg, spec)
     if kind in ("oracle", "oracle-ext"):
         budget = ORACLE_BUDGET
         if arg:
