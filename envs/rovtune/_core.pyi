@@ -126,7 +126,8 @@ class Suite:
     def sample(self, seed: int, episode: int = 0) -> dict[str, float]:
         """The scenario parameters (``SCENARIO_NAMES``) episode ``episode`` of a stream
         seeded with ``seed`` would get (``speed_step_time`` is NaN when the speed does not
-        step)."""
+        step). Any ``episode`` in ``[0, 2**64)`` is drawn directly; out-of-range seeds or
+        episodes are ``ConfigError`` (a ``ValueError``) naming the value."""
     @property
     def vehicle(self) -> Vehicle: ...
 
@@ -151,6 +152,17 @@ class Engine:
 
     ``reset`` and ``step`` return fresh copies by default; with ``copy=False`` they return the
     engine's own buffers, allocated once and overwritten by the next call (zero-copy).
+
+    Memory is checked before anything is allocated: a batch that does not fit (state, scenario
+    records, path buffers for the suite's longest path, output buffers; see
+    ``docs/CONVENTIONS.md``, "Memory") raises ``MemoryError`` naming the bytes needed
+    (``ROVTUNE_MEMORY_LIMIT``, a byte count, caps what counts as available).
+
+    Long calls stop on Ctrl-C with ``KeyboardInterrupt`` (signals are checked between groups
+    of blocks): an interrupted ``run_gains`` leaves every env at a control-period boundary and
+    a second ``run_gains`` finishes with the same results; after an interrupted ``step`` or
+    ``reset`` some envs have advanced and others not, and ``step`` raises ``StateError`` until
+    a ``reset`` completes.
     """
 
     def __init__(
@@ -279,4 +291,9 @@ def trace_episode(
     per-sample trace (``TRACE_NAMES``: ``t, x, y, psi, u, v, r, s, l_t, l_n, psi_sf,
     kappa, beta, psi_ws, psi_a, heading_error, e_dot, integral, o, rudder, tau_x, V_t,
     current_x, current_y, u_cmd``, one value per recorded control period, sampled before
-    integrating) plus ``metrics`` (a dict of floats, ``METRIC_NAMES``)."""
+    integrating) plus ``metrics`` (a dict of floats, ``METRIC_NAMES``).
+
+    Episode ``episode`` of stream ``seed`` is drawn directly from ``(seed, episode)``: any
+    index in ``[0, 2**64)`` costs the same. A negative or too large ``seed``/``episode`` is a
+    ``ConfigError`` (a ``ValueError``); a trace that does not fit in memory is
+    ``MemoryError``; Ctrl-C stops a long trace with ``KeyboardInterrupt``."""

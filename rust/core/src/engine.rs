@@ -27,6 +27,78 @@ use crate::Real;
 /// Blocks per parallel task.
 pub const CHUNK_BLOCKS: usize = 64 / W;
 
+/// Control periods (per worker thread) a polled call simulates between two polls (a few tens
+/// of milliseconds of work): see [`Engine::step_polled`].
+pub const POLL_PERIODS: u64 = 1 << 21;
+
+/// Periods a lane of [`Engine::run_gains_polled`] advances between two polls at most.
+pub const POLL_SLICE: u64 = 1 << 16;
+
+/// Names of the per-sample values of [`Engine::trace_rows`] (one row per control period).
+pub const TRACE_NAMES: [&str; 25] = [
+    "t", "x", "y", "psi", "u", "v", "r", "s", "l_t", "l_n", "psi_sf", "kappa", "beta", "psi_ws", "psi_a", "heading_error", "e_dot",
+    "integral", "o", "rudder", "tau_x", "V_t", "current_x", "current_y", "u_cmd",
+];
+/// Values per trace row.
+pub const TRACE_DIM: usize = TRACE_NAMES.len();
+
+/// Bytes an engine of `n` environments of `suite` needs: the block state, the scenario
+/// records, each environment's path buffer sized for the suite's longest path, and the
+/// caller's per-step buffers (observations and final observations, rewards, end flags, the
+/// input copy of the binding). Saturates at `u64::MAX`.
+pub fn bytes_needed(suite: &Suite, n: usize) -> u64 {
+    let nb = n.div_ceil(W) as u128;
+    let block = std::mem::size_of::<Block>() as u128;
+    let record = std::mem::size_of::<Scenario>() as u128 + suite.max_pieces() as u128 * std::mem::size_of::<crate::path::Piece>() as u128;
+    let io = (2 * OBS_DIM * std::mem::size_of::<f32>() + std::mem::size_of::<f32>() + 2 + NUM_GAINS * std::mem::size_of::<Real>()) as u128;
+    let total = nb * block + nb * W as u128 * record + n as u128 * io;
+    total.min(u64::MAX as u128) as u64
+}
+
+/// Bytes this process can still allocate: `ROVTUNE_MEMORY_LIMIT` (a byte count) when set,
+/// else `MemAvailable + SwapFree` of `/proc/meminfo` (Linux), else unknown (`None`).
+pub fn memory_available() -> Option<u64> {
+    if let Ok(v) = std::env::var("ROVTUNE_MEMORY_LIMIT") {
+        if let Ok(x) = v.trim().parse::<f64>() {
+            if x >= 0.0 {
+                return Some(x.min(u64::MAX as f64) as u64);
+            }
+        }
+    }
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let field = |name: &str| -> Option<u64> {
+        let line = text.lines().find(|l| l.starts_with(name))?;
+        let kb: u64 = line[name.len()..].trim().trim_end_matches("kB").trim().parse().ok()?;
+        Some(kb.saturating_mul(1024))
+    };
+    Some(field("MemAvailable:")?.saturating_add(field("SwapFree:").unwrap_or(0)))
+}
+
+fn gib(bytes: u64) -> f64 {
+    bytes as f64 / (1u64 << 30) as f64
+}
+
+/// Refuse a request of `need` bytes that cannot fit ([`Error::Memory`]); `what` names it.
+pub fn check_memory(what: &str, need: u64) -> Result<()> {
+    match memory_available() {
+        Some(avail) if need > avail => Err(Error::Memory {
+            needed: need,
+            msg: format!("{what} needs {need} bytes ({:.2} GiB) but only {avail} bytes ({:.2} GiB) are available", gib(need), gib(avail)),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// A vector of `len` copies of `value`, allocated fallibly (an allocation failure is an
+/// [`Error::Memory`], never an abort).
+pub fn try_vec<T: Clone>(len: usize, value: T, what: &str) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    let bytes = (len as u128 * std::mem::size_of::<T>() as u128).min(u64::MAX as u128) as u64;
+    v.try_reserve_exact(len).map_err(|e| Error::Memory { needed: bytes, msg: format!("{what}: cannot allocate {bytes} bytes ({:.2} GiB): {e}", gib(bytes)) })?;
+    v.resize(len, value);
+    Ok(v)
+}
+
 /// Observation entries (names; see the environment docs for scales).
 pub const OBS_NAMES: [&str; 28] = [
     "cross_track",
@@ -275,6 +347,9 @@ pub struct Engine {
     ctx: Ctx,
     seeded: bool,
     closed: bool,
+    /// A polled `step` or `reset` stopped part way through the batch (see
+    /// [`Engine::step_polled`]): `step` refuses until the next complete `reset`.
+    interrupted: bool,
     control_steps: u64,
 }
 
@@ -304,6 +379,7 @@ impl Engine {
             }
         }
         let map = ActionMap::new(cfg.action_mode, cfg.ranges, cfg.residual_scale)?;
+        check_memory(&format!("<engine>: num_envs = {n} of suite `{}`", suite.name), bytes_needed(&suite, n))?;
         let threads = cfg.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
         let pool = if threads > 1 {
             Some(
@@ -319,8 +395,9 @@ impl Engine {
         let nb = n.div_ceil(W);
         let ctx = Ctx::new(suite.control_period, suite.substeps, cfg.controller);
         let vehicles = vec![suite.vehicle.clone()];
-        let blocks = vec![Block::default(); nb];
+        let blocks = try_vec(nb, Block::default(), "<engine>: state")?;
         let fresh = Scenario { last_metrics: [Real::NAN; kernel::NUM_METRICS], gains: PAPER_GAINS, ..Scenario::default() };
+        let scen = try_vec(nb * W, fresh, "<engine>: scenario records")?;
         Ok(Engine {
             cfg,
             map,
@@ -329,13 +406,14 @@ impl Engine {
             suite_vehicle: 0,
             n,
             blocks,
-            scen: vec![fresh; nb * W],
+            scen,
             pool,
             pool_pid: std::process::id(),
             threads,
             ctx,
             seeded: false,
             closed: false,
+            interrupted: false,
             control_steps: 0,
         })
     }
@@ -480,11 +558,44 @@ impl Engine {
     /// Start new episodes in the envs selected by `mask` (all if `None`). With `seeds`, env i
     /// restarts its stream at episode 0 with `seeds[i]`; without, it goes on to its next episode.
     pub fn reset(&mut self, seeds: Option<&[u64]>, mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()> {
+        self.reset_polled(seeds, None, mask, obs, &mut || false, usize::MAX).map(|_| ())
+    }
+
+    /// [`Engine::reset`] that starts env i at episode `episodes[i]` of stream `seeds[i]` (the
+    /// episode is drawn directly from `(seed, episode)`: any index costs the same).
+    pub fn reset_episodes(&mut self, seeds: &[u64], episodes: &[u64], mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()> {
+        self.reset_polled(Some(seeds), Some(episodes), mask, obs, &mut || false, usize::MAX).map(|_| ())
+    }
+
+    /// Chunks per poll when each env of the call runs `periods` control periods.
+    pub fn chunks_per_poll(&self, periods: u64) -> usize {
+        let per_chunk = (CHUNK_BLOCKS * W) as u64 * periods.max(1);
+        ((POLL_PERIODS * self.threads() as u64) / per_chunk).max(1) as usize
+    }
+
+    /// [`Engine::reset`] / [`Engine::reset_episodes`] in groups of `group` chunks, asking
+    /// `poll()` between groups whether to stop. Returns `Ok(false)` when `poll` stopped it:
+    /// the envs of the groups done are reset, the others are not, and [`Engine::step`]
+    /// refuses until a reset completes.
+    pub fn reset_polled(
+        &mut self,
+        seeds: Option<&[u64]>,
+        episodes: Option<&[u64]>,
+        mask: Option<&[bool]>,
+        obs: &mut [f32],
+        poll: &mut dyn FnMut() -> bool,
+        group: usize,
+    ) -> Result<bool> {
         self.check_open()?;
         let n = self.n;
         if let Some(s) = seeds {
             if s.len() != n {
                 return Err(Error::action("seeds", format!("expected {n} seeds, got {}", s.len())));
+            }
+        }
+        if let Some(e) = episodes {
+            if e.len() != n || seeds.is_none() {
+                return Err(Error::action("episodes", format!("expected {n} episode indices (with seeds), got {}", e.len())));
             }
         }
         if let Some(m) = mask {
@@ -499,7 +610,7 @@ impl Engine {
         self.seeded = true;
         let obs_ptr = SyncPtr(obs.as_mut_ptr());
         let (sh, pool, blocks, scen) = self.parts();
-        for_chunks(pool, blocks, scen, |ci, blocks, scen| {
+        let complete = for_chunks_polled(pool, blocks, scen, group, poll, |ci, blocks, scen| {
             let obs = obs_ptr;
             for (bi, b) in blocks.iter_mut().enumerate() {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
@@ -509,7 +620,7 @@ impl Engine {
                         continue;
                     }
                     let (seed, episode) = match seeds {
-                        Some(s) => (s[i], 0),
+                        Some(s) => (s[i], episodes.map_or(0, |e| e[i])),
                         None if first => (i as u64, 0),
                         None => (scen[bi * W + l].seed, scen[bi * W + l].episode + 1),
                     };
@@ -525,7 +636,8 @@ impl Engine {
                 }
             }
         });
-        Ok(())
+        self.interrupted = !complete;
+        Ok(complete)
     }
 
     fn validate_input(&self, input: Input) -> Result<()> {
@@ -555,9 +667,22 @@ impl Engine {
     /// One decision step: apply `input`, simulate `decision_periods` control periods, write
     /// observations, rewards and end flags. Invalid input changes nothing.
     pub fn step(&mut self, input: Input, out: Outputs) -> Result<()> {
+        self.step_polled(input, out, &mut || false, usize::MAX).map(|_| ())
+    }
+
+    /// [`Engine::step`] in groups of `group` chunks ([`Engine::chunks_per_poll`]), asking
+    /// `poll()` between groups whether to stop (the binding checks for Ctrl-C there). Returns
+    /// `Ok(false)` when stopped: the envs of the groups done have advanced by the decision and
+    /// the others have not, their outputs are only partly written, and `step` refuses with
+    /// [`Error::State`] until a [`Engine::reset`] completes. The results of a complete call do
+    /// not depend on `group`.
+    pub fn step_polled(&mut self, input: Input, out: Outputs, poll: &mut dyn FnMut() -> bool, group: usize) -> Result<bool> {
         self.check_open()?;
         if !self.seeded {
             return Err(Error::State("step() before reset()".into()));
+        }
+        if self.interrupted {
+            return Err(Error::State("an earlier step() or reset() was interrupted part way through the batch: call reset() (with seeds to restart the streams) before stepping again".into()));
         }
         self.check_out(&out)?;
         self.validate_input(input)?;
@@ -571,7 +696,7 @@ impl Engine {
         let act_dim = self.act_dim();
         let periods = AtomicU64::new(0);
         let (sh, pool, blocks, scen) = self.parts();
-        for_chunks(pool, blocks, scen, |ci, blocks, scen| {
+        let complete = for_chunks_polled(pool, blocks, scen, group, poll, |ci, blocks, scen| {
             let p = &ptrs;
             let mut done = 0;
             for (bi, b) in blocks.iter_mut().enumerate() {
@@ -599,20 +724,51 @@ impl Engine {
             periods.fetch_add(done, Ordering::Relaxed);
         });
         self.control_steps += periods.into_inner();
-        Ok(())
+        self.interrupted = !complete;
+        Ok(complete)
     }
 
     /// Hold `gains` (`num_envs * NUM_GAINS`) fixed and run every running env to the end of its
     /// episode (no autoreset). Invalid gains change nothing.
     pub fn run_gains(&mut self, gains: &[Real]) -> Result<()> {
+        self.run_gains_polled(gains, u64::MAX, &mut || false, usize::MAX).map(|_| ())
+    }
+
+    /// [`Engine::run_gains`] in passes: each pass advances every running env by at most
+    /// `slice` control periods, in groups of `group` chunks, and `poll()` is asked between
+    /// groups whether to stop. Returns `Ok(false)` when stopped: every env is at the boundary
+    /// of a control period (no half-done period), and calling `run_gains` again with the same
+    /// gains finishes the episodes with the same results as an uninterrupted call (which do
+    /// not depend on `slice` or `group` either).
+    pub fn run_gains_polled(&mut self, gains: &[Real], slice: u64, poll: &mut dyn FnMut() -> bool, group: usize) -> Result<bool> {
         self.check_open()?;
         if !self.seeded {
             return Err(Error::State("run_gains() before reset()".into()));
         }
         self.validate_input(Input::Gains(gains))?;
+        if slice == 0 {
+            return Err(Error::action("slice", "must be >= 1"));
+        }
+        loop {
+            let (done, complete) = self.run_gains_pass(gains, slice, poll, group);
+            if !complete {
+                return Ok(false);
+            }
+            if done {
+                return Ok(true);
+            }
+            if poll() {
+                return Ok(false);
+            }
+        }
+    }
+
+    /// One pass of [`Engine::run_gains_polled`]: (every env done, pass complete).
+    fn run_gains_pass(&mut self, gains: &[Real], slice: u64, poll: &mut dyn FnMut() -> bool, group: usize) -> (bool, bool) {
         let periods = AtomicU64::new(0);
+        let left = std::sync::atomic::AtomicBool::new(false);
         let (sh, pool, blocks, scen) = self.parts();
-        for_chunks(pool, blocks, scen, |ci, blocks, scen| {
+        let complete = for_chunks_polled(pool, blocks, scen, group, poll, |ci, blocks, scen| {
             let mut done = 0;
             for (bi, b) in blocks.iter_mut().enumerate() {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
@@ -625,15 +781,21 @@ impl Engine {
                         running[l] = true;
                     }
                 }
+                if !running.iter().any(|r| *r) {
+                    continue;
+                }
                 let k0 = b.k;
                 let c = Coeffs::gather(sh.vehicles, b, sc);
-                run_block(b, sc, &c, &sh.ctx, &mut running);
+                run_block(b, sc, &c, &sh.ctx, &mut running, slice);
                 done += periods_since(b, &k0);
+                if running.iter().any(|r| *r) {
+                    left.store(true, Ordering::Relaxed);
+                }
             }
             periods.fetch_add(done, Ordering::Relaxed);
         });
         self.control_steps += periods.into_inner();
-        Ok(())
+        (!left.into_inner() && complete, complete)
     }
 
     /// Per-env view of the blocks: `f(env, block, lane, scenario)`.
@@ -727,6 +889,71 @@ impl Engine {
     }
 }
 
+impl Engine {
+    /// One row of [`TRACE_NAMES`] values per control period of env `env`'s episode until it
+    /// ends, with fixed `gains`; `poll()` is asked every [`POLL_SLICE`] periods whether to
+    /// stop (`Ok(None)`: the env is left at a period boundary). The rows' memory is checked
+    /// before anything is allocated ([`Error::Memory`]).
+    pub fn trace_rows(&mut self, env: usize, gains: &[Real], poll: &mut dyn FnMut() -> bool) -> Result<Option<Vec<[Real; TRACE_DIM]>>> {
+        check_gains(gains, env)?;
+        if env >= self.n {
+            return Err(Error::action("env", format!("must be < num_envs = {}, got {env}", self.n)));
+        }
+        let (bi, l) = (env / W, env % W);
+        let left = (self.scen[env].consts.n_total - self.blocks[bi].k[l]).max(0.0) as u64;
+        // the rows here and the caller's copy of them
+        check_memory("the trace", left.saturating_mul(2 * (TRACE_DIM * std::mem::size_of::<Real>()) as u64))?;
+        let mut rows = Vec::new();
+        rows.try_reserve_exact(left as usize).map_err(|e| Error::Memory { needed: left * (TRACE_DIM * 8) as u64, msg: format!("the trace: {e}") })?;
+        let (sh, _, blocks, scen) = self.parts();
+        let b = &mut blocks[bi];
+        set_gains(b, l, &mut scen[bi * W + l], gains, &sh);
+        let sc = &scen[bi * W..bi * W + W];
+        let c = Coeffs::gather(sh.vehicles, b, sc);
+        let mut running = [false; W];
+        running[l] = !b.done[l];
+        let mut smp = Sample::default();
+        let t = sh.ctx.t;
+        while running[l] {
+            if rows.len() as u64 % POLL_SLICE == POLL_SLICE - 1 && poll() {
+                return Ok(None);
+            }
+            let (k, x, y, psi, u, v, r, s) = (b.k[l], b.x[l], b.y[l], b.psi[l], b.u[l], b.v[l], b.r[l], b.s[l]);
+            kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
+            let m = &smp;
+            rows.push([
+                k * t,
+                x,
+                y,
+                psi,
+                u,
+                v,
+                r,
+                s,
+                m.l_t[l],
+                m.l_n[l],
+                m.psi_sf[l],
+                m.kappa[l],
+                math::wrap(m.psi_ws[l] + m.psi_sf[l] - psi),
+                m.psi_ws[l],
+                m.psi_a[l],
+                m.e[l],
+                m.e_dot[l],
+                b.integ[l],
+                m.o[l],
+                m.d[l],
+                m.tau_x[l],
+                m.vt[l],
+                m.vcx[l],
+                m.vcy[l],
+                m.u_cmd[l],
+            ]);
+            running[l] = !b.done[l];
+        }
+        Ok(Some(rows))
+    }
+}
+
 /// Run `f(chunk index, blocks, scenarios)` on every chunk, on the pool when there is one,
 /// serially otherwise: one code path for both.
 fn for_chunks<F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [Scenario], f: F)
@@ -739,6 +966,31 @@ where
         }),
         None => blocks.chunks_mut(CHUNK_BLOCKS).zip(scen.chunks_mut(CHUNK_BLOCKS * W)).enumerate().for_each(|(i, (b, s))| f(i, b, s)),
     }
+}
+
+/// [`for_chunks`] in groups of `group` chunks with `poll()` asked between groups (never with
+/// a single group); `false` when `poll` stopped it. Chunk indices are global, so the work of
+/// each chunk does not depend on the grouping.
+fn for_chunks_polled<F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [Scenario], group: usize, poll: &mut dyn FnMut() -> bool, f: F) -> bool
+where
+    F: Fn(usize, &mut [Block], &mut [Scenario]) + Sync + Send,
+{
+    let nchunks = blocks.len().div_ceil(CHUNK_BLOCKS);
+    if group >= nchunks {
+        for_chunks(pool, blocks, scen, f);
+        return true;
+    }
+    let f = &f;
+    let mut first = 0;
+    for (bg, sg) in blocks.chunks_mut(group * CHUNK_BLOCKS).zip(scen.chunks_mut(group * CHUNK_BLOCKS * W)) {
+        if first > 0 && poll() {
+            return false;
+        }
+        let off = first;
+        for_chunks(pool, bg, sg, move |ci, b, s| f(off + ci, b, s));
+        first += group;
+    }
+    true
 }
 
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -995,13 +1247,15 @@ dispatch!(
 
 dispatch!(
     /// Run the running lanes of a block to the end of their episodes.
-    fn run_block / run_block_impl(b: &mut Block, sc: &[Scenario], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W]) -> ()
+    fn run_block / run_block_impl(b: &mut Block, sc: &[Scenario], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W], max_periods: u64) -> ()
 );
 
 #[inline(always)]
-fn run_block_impl(b: &mut Block, sc: &[Scenario], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W]) {
+fn run_block_impl(b: &mut Block, sc: &[Scenario], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W], max_periods: u64) {
     let mut smp = Sample::default();
-    while running.iter().any(|r| *r) {
+    let mut left = max_periods;
+    while left > 0 && running.iter().any(|r| *r) {
+        left -= 1;
         kernel::period(b, sc, c, ctx, running, &mut smp);
         for l in 0..W {
             running[l] = running[l] && !b.done[l];

@@ -38,6 +38,14 @@ pub enum Error {
     /// The call is not valid in the current state.
     #[error("{0}")]
     State(String),
+    /// Not enough memory for the request (refused before allocating anything big).
+    #[error("{msg}")]
+    Memory {
+        /// Bytes the request needs.
+        needed: u64,
+        /// What needs them and what is available.
+        msg: String,
+    },
     /// A file could not be read.
     #[error("{path}: {msg}")]
     Io {

@@ -8,12 +8,12 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyTuple};
 use rovtune_core::control::{ActionMode, Controller, GAIN_NAMES, NUM_GAINS};
-use rovtune_core::engine::{Autoreset, Input, Outputs, RewardWeights, OBS_DIM};
+use rovtune_core::engine::{Autoreset, Input, Outputs, RewardWeights, OBS_DIM, POLL_SLICE};
 use rovtune_core::kernel::{metrics_of, METRIC_NAMES};
 use rovtune_core::suite::SCENARIO_NAMES;
 use rovtune_core::{Engine, EngineConfig};
 
-use crate::errors::{action_err, config_err, IntoPy};
+use crate::errors::{action_err, config_err, signal_poll, IntoPy};
 use crate::objects::PySuite;
 
 /// N environments of one suite, stepped together in Rust.
@@ -73,6 +73,12 @@ fn read_matrix(obj: &Bound<'_, PyAny>, name: &str, rows: usize, cols: usize, out
     Ok(())
 }
 
+/// `numpy.zeros(shape, dtype)`: a failed allocation is numpy's `MemoryError` (never a panic).
+fn np_zeros<'py, T: numpy::Element, D: numpy::ndarray::Dimension>(py: Python<'py>, shape: Vec<usize>, dtype: &str) -> PyResult<Py<numpy::PyArray<T, D>>> {
+    let a = py.import("numpy")?.call_method1("zeros", (PyTuple::new(py, shape)?, dtype))?;
+    Ok(a.cast_into::<numpy::PyArray<T, D>>()?.unbind())
+}
+
 fn dict_f64(d: &Bound<'_, PyDict>, key: &str, vals: Vec<f64>, n: usize, cols: usize) -> PyResult<()> {
     let py = d.py();
     let a = PyArray1::from_vec(py, vals);
@@ -82,6 +88,19 @@ fn dict_f64(d: &Bound<'_, PyDict>, key: &str, vals: Vec<f64>, n: usize, cols: us
         d.set_item(key, a)?;
     }
     Ok(())
+}
+
+/// Control periods a reset of one env is counted as when sizing the groups between polls (a
+/// path build and a scenario draw).
+const RESET_PERIODS: u64 = 64;
+
+/// `Ok` for a complete polled call, else the error of the signal handler that stopped it.
+fn interrupted(complete: bool, err: Option<PyErr>) -> PyResult<()> {
+    match (complete, err) {
+        (true, _) => Ok(()),
+        (false, Some(e)) => Err(e),
+        (false, None) => Err(crate::errors::state_err("the call was interrupted")),
+    }
 }
 
 impl PyEngine {
@@ -156,15 +175,17 @@ impl PyEngine {
         }
         let inner = Engine::new(suite.inner.clone(), num_envs, cfg).py_err()?;
         let n = num_envs;
+        let mut input = Vec::new();
+        input.try_reserve_exact(n * NUM_GAINS).map_err(|_| pyo3::exceptions::PyMemoryError::new_err(format!("<engine>: cannot allocate the input buffer of {n} envs")))?;
         Ok(PyEngine {
             inner,
             kwargs: kwargs.unbind(),
-            obs: PyArray2::zeros(py, [n, OBS_DIM], false).unbind(),
-            final_obs: PyArray2::zeros(py, [n, OBS_DIM], false).unbind(),
-            reward: PyArray1::zeros(py, n, false).unbind(),
-            term: PyArray1::from_vec(py, vec![false; n]).unbind(),
-            trunc: PyArray1::from_vec(py, vec![false; n]).unbind(),
-            input: Vec::with_capacity(n * NUM_GAINS),
+            obs: np_zeros(py, vec![n, OBS_DIM], "float32")?,
+            final_obs: np_zeros(py, vec![n, OBS_DIM], "float32")?,
+            reward: np_zeros(py, vec![n], "float32")?,
+            term: np_zeros(py, vec![n], "bool")?,
+            trunc: np_zeros(py, vec![n], "bool")?,
+            input,
             warned_fork: false,
         })
     }
@@ -198,28 +219,29 @@ impl PyEngine {
     }
 
     /// Replace any output buffer a caller made read-only (or otherwise unwritable) by a fresh one.
-    fn ensure_writable(&mut self, py: Python<'_>) {
+    fn ensure_writable(&mut self, py: Python<'_>) -> PyResult<()> {
         let n = self.inner.num_envs();
         if self.obs.bind(py).try_readwrite().is_err() {
-            self.obs = PyArray2::zeros(py, [n, OBS_DIM], false).unbind();
+            self.obs = np_zeros(py, vec![n, OBS_DIM], "float32")?;
         }
         if self.final_obs.bind(py).try_readwrite().is_err() {
-            self.final_obs = PyArray2::zeros(py, [n, OBS_DIM], false).unbind();
+            self.final_obs = np_zeros(py, vec![n, OBS_DIM], "float32")?;
         }
         if self.reward.bind(py).try_readwrite().is_err() {
-            self.reward = PyArray1::zeros(py, n, false).unbind();
+            self.reward = np_zeros(py, vec![n], "float32")?;
         }
         if self.term.bind(py).try_readwrite().is_err() {
-            self.term = PyArray1::from_vec(py, vec![false; n]).unbind();
+            self.term = np_zeros(py, vec![n], "bool")?;
         }
         if self.trunc.bind(py).try_readwrite().is_err() {
-            self.trunc = PyArray1::from_vec(py, vec![false; n]).unbind();
+            self.trunc = np_zeros(py, vec![n], "bool")?;
         }
+        Ok(())
     }
 
     fn run_step(&mut self, py: Python<'_>, gains: bool) -> PyResult<()> {
         self.warn_if_forked(py)?;
-        self.ensure_writable(py);
+        self.ensure_writable(py)?;
         let obs = self.obs.bind(py).clone();
         let fin = self.final_obs.bind(py).clone();
         let rew = self.reward.bind(py).clone();
@@ -237,13 +259,19 @@ impl PyEngine {
             terminated: term_rw.as_slice_mut()?,
             truncated: trunc_rw.as_slice_mut()?,
         };
+        let group = self.inner.chunks_per_poll(self.inner.config().decision_periods as u64);
         let inner = &mut self.inner;
         let input = &self.input;
-        py.detach(move || {
-            let inp = if gains { Input::Gains(input) } else { Input::Actions(input) };
-            inner.step(inp, out)
-        })
-        .py_err()
+        let mut err = None;
+        let complete = {
+            let mut poll = signal_poll(&mut err);
+            py.detach(move || {
+                let inp = if gains { Input::Gains(input) } else { Input::Actions(input) };
+                inner.step_polled(inp, out, &mut poll, group)
+            })
+            .py_err()?
+        };
+        interrupted(complete, err)
     }
 }
 
@@ -348,13 +376,19 @@ impl PyEngine {
             }
         };
         self.warn_if_forked(py)?;
-        self.ensure_writable(py);
+        self.ensure_writable(py)?;
         let obs = self.obs.bind(py).clone();
         {
             let mut rw = obs.readwrite();
             let o = rw.as_slice_mut()?;
+            let group = self.inner.chunks_per_poll(RESET_PERIODS);
             let inner = &mut self.inner;
-            py.detach(|| inner.reset(seeds.as_deref(), mask.as_deref(), o)).py_err()?;
+            let mut err = None;
+            let complete = {
+                let mut poll = signal_poll(&mut err);
+                py.detach(|| inner.reset_polled(seeds.as_deref(), None, mask.as_deref(), o, &mut poll, group)).py_err()?
+            };
+            interrupted(complete, err)?;
         }
         if copy {
             obs.call_method0("copy")
@@ -383,9 +417,16 @@ impl PyEngine {
         let n = self.inner.num_envs();
         read_matrix(gains, "gains", n, NUM_GAINS, &mut self.input)?;
         self.warn_if_forked(py)?;
+        let samples = self.inner.suite().samples() as u64;
+        let group = self.inner.chunks_per_poll(samples.min(POLL_SLICE));
         let inner = &mut self.inner;
         let input = &self.input;
-        py.detach(move || inner.run_gains(input)).py_err()
+        let mut err = None;
+        let complete = {
+            let mut poll = signal_poll(&mut err);
+            py.detach(move || inner.run_gains_polled(input, POLL_SLICE, &mut poll, group)).py_err()?
+        };
+        interrupted(complete, err)
     }
 
     fn final_obs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {

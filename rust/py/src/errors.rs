@@ -3,7 +3,7 @@
 //! `RovtuneError(Exception)` is the base; `ConfigError` and `ActionError` also derive from
 //! `ValueError` (the input is at fault), `StateError` from `RuntimeError`.
 
-use pyo3::exceptions::{PyException, PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyException, PyMemoryError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyTuple, PyType};
@@ -82,6 +82,47 @@ pub fn to_py(e: Error) -> PyErr {
         Error::Config { .. } | Error::Parse { .. } | Error::Io { .. } => config_err(msg),
         Error::Action { .. } => action_err(msg),
         Error::State(_) => state_err(msg),
+        Error::Memory { .. } => PyMemoryError::new_err(msg),
+    }
+}
+
+/// A non-negative integer argument (a seed or an episode index): a negative or too large
+/// value is a `ConfigError` (a `ValueError`) naming the argument and the value; a value that
+/// is not an integer keeps Python's `TypeError`.
+pub fn u64_arg(name: &str, v: &Bound<'_, PyAny>) -> PyResult<u64> {
+    let i: i128 = match v.extract() {
+        Ok(i) => i,
+        Err(e) => {
+            // integers beyond 128 bits are still integers: out of range, not a type error
+            if v.is_instance_of::<pyo3::types::PyInt>() {
+                i128::MAX
+            } else {
+                return Err(e);
+            }
+        }
+    };
+    if i < 0 || i > u64::MAX as i128 {
+        let shown = v.repr().map(|r| r.to_string()).unwrap_or_default();
+        return Err(config_err(format!("argument `{name}`: must be an integer in [0, 2^64 - 1], got {shown}")));
+    }
+    Ok(i as u64)
+}
+
+/// A poll function for the core's long calls: checks for Python signals (Ctrl-C) with the
+/// interpreter lock re-acquired; the first error raised by a signal handler is kept in `err`
+/// and stops the call.
+pub fn signal_poll(err: &mut Option<PyErr>) -> impl FnMut() -> bool + Send + '_ {
+    move || {
+        if err.is_some() {
+            return true;
+        }
+        match Python::attach(|py| py.check_signals()) {
+            Ok(()) => false,
+            Err(e) => {
+                *err = Some(e);
+                true
+            }
+        }
     }
 }
 

@@ -12,21 +12,14 @@ use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rovtune_core::control::{GAIN_NAMES, NUM_GAINS, PAPER_GAINS};
-use rovtune_core::engine::{OBS_DESCRIPTIONS, OBS_NAMES, OBS_SCALES, OBS_UNITS};
-use rovtune_core::kernel::{END_REASONS, METRIC_NAMES, W};
-use rovtune_core::math::wrap;
+use rovtune_core::engine::{OBS_DESCRIPTIONS, OBS_NAMES, OBS_SCALES, OBS_UNITS, TRACE_DIM, TRACE_NAMES};
+use rovtune_core::kernel::{END_REASONS, METRIC_NAMES};
 use rovtune_core::path::PATH_KIND_NAMES;
 use rovtune_core::suite::SCENARIO_NAMES;
 use rovtune_core::{Engine, EngineConfig};
 
-use errors::{action_err, config_err, IntoPy};
+use errors::{action_err, config_err, signal_poll, state_err, u64_arg, IntoPy};
 use objects::PySuite;
-
-/// Keys of the per-sample trace of `trace_episode`.
-const TRACE_NAMES: [&str; 25] = [
-    "t", "x", "y", "psi", "u", "v", "r", "s", "l_t", "l_n", "psi_sf", "kappa", "beta", "psi_ws", "psi_a", "heading_error", "e_dot",
-    "integral", "o", "rudder", "tau_x", "V_t", "current_x", "current_y", "u_cmd",
-];
 
 #[pyfunction]
 fn builtin_vehicles() -> Vec<&'static str> {
@@ -44,16 +37,24 @@ fn paper_gains(py: Python<'_>) -> Bound<'_, PyArray1<f64>> {
 }
 
 /// Simulate one episode with fixed gains and return its per-sample trace and metrics.
+///
+/// Episode `episode` of stream `seed` is drawn directly (any index costs the same); Ctrl-C
+/// stops a long trace with `KeyboardInterrupt`.
 #[pyfunction]
-#[pyo3(signature = (suite, seed, gains = None, *, controller = "fuzzy", episode = 0))]
+#[pyo3(signature = (suite, seed, gains = None, *, controller = "fuzzy", episode = None))]
 fn trace_episode<'py>(
     py: Python<'py>,
     suite: &Bound<'py, PySuite>,
-    seed: u64,
+    seed: &Bound<'py, PyAny>,
     gains: Option<Bound<'py, PyAny>>,
     controller: &str,
-    episode: u64,
+    episode: Option<Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let seed = u64_arg("seed", seed)?;
+    let episode = match episode {
+        None => 0,
+        Some(e) => u64_arg("episode", &e)?,
+    };
     let g: Vec<f64> = match gains {
         None => PAPER_GAINS.to_vec(),
         Some(a) if a.is_none() => PAPER_GAINS.to_vec(),
@@ -70,50 +71,22 @@ fn trace_episode<'py>(
     let cfg = EngineConfig { threads: Some(1), controller: ctrl, autoreset: rovtune_core::engine::Autoreset::Disabled, ..Default::default() };
     let mut eng = Engine::new(suite.get().inner.clone(), 1, cfg).py_err()?;
     let mut obs = vec![0f32; rovtune_core::engine::OBS_DIM];
-    eng.reset(Some(&[seed]), None, &mut obs).py_err()?;
-    for _ in 0..episode {
-        eng.reset(None, None, &mut obs).py_err()?;
-    }
-    let t = eng.control_period();
-    let rows = py.detach(|| eng.trace(0, &g)).py_err()?;
-    let l = 0 % W;
-    let mut cols: Vec<Vec<f64>> = vec![Vec::with_capacity(rows.len()); TRACE_NAMES.len()];
-    for (b, s, integ) in &rows {
-        let vals = [
-            b.k[l] * t,
-            b.x[l],
-            b.y[l],
-            b.psi[l],
-            b.u[l],
-            b.v[l],
-            b.r[l],
-            b.s[l],
-            s.l_t[l],
-            s.l_n[l],
-            s.psi_sf[l],
-            s.kappa[l],
-            wrap(s.psi_ws[l] + s.psi_sf[l] - b.psi[l]),
-            s.psi_ws[l],
-            s.psi_a[l],
-            s.e[l],
-            s.e_dot[l],
-            *integ,
-            s.o[l],
-            s.d[l],
-            s.tau_x[l],
-            s.vt[l],
-            s.vcx[l],
-            s.vcy[l],
-            s.u_cmd[l],
-        ];
-        for (c, v) in cols.iter_mut().zip(vals) {
-            c.push(v);
-        }
-    }
+    eng.reset_episodes(&[seed], &[episode], None, &mut obs).py_err()?;
+    let mut err = None;
+    let rows = {
+        let mut poll = signal_poll(&mut err);
+        py.detach(|| eng.trace_rows(0, &g, &mut poll)).py_err()?
+    };
+    let rows = match rows {
+        Some(r) => r,
+        None => return Err(err.unwrap_or_else(|| state_err("trace_episode: interrupted"))),
+    };
     let d = PyDict::new(py);
-    for (name, c) in TRACE_NAMES.iter().zip(cols) {
-        d.set_item(*name, PyArray1::from_vec(py, c))?;
+    for j in 0..TRACE_DIM {
+        let col: Vec<f64> = rows.iter().map(|r| r[j]).collect();
+        d.set_item(TRACE_NAMES[j], PyArray1::from_vec(py, col))?;
     }
+    drop(rows);
     let m = PyDict::new(py);
     let metrics = eng.last_metrics();
     for (name, v) in METRIC_NAMES.iter().zip(&metrics[0]) {

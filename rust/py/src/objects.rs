@@ -6,7 +6,7 @@ use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use rovtune_core::suite::SCENARIO_NAMES;
 use rovtune_core::{Suite, Vehicle};
 
-use crate::errors::{config_err, IntoPy};
+use crate::errors::{config_err, u64_arg, IntoPy};
 
 /// What `__reduce__` returns: the rebuilding function and its arguments.
 type Reduced<'py, A> = (Bound<'py, PyAny>, A);
@@ -192,8 +192,13 @@ impl PySuite {
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         toml_to_py(py, &toml::Value::Table(self.inner.table.clone()))
     }
-    #[pyo3(signature = (seed, episode = 0))]
-    fn sample<'py>(&self, py: Python<'py>, seed: u64, episode: u64) -> PyResult<Bound<'py, PyDict>> {
+    #[pyo3(signature = (seed, episode = None))]
+    fn sample<'py>(&self, py: Python<'py>, seed: &Bound<'py, PyAny>, episode: Option<Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyDict>> {
+        let seed = u64_arg("seed", seed)?;
+        let episode = match episode {
+            None => 0,
+            Some(e) => u64_arg("episode", &e)?,
+        };
         let (sc, _) = self.inner.sample(seed, episode);
         let d = PyDict::new(py);
         for (k, v) in SCENARIO_NAMES.iter().zip(sc.values()) {

@@ -1,0 +1,163 @@
+"""Allowed inputs never crash, hang or report garbage (issue 12, section 3): native module.
+
+- A batch too large for memory raises ``MemoryError`` naming the bytes needed, before
+  allocating (``Engine(suite, 2**26)`` aborted the interpreter). Run in a subprocess with
+  ``ROVTUNE_MEMORY_LIMIT`` set, so no machine ever tries to allocate it.
+- Any episode index answers at once (``trace_episode(..., episode=2**63)`` looped over every
+  earlier episode), with the same results as walking the stream; long native calls stop on
+  Ctrl-C (``KeyboardInterrupt``) and leave the engine in the documented state.
+- Seeds and episode indices out of range are ``ValueError`` naming the value (was
+  ``OverflowError``).
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import rovtune as rt
+from rovtune import _core
+
+TRAIN = rt.Suite.builtin("train")
+PAPER = np.asarray(rt.paper_gains(), dtype=np.float64)
+
+
+def _run(code: str, env: dict[str, str] | None = None, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    import os
+
+    full_env = dict(os.environ)
+    full_env.update(env or {})
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=timeout, env=full_env)
+
+
+# --------------------------------------------------------------------------- memory
+def test_documented_maximum_batch_raises_memory_error_before_allocating():
+    code = """
+        import rovtune as rt
+        try:
+            rt.Engine(rt.Suite.builtin("train"), 2**26)
+        except MemoryError as e:
+            print("MemoryError:", e)
+    """
+    r = _run(code, env={"ROVTUNE_MEMORY_LIMIT": str(16 << 30)})
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "MemoryError:" in r.stdout
+    assert "num_envs = 67108864" in r.stdout and "bytes" in r.stdout
+
+
+def test_memory_error_names_bytes_needed(monkeypatch):
+    monkeypatch.setenv("ROVTUNE_MEMORY_LIMIT", "1000000")
+    with pytest.raises(MemoryError, match=r"num_envs = 4096 .* needs \d+ bytes"):
+        rt.Engine(TRAIN, 4096)
+    monkeypatch.delenv("ROVTUNE_MEMORY_LIMIT")
+    rt.Engine(TRAIN, 4096)  # fits
+
+
+def test_trace_memory_is_checked(monkeypatch):
+    monkeypatch.setenv("ROVTUNE_MEMORY_LIMIT", "300000")  # the engine fits, 1000 rows do not
+    with pytest.raises(MemoryError, match="trace"):
+        _core.trace_episode(TRAIN, 3)
+
+
+# --------------------------------------------------------------------------- episodes
+def test_any_episode_index_answers_at_once():
+    code = """
+        import rovtune as rt
+        from rovtune import _core
+        s = rt.Suite.builtin("train")
+        t = _core.trace_episode(s, 3, episode=2**63)
+        print(len(t["t"]), s.sample(3, 2**64 - 1)["u_cmd"])
+    """
+    r = _run(code, timeout=120)  # walked 2**63 episodes before: never returned
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.split()[0] == "1000"
+
+
+def test_direct_episode_equals_walking_the_stream():
+    e = rt.Engine(TRAIN, 1, threads=1, autoreset="disabled")
+    e.reset(seeds=[11])
+    for _ in range(4):
+        e.reset()
+    e.run_gains(PAPER[None, :])
+    walked = e.episode_metrics()
+    traced = _core.trace_episode(TRAIN, 11, episode=4)
+    for k, v in traced["metrics"].items():
+        assert np.array_equal(walked[k][0], v, equal_nan=True), k
+    a, b = TRAIN.sample(11, 4), TRAIN.sample(11, episode=4)
+    assert np.array_equal(list(a.values()), list(b.values()), equal_nan=True)
+
+
+# --------------------------------------------------------------------------- Ctrl-C
+LONG = TRAIN.with_overrides({"duration": 100000.0, "control_period": 0.01, "path.kinds": ["circle"]})  # 1e7 periods per episode
+
+
+def _interrupt_after(seconds: float):
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGALRM, handler)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    return old
+
+
+def test_run_gains_stops_on_ctrl_c_and_can_finish_later():
+    n = 64
+    e = rt.Engine(LONG, n, threads=1, autoreset="disabled")
+    e.reset(seeds=np.arange(n, dtype=np.uint64))
+    old = _interrupt_after(0.3)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            e.run_gains(np.tile(PAPER, (n, 1)))  # 6.4e8 control periods: minutes
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    # stopped part way, every env at a period boundary: still usable
+    assert not e.done().all()
+    t = e.info()["time"]
+    assert np.all(t < 100000.0)
+    e.reset(seeds=np.arange(n, dtype=np.uint64))
+    assert np.all(e.info()["time"] == 0.0)
+
+
+def test_step_stops_on_ctrl_c_then_needs_a_reset():
+    n = 4096
+    e = rt.Engine(LONG, n, threads=1, decision_periods=100000)
+    e.reset(seeds=np.arange(n, dtype=np.uint64))
+    a = np.zeros((n, e.act_dim), np.float32)
+    old = _interrupt_after(0.3)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            e.step(a)  # 4e8 control periods
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    with pytest.raises(rt.StateError, match=r"interrupted.*reset\(\)"):
+        e.step(a)
+    e.reset(seeds=np.arange(n, dtype=np.uint64))
+
+
+# --------------------------------------------------------------------------- arguments
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: _core.trace_episode(TRAIN, -1),
+        lambda: _core.trace_episode(TRAIN, 0, episode=-3),
+        lambda: _core.trace_episode(TRAIN, 2**64),
+        lambda: TRAIN.sample(-1),
+        lambda: TRAIN.sample(0, -7),
+        lambda: TRAIN.sample(0, episode=2**70),
+    ],
+)
+def test_negative_or_huge_seed_and_episode_are_value_errors(call):
+    with pytest.raises(ValueError, match=r"argument `(seed|episode)`: must be an integer in \[0, 2\^64 - 1\], got -?\d+"):
+        call()
+
+
+def test_non_integer_seed_is_still_a_type_error():
+    with pytest.raises(TypeError):
+        TRAIN.sample(1.5)
