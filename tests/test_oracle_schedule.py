@@ -113,9 +113,14 @@ def test_bad_specs_are_one_line_errors_naming_the_forms(spec, words):
     assert "\n" not in msg and "oracle-schedule:PHASES:BUDGET" in msg and msg.startswith(spec)
 
 
-def test_more_phases_than_decisions_is_a_policy_error(suite):
-    with pytest.raises(PolicyError, match="101 phases but an episode has only 100 decision intervals"):
+def test_more_phases_than_decisions_is_a_policy_error_before_anything_is_written(suite, tmp_path):
+    words = "PHASES=101 but an episode has only 100 decision intervals"
+    with pytest.raises(PolicyError, match=words):
         make_policy("oracle-schedule:101:1").episode_gains(suite, harness.seeds_of(suite, [0]))
+    with pytest.raises(PolicyError, match=words):
+        harness.evaluate(suite, "oracle-schedule:101:1", tmp_path / "new", progress=False, plots=False)
+    assert not (tmp_path / "new").exists()
+    make_policy("oracle-schedule:100:1").check_suite(suite)  # one phase per decision is fine
 
 
 def test_phases_are_equal_and_snapped_to_decisions():

@@ -472,6 +472,8 @@ def evaluate(
 
     suite = load_suite(suite)
     policy = make_policy(policy, trust=True) if trust_model else make_policy(policy)
+    if callable(getattr(policy, "check_suite", None)):
+        policy.check_suite(suite)  # suite-dependent policy arguments, before anything is written
     if batch_size < 1:
         raise HarnessError(f"batch size must be >= 1, got {batch_size}")
     if backend not in ("local", "ray"):
@@ -831,6 +833,11 @@ Policy specs:
   policy:MODULE:CLASS          built with no arguments
   oracle[:BUDGET]              per-episode best constant gains (CMA-ES, BUDGET sims/episode)
   oracle-ext[:BUDGET]          the same, also searching k_N and psi_l
+  oracle-schedule[:PHASES[:BUDGET]]
+                               per-episode clairvoyant piecewise-constant gains: PHASES
+                               equal phases (default 10), CMA-ES from the oracle constant,
+                               BUDGET sims/episode (default 801; docs/harness.md)
+  oracle-schedule-ext[:PHASES[:BUDGET]]  the same, also k_N and psi_l
   sb3:MODEL_DIR | sb3:NAME     a trained model folder (safe format), or a shipped model by
                                name (ppo_fuzzy_tuner, ppo_extended_tuner); pickled SB3
                                folders only with --trust-model (see docs/security.md)

@@ -59,7 +59,7 @@ def phase_starts(decisions: int, phases: int) -> np.ndarray:
     ``round(p * decisions / phases)``, i.e. equal durations snapped to decision intervals.
     :class:`PolicyError` if there are more phases than decisions."""
     if phases > decisions:
-        raise PolicyError(f"oracle-schedule: {phases} phases but an episode has only {decisions} "
+        raise PolicyError(f"oracle-schedule: PHASES={phases} but an episode has only {decisions} "
                           f"decision intervals; use PHASES <= {decisions}")
     return np.asarray([int(np.floor(p * decisions / phases + 0.5)) for p in range(phases + 1)], dtype=np.int64)
 
@@ -210,6 +210,16 @@ class OracleSchedule(Policy):
 
     def engine_kwargs(self) -> dict[str, Any]:
         return {"decision_periods": DECISION_PERIODS}
+
+    def check_suite(self, suite) -> None:
+        """:class:`PolicyError` if an episode of ``suite`` has fewer decisions than phases."""
+        import rovtune as rt
+
+        eng = rt.Engine(suite, 1, threads=1, decision_periods=DECISION_PERIODS)
+        try:
+            phase_starts(eng.max_decisions, self.phases)
+        finally:
+            eng.close()
 
     def describe(self) -> dict[str, Any]:
         d = super().describe()

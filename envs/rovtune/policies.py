@@ -229,6 +229,11 @@ class Policy:
         ``decision_periods``, ...)."""
         return {}
 
+    def check_suite(self, suite) -> None:
+        """Raise :class:`PolicyError` if the policy cannot run on ``suite`` (an argument that
+        depends on it, e.g. more ``oracle-schedule`` phases than an episode has decisions).
+        The harness calls it before it writes anything."""
+
     def describe(self) -> dict[str, Any]:
         """A JSON-able description written to ``run.json`` and summaries."""
         return {"spec": self.spec, "controller": self.controller}
@@ -642,6 +647,11 @@ class CodePolicy(Policy):
 
     def engine_kwargs(self):
         return self._inner.engine_kwargs()
+
+    def check_suite(self, suite):
+        fn = getattr(self._inner, "check_suite", None)
+        if callable(fn):
+            fn(suite)
 
     def describe(self):
         d = dict(self._inner.describe())
