@@ -77,7 +77,7 @@ def stream_seed(seed: int) -> int:
     return int.from_bytes(h[:8], "little")
 
 
-def run_schedules(eng, seeds, schedules, phase_of) -> np.ndarray:
+def run_schedules(eng, seeds, schedules, phase_of) -> None:
     """Reset ``eng`` (autoreset disabled) to ``seeds`` and run each env's schedule
     ``(num_envs, phases, NUM_GAINS)``, decision ``k`` with the gains of phase ``phase_of[k]``;
     returns nothing, the metrics are :meth:`Engine.episode_metrics`."""
@@ -92,7 +92,7 @@ def run_schedules(eng, seeds, schedules, phase_of) -> np.ndarray:
 def _one_blas_thread():
     """A context that keeps BLAS/LAPACK (numpy's, used by ``cma``'s eigendecompositions) on one
     thread: its worker threads otherwise compete with the engine's for the cores and make a
-    40-d CMA-ES update ~10x slower (same results either way)."""
+    40-d CMA-ES update several times slower (same results either way)."""
     from threadpoolctl import threadpool_limits
 
     return threadpool_limits(limits=1, user_api="blas")
