@@ -182,11 +182,13 @@ def test_second_writer_is_refused_naming_folder_and_holder(suite_file, tmp_path)
     try:
         assert holder.stdout.readline().strip() == "locked"
         assert (out / HOLDER_NAME).exists()
-        for cmd in (["evaluate", "--suite", suite_file, "--policy", "paper"],
-                    ["compare", "--suite", suite_file, "--policies", "pid"],
+        for cmd in (["evaluate", "--suite", suite_file, "--policy", "paper", "--no-plots"],
+                    ["compare", "--suite", suite_file, "--policies", "pid", "--no-plots"],
                     ["tune", "--method", "cma", "--suite", suite_file, "--budget", "54", "--episodes", "2",
-                     "--validate", "0"]):
-            r = cli(*cmd, "--out", out, "--no-plots" if cmd[0] != "tune" else "--quiet")
+                     "--validate", "0", "--quiet"],
+                    ["train", "--timesteps", "64", "--eval-episodes", "0", "--no-progress", "--no-tensorboard"],
+                    ["reproduce", "--no-plots"]):
+            r = cli(*cmd, "--out", out)
             assert r.returncode == 2, (cmd, r.stderr)
             lines = r.stderr.strip().splitlines()
             assert len(lines) == 1, r.stderr

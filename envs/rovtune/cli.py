@@ -145,7 +145,19 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
         p = mod.add_parser(sub)
         if p.get_default("func") is None:
             p.set_defaults(func=mod.run)
+        p.set_defaults(_out_dest=_output_folder_dest(p))
     return parser
+
+
+def _output_folder_dest(p: argparse.ArgumentParser) -> str | None:
+    """The ``dest`` of the command's ``--out`` when it is an output folder (argparse type
+    :func:`rovtune.argtypes.output_dir`), else ``None`` (e.g. ``animate --out FILE``)."""
+    from rovtune.argtypes import output_dir
+
+    for action in p._actions:
+        if "--out" in action.option_strings and action.type is output_dir:
+            return action.dest
+    return None
 
 
 def _error_types():
@@ -225,7 +237,9 @@ def describe_error(exc: BaseException) -> str:
 
 
 def _out_folder(args) -> str | None:
-    out = getattr(args, "out", None)
+    """The output folder the command will write (to be locked), if it has one."""
+    dest = getattr(args, "_out_dest", None)
+    out = getattr(args, dest, None) if dest else None
     return str(out) if isinstance(out, (str, os.PathLike)) and str(out) else None
 
 
