@@ -469,7 +469,7 @@ def test_envs_close_twice_and_calls_after_close():
 
 
 # --------------------------------------------------------------------------- (e) CLI
-SUBCOMMANDS = ("reproduce", "evaluate", "compare", "tune", "train", "bench", "demo")
+SUBCOMMANDS = ("reproduce", "evaluate", "compare", "tune", "train", "bench", "demo", "animate")
 TRAIN_FAST = ["--eval-episodes", "1", "--no-progress", "--no-tensorboard"]
 
 def _cases():
@@ -483,6 +483,7 @@ def _cases():
         "train": ["--out", "{o}"],
         "bench": ["--quick", "--out", "{o}"],
         "demo": ["--out", "{o}"],
+        "animate": ["--suite", "test", "--out", "{o}.gif"],
     }
     for cmd in SUBCOMMANDS:
         c.append((f"{cmd}-unknown-option", [cmd, *required[cmd], "--bogus-option"], ["--bogus-option"], None))
@@ -504,6 +505,11 @@ def _cases():
          ["--validate"], None),
         ("tune-zero-sigma0", ["tune", "--method", "cma", "--budget", "50", "--sigma0", "0", "--out", "{o}"],
          ["--sigma0"], None),
+        ("animate-negative-episode", ["animate", "--suite", "test", "--episode", "-1", "--out", "{o}.gif"],
+         ["--episode"], None),
+        ("animate-episode-out-of-range", ["animate", "--suite", "test", "--episode", "99999", "--out", "{o}.gif"],
+         ["--episode"], None),
+        ("animate-out-bad-suffix", ["animate", "--suite", "test", "--out", "{o}.txt"], ["--out"], None),
         ("bench-negative-min-time", ["bench", "--quick", "--min-time", "-1", "--out", "{o}"], ["min-time", "min_time"],
          None),
     ]

@@ -301,4 +301,9 @@ def _dispatch(parser, args, argv, errors, inputs, debug: bool) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # ``python -m rovtune.cli``: run the copy imported as ``rovtune.cli`` so that command modules
+    # importing ``rovtune.cli.UsageError`` (animate) raise the class this dispatcher catches,
+    # not a twin from a second module object named ``__main__``.
+    from rovtune.cli import main as _main
+
+    sys.exit(_main())

@@ -13,8 +13,9 @@ Action Space
     ``Kp, KI, KD, k_N, psi_l`` stay at the paper's values. Actions are clipped to [-1, 1].
 
 Observation Space
-    ``Box(-inf, inf, (28,), float32)``, the layout and scales of the native environment
-    (:data:`OBS_NAMES` equals ``rovtune.OBS_NAMES``), every entry clipped to [-10, 10]:
+    ``Box(-10, 10, (28,), float32)``, the space, layout and scales of the native environment
+    (:data:`OBS_NAMES` equals ``rovtune.OBS_NAMES``; every entry clipped to [-10, 10] as the
+    engine clamps it):
     ``l_n / 10``, ``l_t / 10``, ``e / pi``, ``psi_ws / pi``, ``r / 0.5``, ``u_cmd - u``,
     ``u_cmd / 2``, ``v / 0.5``, ``V_t / 2``, ``10 kappa`` here, 10 m and 25 m ahead, the current
     along and across the path ``/ 0.5``, mean ``|l_n| / 10`` and saturated fraction over the last
@@ -70,7 +71,7 @@ _M11 = _M - _XUD
 _M22, _M23, _M32, _M33 = _M - _YVD, -_YRD, -_NVD, _IZZ - _NRD
 _DET = _M22 * _M33 - _M23 * _M32
 _TWO_PI = 2.0 * math.pi
-#: Observation entries are clipped to [-OBS_CLIP, OBS_CLIP] (the space itself is unbounded).
+#: Observation entries are clipped to [-OBS_CLIP, OBS_CLIP], the bounds of the observation space (as native).
 OBS_CLIP = 10.0
 
 #: (low, high, log scale) of K, lambda, Ge, Gu (SPEC section 9).
@@ -143,7 +144,7 @@ class PureFuzzyPidTuningEnv(gymnasium.Env):
         self.w = dict(cross_track=1.0, heading=0.1, rudder=0.01, divergence=1.0)
         self.w.update(reward_weights or {})
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (len(OBS_NAMES),), np.float32)
+        self.observation_space = spaces.Box(-OBS_CLIP, OBS_CLIP, (len(OBS_NAMES),), np.float32)
         self._started = False
 
     # -- Gymnasium API ----------------------------------------------------------------------
