@@ -35,7 +35,7 @@ Write an animation of one episode of a suite under a policy: one frame per decis
 interval, the view following the vehicle (half-width --radius m) with an inset of the whole
 path, the gains in use, the cross-track error and the ocean current.
 
-Episode I is the one `rovtune evaluate` reports as episode I (seed base_seed + I). The
+Episode I is the one rovtune evaluate reports as episode I (seed base_seed + I). The
 format follows the suffix of --out: .gif (written with Pillow, which comes with matplotlib)
 or .mp4 (needs an ffmpeg program: on PATH, or the one of the imageio-ffmpeg package).
 
@@ -171,7 +171,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     p.add_argument("--episode", type=non_negative_int, default=0, metavar="I",
                    help="episode index in the suite (seed base_seed + I; default 0)")
     p.add_argument("--policy", default="paper", metavar="SPEC",
-                   help="policy spec, as for `rovtune evaluate` (default: paper)")
+                   help="policy spec, as for rovtune evaluate (default: paper)")
     # dest out_file, not out: the CLI treats args.out as an output folder (and locks it)
     p.add_argument("--out", dest="out_file", required=True, metavar="FILE", help="output file, .gif or .mp4")
     p.add_argument("--fps", type=positive_float, default=10.0,
