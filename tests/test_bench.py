@@ -210,3 +210,19 @@ def test_learned_policy_skipped_with_a_reason(monkeypatch):
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "stable_baselines3" else real(name, *a))
     pol, why = bench.load_learned_policy(policies)
     assert pol is None and "stable_baselines3 is not importable" in why
+
+
+def test_learned_model_is_the_shipped_one_from_any_directory(tmp_path, monkeypatch):
+    """``harness.learned`` measures the model shipped in the package data, found by name
+    (``rovtune.zoo``) whatever the working directory; it is not skipped when SB3 is installed."""
+    import importlib.util
+
+    from rovtune import policies, zoo
+
+    monkeypatch.chdir(tmp_path)
+    assert bench.LEARNED_MODEL in zoo.model_names()
+    assert bench.find_learned_model() == zoo.model_path(bench.LEARNED_MODEL)
+    assert (bench.find_learned_model() / "model.json").is_file()
+    if importlib.util.find_spec("stable_baselines3") is not None:
+        pol, why = bench.load_learned_policy(policies)
+        assert why is None and pol is not None and pol.spec == f"sb3:{bench.LEARNED_MODEL}"

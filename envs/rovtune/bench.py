@@ -29,8 +29,8 @@ simulated) of:
   the control periods actually simulated (the episodes' ``duration`` column over the control
   period; episodes x duration / period if that column is missing, which the notes then say);
 * ``harness.learned``: the same for the shipped learned policy
-  ``sb3:agents/models/ppo_fuzzy_tuner`` (looked up relative to the current directory, then to
-  the repository), an online policy run in the harness's decision loop; model loading is not
+  ``sb3:ppo_fuzzy_tuner`` (the model shipped in the package data, found by name with
+  :mod:`rovtune.zoo` from any directory), an online policy run in the harness's decision loop; model loading is not
   timed. Skipped, with the reason in ``skipped`` and null values, when stable-baselines3 is not
   importable, the folder is missing or the model cannot be loaded.
 
@@ -99,6 +99,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from rovtune import zoo
 from rovtune.argtypes import non_negative_float, output_dir, positive_int
 
 SCHEMA = "rovtune-bench/2"
@@ -118,7 +119,8 @@ ENV_ID = "rovtune/FuzzyPidTuning-v0"
 #: Suite and policies of the ``harness.*`` measurements.
 HARNESS_SUITE = "test"
 HARNESS_FIXED_POLICY = "paper"
-LEARNED_MODEL = "agents/models/ppo_fuzzy_tuner"
+#: The shipped learned tuner of ``harness.learned`` (a name resolved by :mod:`rovtune.zoo`).
+LEARNED_MODEL = zoo.DEFAULT_MODEL
 #: Vehicles of the ``numpy.per_vehicle`` loop (full run, quick run).
 PER_VEHICLE_N = (8, 2)
 
@@ -334,13 +336,12 @@ def bench_numpy(numpy_sim, n, duration, min_time, per_vehicle=False):
 
 
 def find_learned_model(name: str = LEARNED_MODEL) -> Path | None:
-    """The shipped model folder ``name`` relative to the current directory, else to the repository."""
-    repo = Path(__file__).resolve().parents[2]
-    for base in (Path.cwd(), repo):
-        folder = base / name
-        if (folder / "model.zip").is_file():
-            return folder
-    return None
+    """The folder of shipped model ``name`` (``rovtune/data/models/NAME`` with its
+    ``model.json``, see :mod:`rovtune.zoo`), or ``None`` when it is not shipped."""
+    try:
+        return zoo.model_path(name)
+    except KeyError:
+        return None
 
 
 def _harness_threads(rovtune, suite, n, threads):
@@ -407,8 +408,7 @@ def load_learned_policy(policies) -> tuple[Any, str | None]:
         return None, "stable_baselines3 is not importable (pip install 'rovtune[agents]')"
     folder = find_learned_model()
     if folder is None:
-        repo = Path(__file__).resolve().parents[2]
-        return None, f"no {LEARNED_MODEL}/model.zip under {Path.cwd()} or {repo}"
+        return None, f"no shipped model {LEARNED_MODEL!r} (model.json) under {zoo.MODELS_DIR}"
     try:
         return policies.SB3Policy(folder, spec=spec), None
     except Exception as e:  # noqa: BLE001 - any load failure is reported, not raised

@@ -24,6 +24,8 @@ import os
 import time
 from pathlib import Path
 
+from rovtune import zoo
+
 #: Default budgets (measured to fit the 10-minute limit on 2 cores, see docs/harness.md).
 TUNE_BUDGET = 20608  # 128 episodes x (paper + 20 generations of 8)
 TUNE_EPISODES = 128
@@ -38,8 +40,8 @@ def _say(msg: str) -> None:
 def find_models(root: Path | None = None) -> list[Path]:
     """Shipped trained models in the safe format (a folder with ``model.json``, loaded without
     unpickling; see docs/security.md): under ``root``, by default the package's
-    ``rovtune/data/models`` and then ``agents/models`` (a name found in both: the package's)."""
-    roots = [root] if root is not None else [Path(__file__).resolve().parent / "data" / "models", Path("agents/models")]
+    ``rovtune/data/models`` (:data:`rovtune.zoo.MODELS_DIR`)."""
+    roots = [root if root is not None else zoo.MODELS_DIR]
     found: dict[str, Path] = {}
     for r in roots:
         if r.is_dir():
@@ -138,7 +140,7 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
     for m in shipped[:3]:
         pols.append((f"learned:{m.name}", f"sb3:{m}"))
     if not shipped:
-        _say("compare: no shipped model in rovtune/data/models/ or agents/models/ (the learned tuner of issue 4)")
+        _say(f"compare: no shipped model in {zoo.MODELS_DIR} (the learned tuner of issue 4)")
     if trained is not None:
         pols.append(("learned-demo", f"sb3:{trained}"))
     _say(f"\n== 4/4 compare on `test` ({suite.episodes} episodes): " + ", ".join(lab for lab, _ in pols))
