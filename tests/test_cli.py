@@ -220,3 +220,30 @@ def test_suite_error_is_one_line_in_process(tmp_path, capsys):
     assert cli.main(["evaluate", "--suite", str(bad), "--policy", "paper", "--out", str(tmp_path / "o")]) == 2
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert len(err) == 1 and err[0].startswith("rovtune evaluate: error: ") and "bad.toml" in err[0], err
+
+
+@pytest.mark.parametrize("module", ["rovtune.cli", "rovtune.train"])
+def test_train_default_out_folder_is_locked(module, tmp_path):
+    """``rovtune train`` without ``--out`` writes ``logs/{algo}_s{seed}``: that folder is locked
+    like an explicit ``--out`` (a second writer is refused, exit 2, nothing written), also for
+    ``python -m rovtune.train``."""
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "logs" / "ppo_s3"
+    code = (f"from rovtune.outputs import output_lock\nimport sys\n"
+            f"with output_lock({str(out)!r}, 'rovtune train holder-test'):\n"
+            f"    print('locked', flush=True)\n    sys.stdin.readline()\n")
+    holder = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        before = sorted(p.name for p in out.iterdir())
+        argv = ["--seed", "3", "--timesteps", "64", "--eval-episodes", "0", "--no-progress", "--no-tensorboard"]
+        if module == "rovtune.cli":
+            argv = ["train", *argv]
+        r = subprocess.run([sys.executable, "-m", module, *argv], capture_output=True, text=True, timeout=300,
+                           cwd=tmp_path)
+        assert r.returncode == 2, r.stderr
+        lines = r.stderr.strip().splitlines()
+        assert "in use by another rovtune process" in lines[-1] and "holder-test" in lines[-1], r.stderr
+        assert sorted(p.name for p in out.iterdir()) == before
+    finally:
+        holder.communicate("\n", timeout=30)

@@ -240,6 +240,15 @@ def _out_folder(args) -> str | None:
     """The output folder the command will write (to be locked), if it has one."""
     dest = getattr(args, "_out_dest", None)
     out = getattr(args, dest, None) if dest else None
+    default = getattr(args, "_default_out", None)  # a folder the command picks itself (train)
+    if dest and out is None and callable(default):
+        out = default(args)
+        from rovtune.argtypes import output_dir
+
+        try:
+            output_dir(out)
+        except argparse.ArgumentTypeError as exc:
+            raise UsageError(f"--out (default {out}): {exc}") from None
     return str(out) if isinstance(out, (str, os.PathLike)) and str(out) else None
 
 

@@ -139,7 +139,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     return parser
 
 
+def default_out(args: argparse.Namespace) -> str:
+    """The output folder when ``--out`` is not given: ``logs/{algo}_s{seed}`` (the CLI locks
+    it like an explicit ``--out``)."""
+    return f"logs/{args.algo}_s{args.seed}"
+
+
 def _add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.set_defaults(_default_out=default_out)
     from rovtune.argtypes import non_negative_int, output_dir, positive_int
 
     parser.add_argument("--algo", choices=ALGOS, default="ppo", help="algorithm (default: ppo)")
@@ -247,7 +254,7 @@ def run(args: argparse.Namespace) -> int:
         raise rovtune.ConfigError(f"hyperparams: n_timesteps: expected a positive integer, got {timesteps}")
     section["n_envs"], section["n_timesteps"] = num_envs, timesteps
     section["env_kwargs"] = {k: env_kwargs[k] for k in ENV_KWARGS}
-    out = Path(args.out or f"logs/{args.algo}_s{args.seed}")
+    out = Path(args.out or default_out(args))
     out.mkdir(parents=True, exist_ok=True)
     _clear_previous_outputs(out, Path(args.resume) if args.resume else None)
 
@@ -814,13 +821,11 @@ def load_policy(path: str | os.PathLike[str], *, trust: bool = False) -> tuple[A
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m rovtune.train``."""
-    args = build_parser().parse_args(argv)
-    try:
-        return run(args)
-    except rovtune.ConfigError as exc:
-        print(f"rovtune train: error: {exc}", file=sys.stderr)
-        return 2
+    """Entry point of ``python -m rovtune.train``: ``rovtune train`` (same output lock and
+    one-line errors)."""
+    from rovtune.cli import main as cli_main
+
+    return cli_main(["train", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":
