@@ -25,6 +25,17 @@ from typing import Any, Sequence
 
 import numpy as np
 
+import rovtune as rt
+from rovtune import harness, stats
+from rovtune.argtypes import output_dir
+from rovtune.harness import (LEGACY_OUTPUTS, HarnessError, add_eval_arguments, bin_label, check_backend, current_bins,
+                             current_key, load_suite, read_episodes)
+from rovtune.outputs import (jsonable, output_lock, read_json_object, remove_folder_outputs, remove_outputs,
+                             write_atomic, write_json)
+from rovtune.policies import make_policy, parse_policy_list
+
+# rovtune.plots (matplotlib) is imported only when figures are drawn.
+
 
 def slug(label: str) -> str:
     s = re.sub(r"[^A-Za-z0-9._-]+", "_", label).strip("_.")
@@ -43,9 +54,6 @@ def compare_results(results: dict[str, dict[str, np.ndarray]], *, reference: str
                     metric: str = "iae_cross_track") -> dict[str, Any]:
     """Statistics of every policy against ``reference``; ``results`` maps labels to the
     columns of their ``episodes.csv`` (same episodes in the same order)."""
-    from rovtune import stats
-    from rovtune.harness import bin_label, current_bins, current_key
-
     ref = results[reference]
     for lab, cols in results.items():
         if not np.array_equal(cols["seed"], ref["seed"]):
@@ -157,11 +165,6 @@ def compare(
 ) -> dict[str, Any]:
     """Evaluate ``policies`` (``[(label, spec or Policy)]`` or ``"P1,P2,LABEL=SPEC"``) and
     write the comparison; returns the comparison record (with ``markdown``)."""
-    import rovtune as rt
-
-    from rovtune.harness import HarnessError, load_suite
-    from rovtune.policies import make_policy, parse_policy_list
-
     log = log or (lambda msg: print(msg, file=sys.stderr))
     suite = load_suite(suite)
     if metric not in rt.METRIC_NAMES:
@@ -178,9 +181,6 @@ def compare(
     slugs = [slug(lab) for lab, _ in built]
     if len(set(slugs)) != len(slugs):
         raise HarnessError(f"policy labels collide as folder names: {slugs}")
-    from rovtune.harness import check_backend
-    from rovtune.outputs import output_lock
-
     check_backend(backend, ray_address)
     with output_lock(out):
         return _compare_locked(suite, built, slugs, Path(out), reference=reference, metric=metric,
@@ -197,9 +197,6 @@ def _clean_previous(outdir: Path, slugs: Sequence[str], plots: bool, resume: boo
     its comparison files (without ``--resume``: every file of its manifest) and the policy
     folders of policies no longer compared (the files their ``run.json`` lists). Returns
     this run's planned outputs."""
-    from rovtune.harness import LEGACY_OUTPUTS
-    from rovtune.outputs import read_json_object, remove_folder_outputs, remove_outputs
-
     planned = ["comparison.md", "comparison.csv", "comparison.json"]
     if plots:
         planned += ["comparison.png", "iae_by_current.png"]
@@ -227,8 +224,7 @@ def _clean_previous(outdir: Path, slugs: Sequence[str], plots: bool, resume: boo
 
 def _compare_locked(suite, built, slugs, outdir: Path, *, reference, metric, batch_size, threads, backend,
                     ray_address, ray_num_cpus, resume, progress, plots, log) -> dict[str, Any]:
-    from rovtune import harness, plots as P
-    from rovtune.harness import read_episodes, write_atomic, write_json
+    from rovtune import plots as P
 
     planned = _clean_previous(outdir, slugs, plots, resume)
     write_json(outdir / MANIFEST, {"command": "compare", "outputs": [MANIFEST, *planned], "policies": list(slugs)})
@@ -249,7 +245,7 @@ def _compare_locked(suite, built, slugs, outdir: Path, *, reference, metric, bat
     md = markdown(cmp, suite.name, suite.episodes)
     write_atomic(outdir / "comparison.md", md)
     write_atomic(outdir / "comparison.csv", to_csv(cmp))
-    write_json(outdir / "comparison.json", harness._jsonable(cmp))
+    write_json(outdir / "comparison.json", jsonable(cmp))
     if plots:
         allrows = [r for r in cmp["rows"] if r["bin"] == "all" and r["policy"] != reference]
         P.compare_bars([r["policy"] for r in allrows], [r["pct_vs_ref"] for r in allrows],
@@ -267,8 +263,6 @@ def _compare_locked(suite, built, slugs, outdir: Path, *, reference, metric, bat
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    from rovtune.argtypes import output_dir
-
     p = sub.add_parser(
         "compare", help="evaluate several policies on the same episodes and compare them paired",
         description=__doc__ + "\nPolicy specs: see `rovtune evaluate --help`.",
@@ -281,37 +275,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=output_dir, metavar="DIR", help="output folder")
     p.add_argument("--reference", default="paper", help="label of the reference policy (default paper)")
     p.add_argument("--metric", default="iae_cross_track", help="metric of the table (default iae_cross_track)")
-    _common_eval_args(p)
+    add_eval_arguments(p)
     p.set_defaults(func=run)
     return p
 
 
-def _common_eval_args(p) -> None:
-    from rovtune.argtypes import positive_int
-    from rovtune.harness import DEFAULT_BATCH
-
-    p.add_argument("--episodes", type=positive_int, default=None, metavar="N",
-                   help="override the suite's episode count")
-    p.add_argument("--batch-size", type=positive_int, default=DEFAULT_BATCH,
-                   help=f"environments per engine batch (default {DEFAULT_BATCH}); results do not depend on it")
-    p.add_argument("--threads", type=positive_int, default=None,
-                   help="engine threads (default: all cores); results do not depend on it")
-    p.add_argument("--backend", choices=("local", "ray"), default="local",
-                   help="local (default) or ray (batches as Ray tasks; identical results)")
-    p.add_argument("--ray-address", default=None,
-                   help="Ray cluster address for --backend ray (default: start a local Ray with --ray-num-cpus)")
-    p.add_argument("--ray-num-cpus", type=positive_int, default=2, help="CPUs of a local Ray instance (default 2)")
-    p.add_argument("--resume", action="store_true", help="keep finished episodes of an interrupted run in --out")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--no-plots", action="store_true", help="no figures")
-    p.add_argument("--trust-model", action="store_true",
-                   help="allow sb3: models stored only as pickles (model.zip, vecnormalize.pkl): loading them "
-                        "can run code from the folder; use only for models you made (see docs/security.md)")
-
-
 def run(args) -> int:
-    from rovtune.harness import load_suite
-
     suite = load_suite(args.suite, args.episodes)
     cmp = compare(suite, args.policies, args.out, reference=args.reference, metric=args.metric,
                   batch_size=args.batch_size, threads=args.threads, backend=args.backend,

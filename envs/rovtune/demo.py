@@ -24,7 +24,18 @@ import os
 import time
 from pathlib import Path
 
+import numpy as np
+
+from rovtune import compare as C
+from rovtune import reproduce as R
+from rovtune import tune as T
 from rovtune import zoo
+from rovtune.argtypes import output_dir, positive_int
+from rovtune.harness import load_suite
+from rovtune.outputs import write_atomic, write_json
+
+# Imported where used, on purpose: rovtune.train (torch and stable-baselines3, the agents
+# extra) only for the training step, rovtune.plots (matplotlib) only for the figures.
 
 #: Default budgets (measured to fit the 10-minute limit on 2 cores, see docs/harness.md).
 TUNE_BUDGET = 20608  # 128 episodes x (paper + 20 generations of 8)
@@ -80,11 +91,7 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
          tune_budget: int | None = None, tune_episodes: int | None = None, train_timesteps: int | None = None,
          oracle_budget: int | None = None, skip_train: bool = False, threads: int | None = None,
          progress: bool = True) -> dict:
-    from rovtune import compare as C
-    from rovtune import plots, reproduce as R, tune as T
-    from rovtune.harness import load_suite, write_atomic, write_json
-
-    import numpy as np
+    from rovtune import plots
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -169,8 +176,6 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    from rovtune.argtypes import output_dir, positive_int
-
     p = sub.add_parser("demo", help="reproduce, tune, train and compare in under 10 minutes (make demo)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="results", type=output_dir, metavar="DIR", help="output folder (default results)")

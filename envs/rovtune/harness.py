@@ -31,6 +31,7 @@ run's manifest lists. The folder is locked for the whole run
 
 from __future__ import annotations
 
+import argparse
 import csv
 import hashlib
 import json
@@ -43,8 +44,17 @@ from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
+import rovtune as rt
+from rovtune import _core, stats
 # The argparse type used to live here; it is now in rovtune.argtypes with the others.
-from rovtune.argtypes import positive_int  # noqa: F401  (re-exported)
+from rovtune.argtypes import output_dir, positive_int  # noqa: F401  (positive_int re-exported)
+from rovtune.outputs import fsync_dir as _fsync_dir
+from rovtune.outputs import (jsonable, output_lock, read_json_object, remove_outputs, sha256_file, sha256_text,
+                             write_atomic, write_json)
+from rovtune.policies import make_policy
+
+# Imported where used, on purpose: rovtune.plots (matplotlib, ~1 s) only when figures are
+# drawn, ray only for --backend ray, tqdm only for a progress bar.
 
 FORMAT_VERSION = 1
 DEFAULT_BATCH = 1024
@@ -64,8 +74,6 @@ class HarnessError(ValueError):
 def load_suite(spec, episodes: int | None = None):
     """A :class:`Suite` from a built-in name (``paper``, ``train``, ``test``, ``stress``) or
     a TOML path; ``episodes`` overrides its episode count."""
-    import rovtune as rt
-
     if isinstance(spec, rt.Suite):
         suite = spec
     else:
@@ -104,9 +112,6 @@ def engine_build_id() -> str:
     has one, else ``sha256:`` of the extension file's bytes (any rebuild changes it)."""
     global _engine_build
     if _engine_build is None:
-        from rovtune import _core
-        from rovtune.outputs import sha256_file
-
         bid = getattr(_core, "ENGINE_BUILD_ID", None)
         if not bid:
             f = getattr(_core, "__file__", None)
@@ -118,8 +123,6 @@ def engine_build_id() -> str:
 def policy_provenance(policy) -> dict[str, str]:
     """Content digests of a policy's inputs: :meth:`Policy.provenance` when the policy has
     it, else the sha256 of its :meth:`Policy.describe` as JSON."""
-    from rovtune.outputs import sha256_text
-
     fn = getattr(policy, "provenance", None)
     if callable(fn):
         return {str(k): str(v) for k, v in fn().items()}
@@ -136,9 +139,6 @@ def run_identity(suite, policy, cols: Sequence[str]) -> dict[str, Any]:
     ``engine_kwargs`` (digest of the engine arguments and controller the policy uses),
     ``package_version``, ``engine_build`` (:func:`engine_build_id`) and ``policy.<key>``
     for every entry of :func:`policy_provenance`."""
-    import rovtune as rt
-    from rovtune.outputs import sha256_text
-
     content = {k: v for k, v in suite.to_dict().items() if k not in _SUITE_FIELDS_NOT_DIGESTED}
     ident: dict[str, Any] = {
         "format": FORMAT_VERSION,
@@ -167,8 +167,6 @@ def identity_changes(old: Any, new: dict[str, Any]) -> list[str]:
 
 
 def gain_columns() -> list[str]:
-    import rovtune as rt
-
     return [f"gain_{n}" for n in rt.GAIN_NAMES]
 
 
@@ -177,8 +175,6 @@ def columns() -> list[str]:
     (``SCENARIO_NAMES``), the metrics (``METRIC_NAMES``) and the gains used
     (``gain_<name>``: the constant gains, or for online policies their mean over the
     episode's decisions)."""
-    import rovtune as rt
-
     return ["episode", "seed", "path", *rt.SCENARIO_NAMES, *rt.METRIC_NAMES, *gain_columns()]
 
 
@@ -191,8 +187,6 @@ def fmt(v) -> str:
 
 
 def _path_name(kind: float) -> str:
-    import rovtune as rt
-
     k = int(round(float(kind))) if math.isfinite(kind) else -1
     return rt.PATH_KINDS[k] if 0 <= k < len(rt.PATH_KINDS) else "?"
 
@@ -221,8 +215,6 @@ def engine_kwargs(policy) -> dict[str, Any]:
 def run_batch(suite, policy, episodes: Sequence[int], threads: int | None = None) -> list[str]:
     """Simulate ``episodes`` (indices into the suite) with ``policy`` in one engine and
     return their CSV lines (each ending in a newline)."""
-    import rovtune as rt
-
     episodes = [int(i) for i in episodes]
     n = len(episodes)
     seeds = seeds_of(suite, episodes)
@@ -279,16 +271,10 @@ def _decision_loop(eng, policy, obs) -> np.ndarray:
 
 
 def _ray_task(suite_toml: str, policy, episodes, threads):
-    import rovtune as rt
-
     return episodes, run_batch(rt.Suite.from_toml(suite_toml, "<ray task>"), policy, episodes, threads)
 
 
 # --------------------------------------------------------------------------- files
-
-# atomic writes live in rovtune.outputs; re-exported here for the other commands
-from rovtune.outputs import fsync_dir as _fsync_dir  # noqa: E402
-from rovtune.outputs import write_atomic, write_json  # noqa: E402,F401
 
 
 def _parse_rows(lines: Sequence[str], header: str, suite, path: Path) -> tuple[dict[int, str], int]:
@@ -401,9 +387,6 @@ def bin_label(edges, k: int) -> str:
 
 def summarize(cols: dict[str, np.ndarray]) -> dict[str, Any]:
     """Per-metric statistics, success rate and per-current-bin statistics."""
-    import rovtune as rt
-
-    from rovtune import stats
 
     n = len(cols["episode"])
     succ = cols["success"]
@@ -468,8 +451,6 @@ def evaluate(
     folder described in the module docstring and return the summary. The folder is locked
     for the whole run (:func:`rovtune.outputs.output_lock`; ``command`` is recorded as the
     holder)."""
-    from rovtune.policies import make_policy
-
     suite = load_suite(suite)
     policy = make_policy(policy, trust=True) if trust_model else make_policy(policy)
     if callable(getattr(policy, "check_suite", None)):
@@ -482,8 +463,6 @@ def evaluate(
         raise HarnessError(f"threads must be >= 1, got {threads}")
     check_backend(backend, ray_address)
     log = log or (lambda msg: print(msg, file=sys.stderr))
-    from rovtune.outputs import output_lock
-
     with output_lock(out, command):
         return _evaluate_locked(suite, policy, Path(out), batch_size=batch_size, threads=threads,
                                 backend=backend, ray_address=ray_address, ray_num_cpus=ray_num_cpus,
@@ -513,8 +492,6 @@ def _start_over_hint(outdir: Path) -> str:
 def _resume_rows(outdir: Path, header: str, suite, identity: dict, log) -> tuple[dict[int, str], dict | None]:
     """Finished rows to keep for ``--resume`` and the previous ``run.json`` (``None`` for an
     empty folder); :class:`HarnessError` when the folder's results cannot be trusted."""
-    from rovtune.outputs import read_json_object
-
     run_path, part_path, final_path = outdir / "run.json", outdir / "episodes.part.csv", outdir / "episodes.csv"
     try:
         old = read_json_object(run_path)
@@ -544,8 +521,6 @@ def _resume_rows(outdir: Path, header: str, suite, identity: dict, log) -> tuple
 
 def _evaluate_locked(suite, policy, outdir: Path, *, batch_size, threads, backend, ray_address, ray_num_cpus,
                      resume, progress, plots, trajectories, label, log) -> dict[str, Any]:
-    from rovtune.outputs import read_json_object, remove_outputs
-
     cols = columns()
     header = ",".join(cols) + "\n"
     n = suite.episodes
@@ -648,11 +623,11 @@ def _evaluate_locked(suite, policy, outdir: Path, *, batch_size, threads, backen
     cols_data = read_episodes(final_path)
     summary = summarize(cols_data)
     summary = {"suite": suite.name, "policy": policy.describe(), **summary}
-    write_json(outdir / "summary.json", _jsonable(summary))
+    write_json(outdir / "summary.json", jsonable(summary))
     meta_run.update(finished=time.strftime("%Y-%m-%dT%H:%M:%S"), wall_time_s=wall,
                     episodes_run=len(pending), backend=backend, batch_size=batch_size,
                     threads=threads, episodes_per_s=(len(pending) / wall if wall > 0 else None))
-    write_json(run_path, _jsonable(meta_run))
+    write_json(run_path, jsonable(meta_run))
     if plots:
         make_plots(suite, policy, cols_data, outdir, trajectories=trajectories, threads=threads, label=name)
     summary["wall_time_s"] = wall
@@ -732,29 +707,12 @@ def _first_line(exc: BaseException) -> str:
     return lines[0] if lines else type(exc).__name__
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    return obj
-
-
 # --------------------------------------------------------------------------- plots
 
 
 def record_trajectories(suite, policy, episodes: Sequence[int], threads=None) -> list[dict]:
     """Trajectories of a few episodes: full-rate :func:`trace_episode` for constant-gain
     policies, one point per decision for online policies; with each episode's path."""
-    import rovtune as rt
-
     episodes = list(episodes)
     if not episodes:
         return []
@@ -844,12 +802,29 @@ Policy specs:
 """
 
 
+def add_eval_arguments(p: argparse.ArgumentParser) -> None:
+    """The options ``rovtune evaluate`` and ``rovtune compare`` share (episodes, batching,
+    threads, backend, resume, progress, plots, --trust-model)."""
+    p.add_argument("--episodes", type=positive_int, default=None, metavar="N",
+                   help="override the suite's episode count")
+    p.add_argument("--batch-size", type=positive_int, default=DEFAULT_BATCH,
+                   help=f"environments per engine batch (default {DEFAULT_BATCH}); results do not depend on it")
+    p.add_argument("--threads", type=positive_int, default=None,
+                   help="engine threads (default: all cores); results do not depend on it")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local (default) or ray (batches as Ray tasks; identical results)")
+    p.add_argument("--ray-address", default=None,
+                   help="Ray cluster address for --backend ray (default: start a local Ray with --ray-num-cpus)")
+    p.add_argument("--ray-num-cpus", type=positive_int, default=2, help="CPUs of a local Ray instance (default 2)")
+    p.add_argument("--resume", action="store_true", help="keep finished episodes of an interrupted run in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-plots", action="store_true", help="no figures")
+    p.add_argument("--trust-model", action="store_true",
+                   help="allow sb3: models stored only as pickles (model.zip, vecnormalize.pkl): loading them "
+                        "can run code from the folder; use only for models you made (see docs/security.md)")
+
+
 def add_parser(sub):
-    import argparse
-
-    from rovtune.argtypes import output_dir
-    from rovtune.compare import _common_eval_args
-
     p = sub.add_parser("evaluate", help="evaluate one policy on a suite (episodes.csv, summary.json, plots)",
                        description=_EVAL_DOC, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--suite", required=True, help="built-in suite name (paper, train, test, stress) or TOML file")
@@ -857,7 +832,7 @@ def add_parser(sub):
     p.add_argument("--out", required=True, type=output_dir, metavar="DIR", help="output folder")
     p.add_argument("--trajectories", type=int, choices=range(0, 17), default=4, metavar="K",
                    help="episodes drawn in trajectories.png (default 4; 0: none)")
-    _common_eval_args(p)
+    add_eval_arguments(p)
     p.set_defaults(func=run)
     return p
 

@@ -36,6 +36,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from rovtune.objective import objective_values
 from rovtune.policies import (FUZZY_GAINS, GUIDANCE_GAINS, ORACLE_BUDGET, GainSpace, Oracle, Policy,
                               PolicyError, _SeededES)
 
@@ -115,7 +116,6 @@ def search_schedules(suite, seeds: Sequence[int], *, phases: int = DEFAULT_PHASE
 
 def _search(suite, seeds, phases, budget, names, popsize, sigma0, oracle_budget, decision_periods, threads):
     import rovtune as rt
-    from rovtune.tune import objective_values
 
     n, P = len(seeds), int(popsize)
     oracle = Oracle(oracle_budget, names=names)

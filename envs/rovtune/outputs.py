@@ -12,6 +12,12 @@
 * :func:`remove_outputs`: delete the files a previous run listed in its manifest (and only
   those), so that a rerun never leaves stale outputs beside new results.
 * :func:`sha256_text` / :func:`sha256_file`: the content digests of run identities.
+* :func:`jsonable`: results (NumPy scalars and arrays, tuples, non-finite floats) as plain
+  JSON values; every JSON file rovtune writes goes through :func:`write_json`.
+
+This module is the one owner of rovtune's file output: the commands (``evaluate``,
+``compare``, ``tune``, ``train``, ``reproduce``, ``demo``, ``bench``) import it, it imports
+no other rovtune module.
 """
 
 from __future__ import annotations
@@ -19,13 +25,16 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import math
 import os
 import socket
 import sys
 import threading
 import time
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import Any, Iterable, Iterator
+
+import numpy as np
 
 #: The lock file and its holder record inside a locked output folder.
 LOCK_NAME = ".rovtune.lock"
@@ -89,7 +98,28 @@ def write_atomic(path: str | os.PathLike, data: str | bytes) -> None:
     fsync_dir(path.parent)
 
 
+def jsonable(obj: Any) -> Any:
+    """``obj`` with plain JSON values: mappings with string keys, lists for tuples and
+    arrays, ``float``/``int``/``bool`` for NumPy scalars, ``None`` for NaN and infinities."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
 def write_json(path: str | os.PathLike, obj) -> None:
+    """``obj`` as indented JSON, written atomically; non-finite floats are an error (pass
+    results through :func:`jsonable` first)."""
     write_atomic(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
 
 

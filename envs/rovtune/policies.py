@@ -60,6 +60,8 @@ import re
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from rovtune.objective import objective_values  # the oracle optimises the tuning objective
+
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_OPTIMIZED = DATA_DIR / "optimized_gains.json"
 DEFAULT_SCHEDULE = DATA_DIR / "schedule_default.json"
@@ -712,8 +714,6 @@ class Oracle(Policy):
 
     def episode_gains(self, suite, seeds, *, threads=None):
         import numpy as np
-
-        from rovtune.tune import objective_values  # same objective as the offline tuner
 
         rt = _core()
         seeds = [int(s) for s in seeds]

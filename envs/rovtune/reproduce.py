@@ -15,6 +15,14 @@ import math
 import os
 from pathlib import Path
 
+import numpy as np
+
+import rovtune as rt
+from rovtune.argtypes import output_dir
+from rovtune.outputs import output_lock, read_json_object, remove_outputs, write_json
+
+# rovtune.plots (matplotlib) is imported only when figures are drawn.
+
 #: Metric names of SPEC section 8 (the order of the table).
 SPEC_METRICS = ("iae_cross_track", "rms_cross_track", "max_cross_track", "iae_along_track",
                 "rms_heading_error", "rudder_effort", "rudder_variation", "saturation_fraction",
@@ -41,18 +49,12 @@ def json_metrics(metrics: dict) -> dict:
 
 def run_paper(controllers=("pid", "fuzzy")) -> dict:
     """``{controller: trace}`` of the paper scenario."""
-    import rovtune as rt
-
     suite = rt.Suite.builtin("paper")
     return {c: rt.trace_episode(suite, 0, rt.paper_gains(), controller=c) for c in controllers}
 
 
 def paper_path(n: int = 720):
     """Points of the paper scenario's path, from the engine."""
-    import numpy as np
-
-    import rovtune as rt
-
     eng = rt.Engine(rt.Suite.builtin("paper"), 1, autoreset="disabled")
     try:
         eng.reset(np.asarray([0], dtype=np.uint64))
@@ -87,9 +89,6 @@ def reproduce(out: str | os.PathLike, *, plots: bool = True) -> dict:
     """Run both controllers, write metrics and figures to ``out``; return the metrics. The
     folder is locked for the run; the files of the previous run's manifest are removed first
     (no stale figures beside new metrics with ``plots=False``)."""
-    from rovtune.harness import write_json
-    from rovtune.outputs import output_lock, read_json_object, remove_outputs
-
     with output_lock(out) as outdir:
         try:
             old = read_json_object(outdir / MANIFEST)
@@ -105,8 +104,6 @@ def reproduce(out: str | os.PathLike, *, plots: bool = True) -> dict:
         results = {c: json_metrics(tr["metrics"]) for c, tr in traces.items()}
         write_json(outdir / "metrics.json", results)
         if plots:
-            import numpy as np
-
             from rovtune import plots as P
 
             tr = {c: {k: np.asarray(v) for k, v in t.items() if k != "metrics"} for c, t in traces.items()}
@@ -115,8 +112,6 @@ def reproduce(out: str | os.PathLike, *, plots: bool = True) -> dict:
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    from rovtune.argtypes import output_dir
-
     p = sub.add_parser(
         "reproduce",
         help="the paper scenario (SPEC section 7): PID vs hybrid fuzzy P+ID, metrics and figs 2-5",

@@ -43,6 +43,9 @@ import yaml
 
 import rovtune
 from rovtune import hyperparams as _hp
+from rovtune import model_io, zoo
+from rovtune.argtypes import non_negative_int, output_dir, positive_int
+from rovtune.outputs import jsonable
 from rovtune.envs.options import resolve_suite, suite_label
 from rovtune.hyperparams import ENV_ID
 
@@ -147,7 +150,6 @@ def default_out(args: argparse.Namespace) -> str:
 
 def _add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.set_defaults(_default_out=default_out)
-    from rovtune.argtypes import non_negative_int, output_dir, positive_int
 
     parser.add_argument("--algo", choices=ALGOS, default="ppo", help="algorithm (default: ppo)")
     parser.add_argument("--hyperparams", default=None, metavar="YAML",
@@ -232,7 +234,6 @@ def run(args: argparse.Namespace) -> int:
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from rovtune import model_io
     from rovtune.sb3 import RovtuneVecEnv
 
     torch.set_num_threads(max(1, int(args.torch_threads)))
@@ -409,7 +410,7 @@ def run(args: argparse.Namespace) -> int:
                                   "time_s": time.perf_counter() - t1})
         _print_eval(log["final_eval"])
     with open(out / "train_log.json", "w") as f:
-        json.dump(_jsonable(log), f, indent=2)
+        json.dump(jsonable(log), f, indent=2)
     print(f"rovtune train: {log['num_timesteps']} steps in {train_time:.1f} s "
           f"(engine {100 * log['env_time_fraction']:.1f}% of it); output in {out}")
     return 0
@@ -425,7 +426,6 @@ def _clear_previous_outputs(out: Path, resume: Path | None) -> list[Path]:
     """Remove the model files an earlier run wrote into ``out`` (so that no stale best model,
     checkpoint or log sits beside the new run's), never anything else; nothing is removed
     when the ``--resume`` source lies inside ``out``. Returns what was removed."""
-    from rovtune import model_io
 
     if resume is not None:
         try:
@@ -599,8 +599,6 @@ def SafeCheckpointCallback(every_calls: int, folder: Path, algo: str) -> Any:  #
     ``folder/model_<steps>_steps/``."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from rovtune import model_io
-
     class _SafeCheckpoint(BaseCallback):
         def _on_step(self) -> bool:
             if self.n_calls % every_calls == 0:
@@ -619,8 +617,6 @@ def ValidationCallback(  # noqa: N802 - factory named like the class it builds
     ``iae_cross_track``) in the safe format to ``out/best_model/``."""
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
-
-    from rovtune import model_io
 
     class _Validation(BaseCallback):
         def __init__(self) -> None:
@@ -762,18 +758,6 @@ def _print_eval(summary: dict[str, Any]) -> None:
     )
 
 
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        return None if not math.isfinite(float(value)) else float(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
-
-
 # ---------------------------------------------------------------------------- loading
 def load_policy(path: str | os.PathLike[str], *, trust: bool = False) -> tuple[Any, Any, dict[str, Any]]:
     """Load a trained agent: ``(policy, normalizer_or_None, config)``.
@@ -788,7 +772,6 @@ def load_policy(path: str | os.PathLike[str], *, trust: bool = False) -> tuple[A
     ``config`` is the run's ``config.yaml``; ``config["env"]`` holds the engine keyword
     arguments (``suite`` label included) and ``config["suite_toml"]`` the exact training suite.
     """
-    from rovtune import model_io, zoo
 
     target = Path(path)
     if not target.exists() and zoo.is_name(str(path)) and str(path) in zoo.model_names():
@@ -823,7 +806,7 @@ def load_policy(path: str | os.PathLike[str], *, trust: bool = False) -> tuple[A
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m rovtune.train``: ``rovtune train`` (same output lock and
     one-line errors)."""
-    from rovtune.cli import main as cli_main
+    from rovtune.cli import main as cli_main  # the CLI imports this module by name when it builds its parser
 
     return cli_main(["train", *(sys.argv[1:] if argv is None else argv)])
 

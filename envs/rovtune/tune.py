@@ -37,6 +37,17 @@ from typing import Any, Sequence
 
 import numpy as np
 
+import rovtune as rt
+from rovtune import stats
+from rovtune.argtypes import non_negative_int, output_dir, positive_float, positive_int
+from rovtune.harness import HarnessError, load_suite
+from rovtune.objective import episode_seeds, eval_gains, objective_values  # noqa: F401  (re-exported)
+from rovtune.outputs import output_lock, read_json_object, remove_outputs, write_atomic, write_json
+from rovtune.policies import FUZZY_GAINS, GUIDANCE_GAINS, GainSpace, ScheduleTable, current_speed, load_gains_json
+
+# Imported where used, on purpose: cma / optuna (the chosen method only) and rovtune.plots
+# (matplotlib) only when the convergence figure is drawn.
+
 DEFAULT_EPISODES = 64
 DEFAULT_VALIDATE = 256
 DEFAULT_POPSIZE = 8
@@ -45,55 +56,21 @@ C_NODES = (0.0, 0.25, 0.5)
 
 
 # --------------------------------------------------------------------------- objective
-
-
-def objective_values(metrics: dict, suite) -> np.ndarray:
-    """Per-episode tuning objective: ``iae_cross_track``, plus ``corridor x (duration -
-    time simulated)`` for an episode that diverged (ended early); ``inf`` if not finite."""
-    iae = np.asarray(metrics["iae_cross_track"], dtype=np.float64)
-    div = np.asarray(metrics["diverged"], dtype=np.float64) > 0.5
-    ran = np.asarray(metrics["duration"], dtype=np.float64)
-    corridor = float(suite.to_dict().get("corridor", 0.0))
-    rest = np.where(np.isfinite(ran), np.maximum(suite.duration - ran, 0.0), suite.duration)
-    f = iae + np.where(div, corridor * rest, 0.0)
-    return np.where(np.isfinite(f), f, np.inf)
-
-
-def _seeds(suite, episodes: Sequence[int]) -> np.ndarray:
-    return np.asarray([suite.base_seed + int(i) for i in episodes], dtype=np.uint64)
-
-
-def eval_gains(suite, gains: np.ndarray, episodes: Sequence[int], *, threads=None,
-               controller: str = "fuzzy") -> np.ndarray:
-    """Objective of each candidate gain vector (rows of ``gains``) over ``episodes``:
-    shape ``(C, E)``. All ``C x E`` simulations run in one engine on the fast path."""
-    import rovtune as rt
-
-    gains = np.atleast_2d(np.asarray(gains, dtype=np.float64))
-    C, E = len(gains), len(episodes)
-    eng = rt.Engine(suite, C * E, threads=threads, autoreset="disabled", controller=controller)
-    try:
-        eng.reset(np.tile(_seeds(suite, episodes), C))
-        eng.run_gains(np.ascontiguousarray(np.repeat(gains, E, axis=0)))
-        return objective_values(eng.episode_metrics(), suite).reshape(C, E)
-    finally:
-        eng.close()
+# objective_values and eval_gains live in rovtune.objective (shared with the oracles) and are
+# re-exported here.
 
 
 def eval_schedules(suite, tables: np.ndarray, u_nodes, c_nodes, episodes: Sequence[int], *,
                    threads=None) -> np.ndarray:
     """Objective of each candidate schedule table ``(C, nu, nc, NUM_GAINS)`` over
     ``episodes``, evaluated online (interpolated at every decision): shape ``(C, E)``."""
-    import rovtune as rt
-    from rovtune.policies import ScheduleTable, current_speed
-
     tables = np.asarray(tables, dtype=np.float64)
     C, E = len(tables), len(episodes)
     owner = np.repeat(np.arange(C), E)
     eng = rt.Engine(suite, C * E, threads=threads, autoreset="disabled")
     u_nodes, c_nodes = np.asarray(u_nodes, float), np.asarray(c_nodes, float)
     try:
-        eng.reset(np.tile(_seeds(suite, episodes), C))
+        eng.reset(np.tile(episode_seeds(suite, episodes), C))
         for _ in range(eng.max_decisions + 1):
             if eng.done().all():
                 break
@@ -180,8 +157,6 @@ class _Log:
         lines = ["candidate,simulations,objective," + ",".join(f"unit_{n}" for n in names) + "\n"]
         for i, s, v, z in self.rows:
             lines.append(f"{i},{s},{v!r}," + ",".join(repr(float(x)) for x in z) + "\n")
-        from rovtune.harness import write_atomic
-
         write_atomic(path, "".join(lines))
 
 
@@ -267,8 +242,6 @@ def tune(
     """Run one tuning job (see the module docstring); returns the result record. The
     output folder is locked for the run, and the files of the previous run in it (its
     ``manifest.json``) are removed first."""
-    from rovtune.harness import HarnessError, load_suite
-
     if method not in ("cma", "optuna"):
         raise HarnessError(f"--method must be cma or optuna, got {method!r}")
     suite = load_suite(suite)
@@ -287,8 +260,6 @@ def tune(
         raise HarnessError(
             f"--budget {budget} is too small: the paper's settings plus one batch of {popsize} "
             f"candidates on {episodes} episodes need {need} simulations")
-    from rovtune.outputs import output_lock
-
     with output_lock(out, command):
         return _tune_locked(
             method=method, suite=suite, budget=budget, outdir=Path(out), episodes=episodes, validate=validate,
@@ -311,8 +282,6 @@ def _written(outdir: Path, planned: Sequence[str]) -> list[str]:
 
 
 def _clean_previous(outdir: Path) -> None:
-    from rovtune.outputs import read_json_object, remove_outputs
-
     try:
         old = read_json_object(outdir / MANIFEST)
     except (OSError, ValueError):
@@ -325,10 +294,7 @@ def _clean_previous(outdir: Path) -> None:
 
 def _tune_locked(*, method, suite, budget, outdir: Path, episodes, validate, schedule, extended, init, popsize,
                  sigma0, seed, threads, u_nodes, c_nodes, quiet, command) -> dict[str, Any]:
-    import rovtune as rt
-    from rovtune.harness import write_json
-    from rovtune.policies import FUZZY_GAINS, GUIDANCE_GAINS, GainSpace, ScheduleTable, load_gains_json
-    from rovtune import plots, stats
+    from rovtune import plots
 
     _clean_previous(outdir)
     planned = ["schedule.json" if schedule else "gains.json", "tune.json", "evaluations.csv", "convergence.png",
@@ -453,8 +419,6 @@ def summary_text(rec: dict) -> str:
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    from rovtune.argtypes import non_negative_int, output_dir, positive_float, positive_int
-
     p = sub.add_parser(
         "tune", help="optimise fixed fuzzy gains (or a gain schedule) offline with CMA-ES or Optuna TPE",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
