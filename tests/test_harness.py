@@ -132,3 +132,42 @@ def test_stats():
     assert p["diff_mean"] == pytest.approx(-0.625) and p["pct"] == pytest.approx(-25.0)
     lo, hi = stats.wilson(0, 10)
     assert lo == 0.0 and 0.2 < hi < 0.35
+
+
+def test_engine_task_arguments_have_one_definition():
+    """``rovtune.engine_options`` lists the engine's task arguments: the native engine's
+    known arguments, the ``.pyi`` stub's defaults and the environments' signatures agree."""
+    import ast
+    import inspect
+    import re
+    from pathlib import Path
+
+    from rovtune import engine_options as eo
+    from rovtune.envs.tuning import FuzzyPidTuningEnv
+    from rovtune.envs.vector import FuzzyPidTuningVectorEnv
+
+    with pytest.raises(rt.ConfigError) as info:
+        rt.Engine(rt.Suite.builtin("test"), 1, no_such_argument=1)
+    known = re.search(r"known: ([a-z_, ]+)\)", str(info.value)).group(1).split(", ")
+    assert set(known) == set(eo.ENGINE_KWARGS) | set(eo.RUN_KWARGS)
+    assert [k for k in known if k in eo.ENGINE_KWARGS] == list(eo.ENGINE_KWARGS)
+
+    stub = ast.parse((Path(rt.__file__).parent / "_core.pyi").read_text())
+    engine = next(n for n in stub.body if isinstance(n, ast.ClassDef) and n.name == "Engine")
+    init = next(n for n in engine.body if isinstance(n, ast.FunctionDef) and n.name == "__init__")
+    stub_defaults = {a.arg: ast.literal_eval(d) for a, d in zip(init.args.kwonlyargs, init.args.kw_defaults)}
+    assert {k: stub_defaults[k] for k in eo.ENGINE_KWARGS} == eo.ENGINE_DEFAULTS
+
+    env_keys = eo.env_engine_kwargs()
+    assert env_keys and set(env_keys) <= set(eo.ENGINE_KWARGS)
+    classes = [FuzzyPidTuningEnv, FuzzyPidTuningVectorEnv]
+    try:
+        from rovtune.sb3 import RovtuneVecEnv
+
+        classes.append(RovtuneVecEnv)
+    except ImportError:  # stable-baselines3 not installed
+        pass
+    for cls in classes:
+        params = inspect.signature(cls.__init__).parameters
+        assert tuple(k for k in eo.ENGINE_KWARGS if k in params) == env_keys, cls
+        assert {k: params[k].default for k in env_keys} == {k: eo.ENGINE_DEFAULTS[k] for k in env_keys}, cls

@@ -809,8 +809,7 @@ class _SeededES:
 # --------------------------------------------------------------------------- SB3
 
 
-_ENGINE_KEYS = ("decision_periods", "action_mode", "gain_ranges", "residual_scale",
-                "reward_weights", "project_certified", "controller")
+from rovtune.engine_options import ENGINE_KWARGS as _ENGINE_KEYS  # noqa: E402  (the task arguments of config.yaml)
 
 
 class SB3Policy(Policy):

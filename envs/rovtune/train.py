@@ -45,34 +45,20 @@ import rovtune
 from rovtune import hyperparams as _hp
 from rovtune import model_io, zoo
 from rovtune.argtypes import non_negative_int, output_dir, positive_int
+from rovtune.engine_options import ENGINE_DEFAULTS, env_engine_kwargs
 from rovtune.outputs import jsonable
 from rovtune.envs.options import resolve_suite, suite_label
 from rovtune.hyperparams import ENV_ID
 
 #: Algorithms ``rovtune train`` knows.
 ALGOS = ("ppo", "sac", "td3")
-#: Engine keyword arguments recorded in ``config.yaml`` and accepted in ``env_kwargs``.
-ENV_KWARGS = (
-    "suite",
-    "decision_periods",
-    "action_mode",
-    "gain_ranges",
-    "residual_scale",
-    "controller",
-    "reward_weights",
-)
+#: Engine keyword arguments recorded in ``config.yaml`` and accepted in ``env_kwargs``: the
+#: suite and the task arguments the environments take (:mod:`rovtune.engine_options`).
+ENV_KWARGS = ("suite", *env_engine_kwargs())
 #: rl-zoo3 keys ``rovtune train`` does not support (it raises rather than ignore them).
 _UNSUPPORTED_KEYS = ("env_wrapper", "vec_env_wrapper", "frame_stack", "callback", "monitor_kwargs")
 
-_ENV_DEFAULTS: dict[str, Any] = {
-    "suite": "train",
-    "decision_periods": 10,
-    "action_mode": "absolute",
-    "gain_ranges": None,
-    "residual_scale": 0.5,
-    "controller": "fuzzy",
-    "reward_weights": None,
-}
+_ENV_DEFAULTS: dict[str, Any] = {"suite": "train", **{k: ENGINE_DEFAULTS[k] for k in ENV_KWARGS[1:]}}
 
 
 def load_hyperparams(algo: str, path: str | os.PathLike[str] | None = None) -> tuple[dict[str, Any], str]:
