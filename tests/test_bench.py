@@ -182,8 +182,8 @@ def test_pure_env_spaces_match_native_env():
     import gymnasium
 
     import rovtune
-    from rovtune import pure_env
 
+    pure_env = bench.load_baseline("pure_env")
     assert pure_env.OBS_NAMES == tuple(rovtune.OBS_NAMES)
     native = gymnasium.make("rovtune/FuzzyPidTuning-v0")
     try:
@@ -226,3 +226,26 @@ def test_learned_model_is_the_shipped_one_from_any_directory(tmp_path, monkeypat
     if importlib.util.find_spec("stable_baselines3") is not None:
         pol, why = bench.load_learned_policy(policies)
         assert why is None and pol is not None and pol.spec == f"sb3:{bench.LEARNED_MODEL}"
+
+
+def test_baselines_come_from_the_repository_and_are_skipped_without_it(tmp_path, monkeypatch):
+    """The NumPy and pure-Python baselines are not in the package: loaded from the clone's
+    ``benchmarks/`` folder; without it (an installed wheel) their rows are skipped with the
+    reason and the ratios that need them are null, the rest is measured."""
+    import importlib.util
+
+    assert importlib.util.find_spec("rovtune.numpy_sim") is None and importlib.util.find_spec("rovtune.pure_env") is None
+    assert bench.load_baseline("numpy_sim").simulate and bench.load_baseline("pure_env").PureFuzzyPidTuningEnv
+    monkeypatch.setattr(bench, "BASELINES_DIR", tmp_path / "no_benchmarks")
+    assert bench.load_baseline("numpy_sim") is None
+    out = tmp_path / "out"
+    assert bench.main(["--quick", "--threads", "1", "--out", str(out)]) == 0
+    rep = json.loads((out / "bench.json").read_text())
+    names = {r["name"] for r in rep["results"]}
+    assert {"numpy", "numpy.per_vehicle", "sync_vector_env"}.isdisjoint(names)
+    assert "engine.run_gains" in names and "harness.fixed" in names
+    for rec in ("numpy", "numpy.per_vehicle", "sync_vector_env"):
+        assert "no_benchmarks" in rep["skipped"][rec]
+    big = rep["config"]["sizes"][-1]
+    assert rep["ratios"][f"engine_per_core_over_numpy@{big}"] is None
+    assert rep["ratios"][f"vector_env_over_engine_step@{big}"] is not None

@@ -1,4 +1,4 @@
-"""Agreement of the vectorised NumPy baseline ``envs/rovtune/numpy_sim.py`` with the reference.
+"""Agreement of the vectorised NumPy baseline ``benchmarks/numpy_sim.py`` with the reference.
 
 ``numpy_sim`` is loaded by file path so that this test runs before the native module exists.
 Each column of one batch is compared, sample by sample, with one pure-Python reference episode.
@@ -19,7 +19,7 @@ import pytest
 
 import reference_spec as ref
 
-_PATH = pathlib.Path(__file__).resolve().parents[1] / "envs" / "rovtune" / "numpy_sim.py"
+_PATH = pathlib.Path(__file__).resolve().parents[1] / "benchmarks" / "numpy_sim.py"
 _spec = importlib.util.spec_from_file_location("rovtune_numpy_sim_under_test", _PATH)
 numpy_sim = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(numpy_sim)
@@ -92,7 +92,7 @@ def test_per_vehicle_loop_matches_vectorised():
     assert one["control_steps"] == 20 and one["iae_cross_track"].shape == (2,) and "trace" not in one
 
 
-# --- the pure-Python single env (envs/rovtune/pure_env.py) ------------------------------------
+# --- the pure-Python single env (benchmarks/pure_env.py) ------------------------------------
 _PPATH = _PATH.with_name("pure_env.py")
 _pspec = importlib.util.spec_from_file_location("rovtune_pure_env_under_test", _PPATH)
 pure_env = importlib.util.module_from_spec(_pspec)

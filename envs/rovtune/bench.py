@@ -12,14 +12,14 @@ simulated) of:
   actions (pre-drawn, so the random generator is not timed), N = 1, 256, 4096; it and
   ``engine.step`` are timed in alternating rounds on the same actions
   (:func:`bench_step_pair`), so machine-speed drift cancels out of their ratio;
-* ``numpy``: the vectorised NumPy loop :func:`rovtune.numpy_sim.simulate` (circles, fixed
+* ``numpy``: the vectorised NumPy loop ``simulate`` of ``benchmarks/numpy_sim.py`` (circles, fixed
   gains), N = 1, 256, 4096. At N = 1 it is the straightforward loop: one vehicle stepped with
   NumPy;
-* ``numpy.per_vehicle``: :func:`rovtune.numpy_sim.simulate_per_vehicle`, a Python loop over 8
+* ``numpy.per_vehicle``: ``simulate_per_vehicle`` of ``benchmarks/numpy_sim.py``, a Python loop over 8
   vehicles each simulated alone with NumPy (the same code at N = 1), to confirm that the
   per-vehicle cost of the straightforward loop is flat in the number of vehicles;
 * ``sync_vector_env``: ``gymnasium.vector.SyncVectorEnv`` over the pure-Python
-  :class:`rovtune.pure_env.PureFuzzyPidTuningEnv` (small N, short);
+  ``PureFuzzyPidTuningEnv`` of ``benchmarks/pure_env.py`` (small N, short);
 * ``harness.fixed``: the real evaluation harness, :func:`rovtune.harness.run_batch` with the
   ``paper`` policy (:func:`rovtune.policies.make_policy`) on every episode of the built-in
   ``test`` suite (100 s episodes; regardless of ``--suite``), in batches of
@@ -33,6 +33,12 @@ simulated) of:
   :mod:`rovtune.zoo` from any directory), an online policy run in the harness's decision loop; model loading is not
   timed. Skipped, with the reason in ``skipped`` and null values, when stable-baselines3 is not
   importable, the folder is missing or the model cannot be loaded.
+
+The NumPy and pure-Python baselines are not part of the installed package: they live in the
+repository's ``benchmarks/`` folder (:data:`BASELINES_DIR`) and are loaded from there by file
+path. Run from a clone (``make bench``) to measure them; without that folder (an installed
+wheel) the ``numpy``, ``numpy.per_vehicle`` and ``sync_vector_env`` rows are listed in
+``skipped`` with the reason and their ratios are null.
 
 Ratios and targets (``ratios`` / ``targets`` in ``bench.json``, one table):
 
@@ -121,6 +127,19 @@ HARNESS_SUITE = "test"
 HARNESS_FIXED_POLICY = "paper"
 #: The shipped learned tuner of ``harness.learned`` (a name resolved by :mod:`rovtune.zoo`).
 LEARNED_MODEL = zoo.DEFAULT_MODEL
+#: The repository folder of the NumPy and pure-Python baselines (not shipped in the wheel).
+BASELINES_DIR = Path(__file__).resolve().parents[2] / "benchmarks"
+#: What ``--help`` says about them.
+BASELINES_HELP = (
+    "The numpy and pure-Python baselines (numpy, numpy.per_vehicle, sync_vector_env and\n"
+    "their ratios, e.g. the 1000x target) are loaded from the repository's benchmarks/\n"
+    "folder; run from a clone (make bench). Without it (an installed wheel) they are\n"
+    "skipped, with the reason in bench.json's 'skipped'."
+)
+#: ``--help`` text: the first paragraph of the module docstring (plain text) and the above.
+_DESCRIPTION = (__doc__ or "").split("\n\n")[0].replace("``", "") + "\n\n" + BASELINES_HELP
+#: Records that need a baseline module of :data:`BASELINES_DIR`.
+BASELINE_RECORDS = {"numpy_sim": ("numpy", "numpy.per_vehicle"), "pure_env": ("sync_vector_env",)}
 #: Vehicles of the ``numpy.per_vehicle`` loop (full run, quick run).
 PER_VEHICLE_N = (8, 2)
 
@@ -154,7 +173,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "bench",
         help="measure simulator throughput (engine, VectorEnv, numpy, pure Python)",
-        description=__doc__.split("\n\n")[0],
+        description=_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_arguments(p)
     p.set_defaults(func=run)
@@ -162,7 +182,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="rovtune bench", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="rovtune bench", description=_DESCRIPTION,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_arguments(parser)
     return run(parser.parse_args(argv))
 
@@ -333,6 +354,29 @@ def bench_numpy(numpy_sim, n, duration, min_time, per_vehicle=False):
 
     reps, steps, secs = _repeat(once, min_time)
     return _record("numpy.per_vehicle" if per_vehicle else "numpy", n, 1, reps, steps, secs)
+
+
+def load_baseline(name: str):
+    """Module ``name`` (``numpy_sim`` or ``pure_env``) of :data:`BASELINES_DIR`, loaded by
+    file path (the project's own benchmark code, next to the package in a clone), or
+    ``None`` when the file is not there (an installed wheel)."""
+    import importlib.util
+
+    path = BASELINES_DIR / f"{name}.py"
+    if not path.is_file():
+        return None
+    key = f"rovtune_benchmarks_{name}"
+    if key in sys.modules:
+        return sys.modules[key]
+    spec = importlib.util.spec_from_file_location(key, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[key] = mod
+    try:
+        spec.loader.exec_module(mod)
+    except BaseException:
+        del sys.modules[key]
+        raise
+    return mod
 
 
 def find_learned_model(name: str = LEARNED_MODEL) -> Path | None:
@@ -508,7 +552,9 @@ def run(args: argparse.Namespace) -> int:
     import gymnasium
 
     import rovtune
-    from rovtune import harness, numpy_sim, policies, pure_env
+    from rovtune import harness, policies
+
+    numpy_sim, pure_env = load_baseline("numpy_sim"), load_baseline("pure_env")
 
     quick = bool(getattr(args, "quick", False))
     threads = getattr(args, "threads", None)
@@ -552,12 +598,21 @@ def run(args: argparse.Namespace) -> int:
         cases.append((f"engine.step_gains N={n}", lambda n=n, c=c: bench_step_gains(rovtune, suite, n, threads, c)))
         cases.append((f"engine.step + vector_env N={n} (interleaved)",
                       lambda n=n, c=c: bench_step_pair(rovtune, gymnasium, suite, n, threads, c, min_time)))  # fmt: skip
-    for n in sizes:
-        d = np_durations[n]
-        cases.append((f"numpy N={n}", lambda n=n, d=d: bench_numpy(numpy_sim, n, d, min_time)))
-    cases.append((f"numpy.per_vehicle N={loop_n}",
-                  lambda: bench_numpy(numpy_sim, loop_n, loop_duration, min_time, per_vehicle=True)))  # fmt: skip
-    cases.append((f"sync_vector_env N={sync_n}", lambda: bench_sync_vector_env(gymnasium, pure_env, sync_n, sync_calls)))
+    if numpy_sim is not None:
+        for n in sizes:
+            d = np_durations[n]
+            cases.append((f"numpy N={n}", lambda n=n, d=d: bench_numpy(numpy_sim, n, d, min_time)))
+        cases.append((f"numpy.per_vehicle N={loop_n}",
+                      lambda: bench_numpy(numpy_sim, loop_n, loop_duration, min_time, per_vehicle=True)))  # fmt: skip
+    if pure_env is not None:
+        cases.append((f"sync_vector_env N={sync_n}",
+                      lambda: bench_sync_vector_env(gymnasium, pure_env, sync_n, sync_calls)))  # fmt: skip
+    for name, mod in (("numpy_sim", numpy_sim), ("pure_env", pure_env)):
+        if mod is None:
+            why = f"no {BASELINES_DIR / (name + '.py')} (the baselines live in the repository, not the wheel)"
+            for rec in BASELINE_RECORDS[name]:
+                skipped[rec] = why
+            notes.append(f"{', '.join(BASELINE_RECORDS[name])} skipped: {why}")
 
     def fixed_case():
         pol = policies.make_policy(HARNESS_FIXED_POLICY)

@@ -37,7 +37,9 @@ Episode End
     Terminated when ``|l_n| > corridor`` (30 m) or the state is non-finite; truncated after
     ``duration`` (100 s = 100 steps of 10 control periods).
 
-This module does not import the native module, so it runs before the extension is built.
+It lives in the repository's ``benchmarks/`` folder, not in the installed package (it serves the
+benchmark and the tests only; ``rovtune.bench.load_baseline`` loads it by file path). It does
+not import the native module, so it runs before the extension is built.
 """
 
 from __future__ import annotations

@@ -16,10 +16,13 @@ the issue's "1000x faster per core than a straightforward pure-numpy implementat
 loop"; the vectorised :func:`simulate` at the same ``N`` is reported separately (it amortises
 that overhead over the batch and is hundreds of times faster per vehicle at ``N = 4096``).
 
-This module does not import the native module (``rovtune._core``), so it can be loaded by file
-path before the extension is built. Example::
+It lives in the repository's ``benchmarks/`` folder, not in the installed package: it serves
+the benchmark and the tests only. It does not import the native module (``rovtune._core``), so it
+can be loaded by file path before the extension is built (``rovtune.bench.load_baseline``,
+``tests/test_numpy_sim.py``). Example (from the repository root)::
 
-    from rovtune.numpy_sim import simulate, simulate_per_vehicle
+    import sys; sys.path.insert(0, "benchmarks")
+    from numpy_sim import simulate, simulate_per_vehicle
     out = simulate(4096, duration=100.0)          # dict of metric arrays, shape (4096,)
     out = simulate(3, radius=[15, 24, 40], direction=[1, -1, 1], record=True)
     out["trace"]["l_n"].shape                      # (1000, 3)
