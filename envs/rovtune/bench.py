@@ -105,8 +105,14 @@ from typing import Any, Callable
 
 import numpy as np
 
-from rovtune import zoo
+import gymnasium
+
+import rovtune
+from rovtune import harness, policies, zoo
 from rovtune.argtypes import non_negative_float, output_dir, positive_int
+
+# Imported where used, on purpose: rich (the table) and tqdm (a progress bar); the baselines
+# of benchmarks/ are loaded by file path (load_baseline).
 
 SCHEMA = "rovtune-bench/2"
 TARGETS = {
@@ -549,11 +555,6 @@ def print_report(report: dict[str, Any], file=None) -> None:
 # --------------------------------------------------------------------------------- run
 def run(args: argparse.Namespace) -> int:
     """Run the benchmark described by ``args`` (see :func:`add_parser`); returns 0."""
-    import gymnasium
-
-    import rovtune
-    from rovtune import harness, policies
-
     numpy_sim, pure_env = load_baseline("numpy_sim"), load_baseline("pure_env")
 
     quick = bool(getattr(args, "quick", False))

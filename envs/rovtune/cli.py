@@ -37,6 +37,13 @@ import shlex
 import sys
 from typing import Sequence
 
+from rovtune.argtypes import output_dir
+from rovtune.outputs import output_lock
+
+# The command modules are imported by name when the parser is built (an optional command only
+# when it is the one selected), and the error types of harness/policies and the native module
+# at dispatch: `rovtune --help` works without the agents extra.
+
 #: Subcommands implemented by this package's modules: name -> (module, one-line help).
 COMMANDS = {
     "reproduce": ("rovtune.reproduce", "the paper scenario (SPEC section 7): PID vs fuzzy P+ID, metrics and figs 2-5"),
@@ -125,7 +132,7 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     except Exception:  # pragma: no cover - the native module failed to import
         version = "unknown"
     parser = OneLineParser(
-        prog="rovtune", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+        prog="rovtune", description=(__doc__ or "").replace("``", ""), formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"rovtune {version}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
     chosen = _selected(argv)
@@ -152,8 +159,6 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
 def _output_folder_dest(p: argparse.ArgumentParser) -> str | None:
     """The ``dest`` of the command's ``--out`` when it is an output folder (argparse type
     :func:`rovtune.argtypes.output_dir`), else ``None`` (e.g. ``animate --out FILE``)."""
-    from rovtune.argtypes import output_dir
-
     for action in p._actions:
         if "--out" in action.option_strings and action.type is output_dir:
             return action.dest
@@ -243,8 +248,6 @@ def _out_folder(args) -> str | None:
     default = getattr(args, "_default_out", None)  # a folder the command picks itself (train)
     if dest and out is None and callable(default):
         out = default(args)
-        from rovtune.argtypes import output_dir
-
         try:
             output_dir(out)
         except argparse.ArgumentTypeError as exc:
@@ -281,8 +284,6 @@ def _dispatch(parser, args, argv, errors, inputs, debug: bool) -> int:
     try:
         out = _out_folder(args)
         if out is not None and not parser.get_default("_unavailable"):
-            from rovtune.outputs import output_lock
-
             with output_lock(out, shlex.join(["rovtune", *argv])):
                 code = args.func(args)
         else:
