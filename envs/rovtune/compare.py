@@ -50,6 +50,13 @@ def _pm(v, spec="+.1f") -> str:
     return "n/a" if v is None or not math.isfinite(v) else format(v, spec)
 
 
+#: The robust aggregates of every row (:func:`rovtune.stats.robust_paired`): interquartile mean
+#: with its 95 % bootstrap interval, probability of improvement over the reference with its own.
+ROBUST_KEYS = ("iqm", "iqm_lo", "iqm_hi", "poi", "poi_lo", "poi_hi")
+#: Metrics where a higher value is better (the probability of improvement is then P(higher)).
+HIGHER_IS_BETTER = ("success", "duration", "certified_fraction")
+
+
 def compare_results(results: dict[str, dict[str, np.ndarray]], *, reference: str,
                     metric: str = "iae_cross_track") -> dict[str, Any]:
     """Statistics of every policy against ``reference``; ``results`` maps labels to the
@@ -76,12 +83,16 @@ def compare_results(results: dict[str, dict[str, np.ndarray]], *, reference: str
             n = int(sel.sum())
             k = float(np.nansum(cols["success"][sel]))
             slo, shi = stats.wilson(k, n)
+            rob = stats.robust_paired(r[both], x[both], lower_is_better=metric not in HIGHER_IS_BETTER)
+            if lab == reference:
+                rob.update(poi=None, poi_lo=None, poi_hi=None)
             rows.append({
                 "bin": bname, "policy": lab, "n": n, "n_pairs": int(both.sum()),
                 "mean": d["mean"], "median": d["median"], "ref_mean": p["ref_mean"],
                 "pct_vs_ref": p["pct"], "diff_mean": p["diff_mean"], "diff_lo": p["diff_lo"],
                 "diff_hi": p["diff_hi"], "pct_lo": p["pct_lo"], "pct_hi": p["pct_hi"],
                 "success_rate": k / n if n else math.nan, "success_lo": slo, "success_hi": shi,
+                **{key: (math.nan if rob[key] is None else rob[key]) for key in ROBUST_KEYS},
             })
     return {"metric": metric, "reference": reference, "current_column": ck, "bins": [b for b, _ in bins],
             "rows": rows}
@@ -105,6 +116,15 @@ def markdown(cmp: dict[str, Any], suite_name: str, n: int) -> str:
                 f"use the episodes where both that policy's and `{ref}`'s value exist (the `{ref}` row: its own); "
                 f"the success rate uses all {n}. `{ref}`'s mean over each row's episodes: "
                 + ", ".join(f"{r['policy']} {_f(r['ref_mean'])}" for r in allrows if r["policy"] != ref) + "."]
+    out += ["", f"Robust aggregates (rliable's, computed with scipy.stats): interquartile mean of {m} and the "
+            f"probability of improvement P({m} {'>' if m in HIGHER_IS_BETTER else '<'} `{ref}`'s) of a random episode "
+            f"over a random episode of `{ref}`, "
+            f"each with a 95 % paired bootstrap interval ({stats.BOOTSTRAP_RESAMPLES} resamples of the episodes)", "",
+            f"| policy | IQM [95% CI] | P(better than {ref}) [95% CI] |", "|---|---:|---:|"]
+    for r in allrows:
+        poi = ("-" if r["policy"] == ref else
+               f"{_f(r['poi'], '.3f')} [{_f(r['poi_lo'], '.3f')}, {_f(r['poi_hi'], '.3f')}]")
+        out.append(f"| {r['policy']} | {_f(r['iqm'])} [{_f(r['iqm_lo'])}, {_f(r['iqm_hi'])}] | {poi} |")
     binnames = [b for b in cmp["bins"] if b != "all"]
     if len(binnames) > 1:
         counts = {r["bin"]: r["n"] for r in cmp["rows"]}
@@ -129,7 +149,7 @@ def markdown(cmp: dict[str, Any], suite_name: str, n: int) -> str:
 
 def to_csv(cmp: dict[str, Any]) -> str:
     keys = ["bin", "policy", "n", "n_pairs", "mean", "median", "ref_mean", "pct_vs_ref", "diff_mean", "diff_lo", "diff_hi",
-            "pct_lo", "pct_hi", "success_rate", "success_lo", "success_hi"]
+            "pct_lo", "pct_hi", "success_rate", "success_lo", "success_hi", *ROBUST_KEYS]
     lines = [",".join(keys)]
     for r in cmp["rows"]:
         cells = []
