@@ -77,3 +77,17 @@ def test_higher_is_better_metrics_flip_the_probability_of_improvement():
     high = stats.robust_paired(ref, x, lower_is_better=False)
     assert high["poi"] == pytest.approx(1.0 - low["poi"]) and high["iqm"] == low["iqm"]
     assert high["poi_lo"] == pytest.approx(1.0 - low["poi_hi"]) and high["poi_hi"] == pytest.approx(1.0 - low["poi_lo"])
+
+
+def test_train_final_evaluation_uses_compares_paired_t_interval():
+    """``rovtune train``'s final evaluation reports the paired difference with the same Student-t
+    interval as ``rovtune compare`` (it had its own normal approximation)."""
+    from rovtune.train import summarize_paired
+
+    paper, learned = _data(30)
+    s = summarize_paired({"iae_cross_track": learned, "success": np.ones(30)},
+                         {"iae_cross_track": paper, "success": np.ones(30)})
+    d = learned - paper
+    lo, hi = sps.t.interval(0.95, len(d) - 1, loc=d.mean(), scale=sps.sem(d))
+    assert s["paired_diff_mean"] == pytest.approx(d.mean())
+    assert s["paired_diff_ci95"] == pytest.approx([lo, hi], abs=1e-12)

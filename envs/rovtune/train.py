@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import math
 import os
 import shlex
 import sys
@@ -46,7 +45,8 @@ from rovtune import hyperparams as _hp
 from rovtune import model_io, zoo
 from rovtune.argtypes import non_negative_int, output_dir, positive_int
 from rovtune.engine_options import ENGINE_DEFAULTS, env_engine_kwargs
-from rovtune.outputs import jsonable
+from rovtune.stats import paired as paired_interval
+from rovtune.outputs import jsonable, write_json
 from rovtune.envs.options import resolve_suite, suite_label
 from rovtune.hyperparams import ENV_ID
 
@@ -395,8 +395,7 @@ def run(args: argparse.Namespace) -> int:
         log["final_eval"].update({"suite": suite_label(args.eval_suite), "episodes": result["episodes"],
                                   "time_s": time.perf_counter() - t1})
         _print_eval(log["final_eval"])
-    with open(out / "train_log.json", "w") as f:
-        json.dump(jsonable(log), f, indent=2)
+    write_json(out / "train_log.json", jsonable(log))
     print(f"rovtune train: {log['num_timesteps']} steps in {train_time:.1f} s "
           f"(engine {100 * log['env_time_fraction']:.1f}% of it); output in {out}")
     return 0
@@ -708,14 +707,14 @@ def evaluate_on_suite(
 def summarize_paired(
     learned: dict[str, np.ndarray], baseline: dict[str, np.ndarray], metric: str = "iae_cross_track"
 ) -> dict[str, Any]:
-    """Mean, median and success rate of both, and the paired per-episode difference with a
-    95% confidence interval (normal approximation; negative = learned is better)."""
+    """Mean, median and success rate of both, and the paired per-episode difference with its
+    95 % Student-t interval (:func:`rovtune.stats.paired`, as ``rovtune compare``; negative =
+    learned is better)."""
     a = np.asarray(learned[metric], dtype=np.float64)
     b = np.asarray(baseline[metric], dtype=np.float64)
     diff = a - b
-    n = int(np.isfinite(diff).sum())
-    sd = float(np.nanstd(diff, ddof=1)) if n > 1 else float("nan")
-    half = 1.959963984540054 * sd / math.sqrt(n) if n > 1 else float("nan")
+    pair = paired_interval(b, a)  # a - b over the episodes where both are finite
+    n = pair["n"]
     mean_b = float(np.nanmean(b))
     return {
         "metric": metric,
@@ -723,8 +722,8 @@ def summarize_paired(
                     "success_rate": float(np.nanmean(learned["success"]))},
         "paper": {"mean": mean_b, "median": float(np.nanmedian(b)),
                   "success_rate": float(np.nanmean(baseline["success"]))},
-        "paired_diff_mean": float(np.nanmean(diff)),
-        "paired_diff_ci95": [float(np.nanmean(diff) - half), float(np.nanmean(diff) + half)],
+        "paired_diff_mean": pair["diff_mean"],
+        "paired_diff_ci95": [pair["diff_lo"], pair["diff_hi"]],
         "paired_diff_median": float(np.nanmedian(diff)),
         "relative_change_pct": 100.0 * float(np.nanmean(diff)) / mean_b if mean_b else float("nan"),
         "wins": int((diff < 0).sum()),
