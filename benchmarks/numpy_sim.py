@@ -1,9 +1,9 @@
 """NumPy simulators of the rovtune loop: the speed baselines of ``rovtune bench``.
 
-:func:`simulate` is a vectorised NumPy implementation of the rovtune simulation loop (SPEC
+:func:`simulate` is a vectorised NumPy implementation of the rovtune simulation loop (docs/model.md
 sections 2-8) for ``N`` REMUS-100 vehicles following circle paths with fixed gains: hybrid fuzzy
 P+ID (or PID) heading control, feedback-linearised surge control, the paper disturbance force, a
-constant current, classical RK4 with zero-order-hold inputs, the virtual target, and the SPEC
+constant current, classical RK4 with zero-order-hold inputs, the virtual target, and the docs/model.md
 section 8 metrics. Every quantity is an array of shape ``(N,)`` and every operation a NumPy
 ufunc, the way one would write it without a native core. It is checked against the pure-Python
 reference (``tests/test_numpy_sim.py``).
@@ -40,7 +40,7 @@ __all__ = [
     "PAPER_GAINS", "VEHICLE", "simulate", "simulate_per_vehicle", "TRACE_KEYS", "METRIC_KEYS", "SCENARIO_ARGS",
 ]  # fmt: skip
 
-#: REMUS-100 coefficients (SPEC section 2 table).
+#: REMUS-100 coefficients (docs/model.md section 2 table).
 VEHICLE = dict(
     m=30.48, Izz=3.45, X_udot=-0.93, X_uu=-1.62, X_vr=35.5, X_rr=-1.93,
     Y_vdot=-35.5, Y_rdot=1.93, Y_vv=-1310.0, Y_rr=0.632, Y_uv=-28.6, Y_ur=5.22, Y_uudr=9.64,
@@ -48,7 +48,7 @@ VEHICLE = dict(
     rudder_limit=math.radians(13.6), rudder_sign=-1.0, surge_force_limit=20.0,
 )  # fmt: skip
 
-#: The paper's gains (SPEC section 7), in the order of ``rovtune.GAIN_NAMES``.
+#: The paper's gains (docs/model.md section 7), in the order of ``rovtune.GAIN_NAMES``.
 PAPER_GAINS = dict(
     K=5.0, lam=0.9, Ge=10.0 * math.pi / 180.0, Gu=0.35, Kp=2.0, KI=1.0, KD=2.2, k_N=0.3,
     psi_l=math.pi / 2.0,

@@ -1,7 +1,7 @@
 """Pure-Python single Gymnasium environment of the rovtune tuning problem (a speed baseline).
 
 ``PureFuzzyPidTuningEnv`` is what one would write without a native core: one REMUS-100 on a
-circle, simulated with scalar ``math`` (SPEC sections 2-6: fuzzy P+ID heading control with
+circle, simulated with scalar ``math`` (docs/model.md sections 2-6: fuzzy P+ID heading control with
 conditional-integration anti-windup, feedback-linearised surge, paper disturbance force,
 constant current, RK4, virtual target), wrapped as a ``gymnasium.Env``. ``rovtune bench`` runs
 it under ``gymnasium.vector.SyncVectorEnv`` to show what the native ``VectorEnv`` replaces. It
@@ -9,7 +9,7 @@ is not the environment to train on: use ``gymnasium.make("rovtune/FuzzyPidTuning
 
 Action Space
     ``Box(-1, 1, (4,), float32)``, mapped to ``K`` in [1, 12] (log), ``lambda`` in [0, 1]
-    (linear), ``Ge`` in [1 deg, 45 deg] (log), ``Gu`` in [0.05, 1.5] (log) (SPEC section 9);
+    (linear), ``Ge`` in [1 deg, 45 deg] (log), ``Gu`` in [0.05, 1.5] (log) (docs/model.md section 9);
     ``Kp, KI, KD, k_N, psi_l`` stay at the paper's values. Actions are clipped to [-1, 1].
 
 Observation Space
@@ -62,7 +62,7 @@ OBS_NAMES = (
     "gain_KI", "gain_KD", "gain_k_N", "gain_psi_l", "certified",
 )  # fmt: skip
 
-# REMUS-100, SPEC section 2
+# REMUS-100, docs/model.md section 2
 _M, _IZZ, _XUD = 30.48, 3.45, -0.93
 _XUU, _XVR, _XRR = -1.62, 35.5, -1.93
 _YVD, _YRD, _YVV, _YRR, _YUV, _YUR, _YUUDR = -35.5, 1.93, -1310.0, 0.632, -28.6, 5.22, 9.64
@@ -76,7 +76,7 @@ _TWO_PI = 2.0 * math.pi
 #: Observation entries are clipped to [-OBS_CLIP, OBS_CLIP], the bounds of the observation space (as native).
 OBS_CLIP = 10.0
 
-#: (low, high, log scale) of K, lambda, Ge, Gu (SPEC section 9).
+#: (low, high, log scale) of K, lambda, Ge, Gu (docs/model.md section 9).
 GAIN_RANGES = ((1.0, 12.0, True), (0.0, 1.0, False), (math.radians(1.0), math.radians(45.0), True), (0.05, 1.5, True))
 #: Default ranges of the fixed gains Kp, KI, KD, k_N, psi_l (for the normalised observation).
 FIXED_GAIN_RANGES = ((0.5, 8.0, True), (0.05, 4.0, True), (0.5, 8.0, True), (0.05, 1.5, True), (0.2, math.pi / 2.0, False))
@@ -223,7 +223,7 @@ class PureFuzzyPidTuningEnv(gymnasium.Env):
         self.g = dict(l_t=l_t, l_n=l_n, V_t=V_t, psi_ws=psi_ws, e=e, sin_sf=ss, cos_sf=cs)
 
     def _period(self):
-        """One control period (SPEC section 6). Returns the recorded ``(l_n, e, d, saturated)``."""
+        """One control period (docs/model.md section 6). Returns the recorded ``(l_n, e, d, saturated)``."""
         T = self.T
         g = self.g
         x, y, psi, u, v, r = self.state

@@ -46,7 +46,7 @@ from rovtune.outputs import output_lock
 
 #: Subcommands implemented by this package's modules: name -> (module, one-line help).
 COMMANDS = {
-    "reproduce": ("rovtune.reproduce", "the paper scenario (SPEC section 7): PID vs fuzzy P+ID, metrics and figs 2-5"),
+    "reproduce": ("rovtune.reproduce", "the paper scenario (docs/model.md section 7): PID vs fuzzy P+ID, metrics and figs 2-5"),
     "evaluate": ("rovtune.harness", "evaluate one policy on a suite (episodes.csv, summary.json, plots)"),
     "compare": ("rovtune.compare", "evaluate several policies on the same episodes, paired comparison table"),
     "tune": ("rovtune.tune", "optimise fixed gains or a gain schedule offline (CMA-ES or Optuna TPE)"),

@@ -104,7 +104,7 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
     timings: dict[str, float] = {}
     t_all = time.perf_counter()
 
-    _say("== 1/4 reproduce: the paper scenario (SPEC section 7)")
+    _say("== 1/4 reproduce: the paper scenario (docs/model.md section 7)")
     t0 = time.perf_counter()
     res = R.reproduce(out / "reproduce")
     _say(R.table(res))

@@ -1,9 +1,9 @@
-"""``rovtune reproduce``: the paper scenario (SPEC section 7) with the PID and the hybrid
+"""``rovtune reproduce``: the paper scenario (docs/model.md section 7) with the PID and the hybrid
 fuzzy P+ID, as in the paper's figures 2-5.
 
 Both runs are :func:`rovtune.trace_episode` of the built-in ``paper`` suite, seed 0, with
 the paper's gains (:func:`rovtune.paper_gains`). Writes ``DIR/metrics.json``
-(``{"pid": {...}, "fuzzy": {...}}``, SPEC section 8 names first, then the extras; a
+(``{"pid": {...}, "fuzzy": {...}}``, docs/model.md section 8 names first, then the extras; a
 ``converge_time`` of NaN, never converged, is ``null``), the four figures
 ``fig2_trajectory.png`` ... ``fig5_velocity.png`` (solid: fuzzy P+ID, dotted: PID) and
 prints a table."""
@@ -23,7 +23,7 @@ from rovtune.outputs import output_lock, read_json_object, remove_outputs, write
 
 # rovtune.plots (matplotlib) is imported only when figures are drawn.
 
-#: Metric names of SPEC section 8 (the order of the table).
+#: Metric names of docs/model.md section 8 (the order of the table).
 SPEC_METRICS = ("iae_cross_track", "rms_cross_track", "max_cross_track", "iae_along_track",
                 "rms_heading_error", "rudder_effort", "rudder_variation", "saturation_fraction",
                 "converge_time", "success")
@@ -35,7 +35,7 @@ _UNITS = {"iae_cross_track": "m s", "rms_cross_track": "m", "max_cross_track": "
 
 
 def json_metrics(metrics: dict) -> dict:
-    """Trace metrics as JSON values: SPEC names first, NaN as ``None``, flags as bool."""
+    """Trace metrics as JSON values: docs/model.md section 8 names first, NaN as ``None``, flags as bool."""
     keys = [k for k in SPEC_METRICS if k in metrics] + [k for k in metrics if k not in SPEC_METRICS]
     out = {}
     for k in keys:
@@ -114,7 +114,7 @@ def reproduce(out: str | os.PathLike, *, plots: bool = True) -> dict:
 def add_parser(sub) -> argparse.ArgumentParser:
     p = sub.add_parser(
         "reproduce",
-        help="the paper scenario (SPEC section 7): PID vs hybrid fuzzy P+ID, metrics and figs 2-5",
+        help="the paper scenario (docs/model.md section 7): PID vs hybrid fuzzy P+ID, metrics and figs 2-5",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -126,7 +126,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     results = reproduce(args.out, plots=not args.no_plots)
-    print("Paper scenario (SPEC section 7): REMUS-100, circle R = 24 m, u_cmd = 1.5 m/s, 100 s")
+    print("Paper scenario (docs/model.md section 7): REMUS-100, circle R = 24 m, u_cmd = 1.5 m/s, 100 s")
     print(table(results))
     fz, pid = results["fuzzy"]["iae_cross_track"], results["pid"]["iae_cross_track"]
     print(f"\ncross-track IAE: fuzzy P+ID {fz:.4g} m s vs PID {pid:.4g} m s "

@@ -46,7 +46,7 @@ class RovtuneVecEnv(VecEnv):
     SB3's loggers and ``evaluate_policy`` use it directly. Wrapping such an env in
     ``VecMonitor`` works but SB3 warns that the statistics are overwritten; pass
     ``monitor=False`` to leave the bookkeeping to ``VecMonitor``.
-    ``infos[i]["metrics"]`` (SPEC section 8 metrics of the episode), ``["end_reason"]`` and
+    ``infos[i]["metrics"]`` (docs/model.md section 8 metrics of the episode), ``["end_reason"]`` and
     ``["is_success"]`` are always added at the end of an episode. ``end_reason`` is the name
     in :data:`rovtune.END_REASONS` of why the episode ended (``"time_limit"``, ``"corridor"``
     or ``"non_finite"``; from the engine's ``info()["last_end_reason"]``, which survives the

@@ -460,7 +460,7 @@ def _vecnormalize_for(checkpoint: Path) -> Path | None:
 
 
 def EpisodeMetricsCallback() -> Any:  # noqa: N802 - factory named like the class it builds
-    """An SB3 callback logging the mean SPEC metrics of finished training episodes per rollout
+    """An SB3 callback logging the mean docs/model.md section 8 metrics of finished training episodes per rollout
     (``rollout/iae_cross_track``, ``rollout/success_rate``; also kept in ``.history``)."""
     from stable_baselines3.common.callbacks import BaseCallback
 

@@ -20,7 +20,7 @@ Outputs in ``--out``: ``gains.json`` (or ``schedule.json``), ``evaluations.csv``
 candidate), ``convergence.png``, ``tune.json`` (settings, timing, validation) and the
 optimiser's own log (``cma/outcmaes*.dat`` or ``optuna_journal.log``).
 
-SPEC section 9's calibration note says the paper's settings are already close to the best
+docs/model.md section 9's calibration note says the paper's settings are already close to the best
 single constant: expect a few percent at most, and read the validation numbers.
 """
 
