@@ -161,3 +161,67 @@ def test_negative_or_huge_seed_and_episode_are_value_errors(call):
 def test_non_integer_seed_is_still_a_type_error():
     with pytest.raises(TypeError):
         TRAIN.sample(1.5)
+
+
+# --------------------------------------------------------------------------- suite identity
+def _suite_with_relative_vehicle(tmp_path):
+    d = tmp_path / "suites"
+    d.mkdir()
+    (d / "my_vehicle.toml").write_text(rt.Vehicle.builtin("remus100").to_toml().replace("Izz = 3.45", "Izz = 4.25"))
+    (d / "s.toml").write_text(_train_text().replace('vehicle = "remus100"', 'vehicle = "my_vehicle.toml"'))
+    return d
+
+
+def _train_text() -> str:
+    from pathlib import Path
+
+    return (Path(__file__).resolve().parents[1] / "rust" / "core" / "suites" / "train.toml").read_text()
+
+
+def _metrics(suite) -> dict:
+    e = rt.Engine(suite, 3, threads=1, autoreset="disabled")
+    e.reset(seeds=[1, 2, 3])
+    e.run_gains(np.tile(PAPER, (3, 1)))
+    return e.episode_metrics()
+
+
+def test_suite_keeps_the_vehicle_it_resolved(tmp_path, monkeypatch):
+    import copy
+    import pickle
+
+    d = _suite_with_relative_vehicle(tmp_path)
+    monkeypatch.chdir(d)
+    s = rt.Suite.load("s.toml")  # relative path: resolved against the current directory
+    assert s.vehicle.params()["Izz"] == 4.25
+    ref = _metrics(s)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    text = s.to_toml()
+    assert "my_vehicle.toml" not in text and "[vehicle.rigid_body]" in text
+    for other in (pickle.loads(pickle.dumps(s)), copy.deepcopy(s), rt.Suite.from_toml(text)):
+        assert other.vehicle.params() == s.vehicle.params()
+        assert other.to_toml() == text
+        got = _metrics(other)
+        for k in ref:
+            assert np.array_equal(ref[k], got[k], equal_nan=True), k
+    # an engine pickled with the suite restores the same vehicle too
+    e = rt.Engine(s, 2, threads=1)
+    e.reset(seeds=[5, 6])
+    e2 = pickle.loads(pickle.dumps(e))
+    assert e2.suite.vehicle.params()["Izz"] == 4.25
+
+
+def test_resolved_toml_embeds_every_vehicle_parameter():
+    text = TRAIN.resolved_toml()
+    assert "[vehicle.rigid_body]" in text and "Izz = 3.45" in text
+    again = rt.Suite.from_toml(text)
+    assert again.vehicle.params() == TRAIN.vehicle.params()
+    assert again.resolved_toml() == text
+    assert 'vehicle = "remus100"' in TRAIN.to_toml()  # a built-in stays a name in to_toml
+
+
+def test_engine_build_id():
+    bid = _core.ENGINE_BUILD_ID
+    assert isinstance(bid, str)
+    assert bid.startswith(_core.__version__ + "+") and len(bid.split("+")[1].split(".")[0]) == 16

@@ -23,6 +23,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 __version__: str
+#: Id of this engine build's floating-point results, ``VERSION+RESULTS_HASH.ARCH``: changes
+#: whenever results change (``docs/CONVENTIONS.md``, "Engine build id"); part of a run's
+#: identity.
+ENGINE_BUILD_ID: str
 
 #: Order of the entries of a gain vector: fuzzy ``K``, ``lambda``, ``Ge`` (rad),
 #: ``Gu``; PID ``Kp``, ``KI``, ``KD``; guidance ``k_N`` (1/m), ``psi_l`` (rad).
@@ -121,8 +125,8 @@ class Suite:
         ``{"speed.u_cmd": 1.5, "current.speed": [0.0, 0.3], "path.kinds": ["circle"],
         "paper_mode": True, "vehicle": "bluerov2_heavy", "episodes": 10}``; a number sets a
         range to a point. Unknown keys, wrong types and ``low > high`` raise ConfigError."""
-    def to_toml(self) -> str: ...
-    def to_dict(self) -> dict[str, Any]: ...
+    def to_dict(self) -> dict[str, Any]:
+        """The suite's fields as written (``vehicle`` as given: a name, a path or a table)."""
     def sample(self, seed: int, episode: int = 0) -> dict[str, float]:
         """The scenario parameters (``SCENARIO_NAMES``) episode ``episode`` of a stream
         seeded with ``seed`` would get (``speed_step_time`` is NaN when the speed does not
@@ -130,6 +134,14 @@ class Suite:
         episodes are ``ConfigError`` (a ``ValueError``) naming the value."""
     @property
     def vehicle(self) -> Vehicle: ...
+    def to_toml(self) -> str:
+        """The suite as TOML, fields as written, except that a vehicle that came from a file
+        is embedded as a ``[vehicle]`` table of its parameters (a built-in vehicle stays a
+        name): it loads the same vehicle from any directory, and is what pickles, copies and
+        engine snapshots carry."""
+    def resolved_toml(self) -> str:
+        """The suite's full resolved content as TOML, the vehicle's parameters always
+        embedded as a ``[vehicle]`` table: hash it for a run's identity."""
 
 class Engine:
     """``num_envs`` environments of one suite, stepped together in Rust.

@@ -4,8 +4,9 @@
 //! of the paper gains on every built-in suite.
 //!
 //! `cargo run --release --example results_hash` prints the hash; a change that must keep the
-//! engine's floating-point results must leave it unchanged (see docs/CONVENTIONS.md,
-//! "Engine build id").
+//! engine's floating-point results must leave it unchanged, and one that changes them must
+//! update `engine::RESULTS_HASH` (and so `engine::build_id`): tests/build_id.rs compares the
+//! two (see docs/CONVENTIONS.md, "Engine build id").
 use rovtune_core::control::{ActionMode, PAPER_GAINS};
 use rovtune_core::engine::{Autoreset, Input, Outputs, OBS_DIM};
 use rovtune_core::{Engine, EngineConfig, Suite};
@@ -26,7 +27,8 @@ impl Fnv {
     }
 }
 
-fn main() {
+/// The hash of the probe (see the module docs).
+pub fn results_hash() -> u64 {
     let n = 67; // not a multiple of the block width: idle lanes too
     let mut h = Fnv(0xcbf2_9ce4_8422_2325);
     for suite_name in ["train", "stress"] {
@@ -84,5 +86,10 @@ fn main() {
             h.f64s(&m);
         }
     }
-    println!("results hash {:016x}", h.0);
+    h.0
+}
+
+#[allow(dead_code)]
+fn main() {
+    println!("results hash {:016x}", results_hash());
 }

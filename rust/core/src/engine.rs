@@ -27,6 +27,20 @@ use crate::Real;
 /// Blocks per parallel task.
 pub const CHUNK_BLOCKS: usize = 64 / W;
 
+/// Hash of the engine's results on the fixed probe of `examples/results_hash.rs`
+/// (observations, rewards, end flags, metrics and scenarios of train/stress x absolute/extended
+/// x same-step/next-step autoreset, and `run_gains` on every built-in suite). Update it by hand
+/// whenever a change alters floating-point results: `tests/build_id.rs` fails until you do.
+pub const RESULTS_HASH: u64 = 0xbf21_ef55_5af2_1bcd;
+
+/// An id of this engine build's floating-point results: `VERSION+RESULTS_HASH.ARCH` (crate
+/// version, [`RESULTS_HASH`], target architecture). It changes whenever results change; the
+/// instruction set chosen at run time (AVX-512, AVX2, portable) is not part of it, since all
+/// three give identical results.
+pub fn build_id() -> String {
+    format!("{}+{:016x}.{}", env!("CARGO_PKG_VERSION"), RESULTS_HASH, std::env::consts::ARCH)
+}
+
 /// Control periods (per worker thread) a polled call simulates between two polls (a few tens
 /// of milliseconds of work): see [`Engine::step_polled`].
 pub const POLL_PERIODS: u64 = 1 << 21;

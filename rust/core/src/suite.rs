@@ -104,6 +104,15 @@ enum RangeRepr {
     Pair(Vec<Real>),
 }
 
+/// The `vehicle` field: a built-in name or file path, or the vehicle's parameters inline (a
+/// `[vehicle]` table in vehicle-file form, as [`Suite::to_toml`] writes it).
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum VehicleRepr {
+    Name(String),
+    Inline(toml::Table),
+}
+
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct PathSec {
@@ -151,7 +160,7 @@ struct SuiteFile {
     description: String,
     episodes: i64,
     base_seed: i64,
-    vehicle: String,
+    vehicle: VehicleRepr,
     duration: Real,
     control_period: Real,
     substeps: i64,
@@ -186,7 +195,7 @@ pub struct Suite {
     pub episodes: u64,
     /// Seed of episode 0; episode i uses `base_seed + i`.
     pub base_seed: u64,
-    /// The vehicle as written (built-in name or path).
+    /// The vehicle as written (built-in name or path; its name when given inline).
     pub vehicle_name: String,
     /// The resolved vehicle.
     pub vehicle: Vehicle,
@@ -451,16 +460,31 @@ impl Suite {
         for (name, r) in [("disturbance.paper_force", pf), ("disturbance.random_force", rf)] {
             check(s, name, r.lo >= 0.0 && r.hi <= 1e4, "must lie in [0, 1e4]")?;
         }
-        let vehicle = Vehicle::resolve(&f.vehicle, base_dir.as_deref()).map_err(|e| match e {
-            Error::Config { msg, .. } => Error::config(s, "vehicle", msg),
-            other => other,
-        })?;
+        let (vehicle, vehicle_name) = match &f.vehicle {
+            VehicleRepr::Name(name) => {
+                let v = Vehicle::resolve(name, base_dir.as_deref()).map_err(|e| match e {
+                    Error::Config { msg, .. } => Error::config(s, "vehicle", msg),
+                    other => other,
+                })?;
+                (v, name.clone())
+            }
+            VehicleRepr::Inline(t) => {
+                let text = toml::to_string(t).map_err(|e| Error::config(s, "vehicle", format!("cannot read the inline vehicle table: {e}")))?;
+                let v = Vehicle::from_toml(&text, s).map_err(|e| match e {
+                    Error::Config { field, msg, .. } => Error::config(s, &format!("vehicle.{field}"), msg),
+                    Error::Parse { msg, .. } => Error::config(s, "vehicle", msg),
+                    other => other,
+                })?;
+                let name = v.name.clone();
+                (v, name)
+            }
+        };
         Ok(Suite {
             name: f.name,
             description: f.description,
             episodes: f.episodes as u64,
             base_seed: f.base_seed as u64,
-            vehicle_name: f.vehicle,
+            vehicle_name,
             vehicle,
             duration: f.duration,
             control_period: f.control_period,
@@ -514,9 +538,32 @@ impl Suite {
         Suite::from_table(table, "<overrides>", self.base_dir.clone())
     }
 
-    /// The suite as TOML text.
+    /// The suite's table with the resolved vehicle embedded: `vehicle` is the vehicle's full
+    /// parameter table (vehicle-file form), so the result names no file and loads the same
+    /// vehicle from any directory.
+    pub fn resolved_table(&self) -> toml::Table {
+        let mut t = self.table.clone();
+        // Vehicle::to_toml writes every parameter with a round-trip float format
+        let v: toml::Table = self.vehicle.to_toml().parse().unwrap_or_default();
+        t.insert("vehicle".into(), toml::Value::Table(v));
+        t
+    }
+
+    /// The suite as TOML text ([`Suite::resolved_table`]: every field resolved, the vehicle's
+    /// parameters embedded as a `[vehicle]` table): what a run's identity hashes.
+    pub fn resolved_toml(&self) -> String {
+        toml::to_string(&self.resolved_table()).unwrap_or_default()
+    }
+
+    /// The suite as TOML text for serialisation: the fields as written, except that a vehicle
+    /// that came from a file is embedded ([`Suite::resolved_table`]), so pickles, snapshots and
+    /// copies made from it never resolve a vehicle path again (against another directory). A
+    /// built-in vehicle stays a name.
     pub fn to_toml(&self) -> String {
-        toml::to_string(&self.table).unwrap_or_default()
+        let builtin = crate::vehicle::BUILTIN_VEHICLES.iter().any(|(n, _)| *n == self.vehicle_name)
+            && self.table.get("vehicle").and_then(|v| v.as_str()) == Some(self.vehicle_name.as_str());
+        let t = if builtin { self.table.clone() } else { self.resolved_table() };
+        toml::to_string(&t).unwrap_or_default()
     }
 
     /// Samples per episode.
@@ -687,6 +734,35 @@ mod tests {
         assert!(err.to_string().contains("zigzag"));
         let err = Suite::from_toml(&text.replacen("corridor = 30.0\n", "", 1), "s.toml", None).unwrap_err();
         assert!(err.to_string().contains("corridor"), "{err}");
+        // an inline vehicle is validated with its dotted field named
+        let s = Suite::builtin("train").unwrap();
+        let bad = s.resolved_toml().replacen("m = 30.48", "m = -1.0", 1);
+        let err = Suite::from_toml(&bad, "s.toml", None).unwrap_err();
+        assert!(err.to_string().contains("vehicle.rigid_body.m"), "{err}");
+    }
+
+    #[test]
+    fn to_toml_embeds_the_resolved_vehicle() {
+        let dir = std::env::temp_dir().join(format!("rovtune-suite-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let veh = crate::vehicle::BUILTIN_VEHICLES[0].1.replacen("Izz = 3.45", "Izz = 4.25", 1);
+        std::fs::write(dir.join("my_vehicle.toml"), veh).unwrap();
+        let text = BUILTIN_SUITES[1].1.replacen("vehicle = \"remus100\"", "vehicle = \"my_vehicle.toml\"", 1);
+        std::fs::write(dir.join("s.toml"), text).unwrap();
+        let s = Suite::load(&dir.join("s.toml").to_string_lossy()).unwrap();
+        assert_eq!(s.vehicle.Izz, 4.25);
+        let again = Suite::from_toml(&s.to_toml(), "<elsewhere>", None).unwrap();
+        assert_eq!(again.vehicle, s.vehicle);
+        assert_eq!(again.to_toml(), s.to_toml());
+        assert!(!s.to_toml().contains("my_vehicle.toml"));
+        assert_eq!(s.resolved_toml(), s.to_toml());
+        // a built-in vehicle stays a name in to_toml, and is embedded in resolved_toml
+        let b = Suite::builtin("train").unwrap();
+        assert!(b.to_toml().contains("vehicle = \"remus100\""));
+        let r = Suite::from_toml(&b.resolved_toml(), "<r>", None).unwrap();
+        assert_eq!(r.vehicle, b.vehicle);
+        assert_eq!(r.resolved_toml(), b.resolved_toml());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

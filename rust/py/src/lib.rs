@@ -100,6 +100,7 @@ fn trace_episode<'py>(
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("ENGINE_BUILD_ID", rovtune_core::engine::build_id())?;
     m.add("GAIN_NAMES", GAIN_NAMES.to_vec())?;
     m.add("NUM_GAINS", NUM_GAINS)?;
     m.add("METRIC_NAMES", METRIC_NAMES.to_vec())?;

@@ -189,6 +189,9 @@ impl PySuite {
     fn to_toml(&self) -> String {
         self.inner.to_toml()
     }
+    fn resolved_toml(&self) -> String {
+        self.inner.resolved_toml()
+    }
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         toml_to_py(py, &toml::Value::Table(self.inner.table.clone()))
     }
