@@ -589,7 +589,11 @@ def test_vehicle_from_toml_arbitrary_text(text, vehicle_dir):
     path = os.path.join(vehicle_dir, "v.toml")
     with open(path, "w") as f:
         f.write(v.to_toml())
-    e = rt.Engine(SHORT_SUITE.with_overrides({"vehicle": path}), 2, threads=1, autoreset="same_step")
+    ok, suite = outcome(lambda: SHORT_SUITE.with_overrides({"vehicle": path}), rt.ConfigError)
+    if not ok:  # a vehicle RK4 cannot integrate at the suite's step is refused, naming both fields
+        assert "control_period / substeps" in str(suite) and "largest stable step" in str(suite)
+        return
+    e = rt.Engine(suite, 2, threads=1, autoreset="same_step")
     e.reset(seeds=np.arange(2, dtype=np.uint64))
     for _ in range(3):
         o, r, _, _ = e.step(np.zeros((2, ACT), np.float32))

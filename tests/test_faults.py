@@ -136,11 +136,11 @@ def test_corridor_exit_terminates_one_env_only(autoreset):
 
 @pytest.mark.parametrize("autoreset", ["disabled", "next_step", "same_step"])
 def test_diverging_vehicle_terminates_one_env_only(autoreset, blowup_vehicle):
-    # the corridor is capped at 1e6 m, so the exploding vehicle leaves it before its state
-    # overflows; the non-finite path is exercised by the extreme-gains test below
+    # an exploding state ends as non_finite (its speeds pass kernel::EXPLODING_SPEED long
+    # before it could leave the 1e6 m corridor), never as an ordinary corridor exit
     fault = BASE.with_overrides({"vehicle": blowup_vehicle, "corridor": 1e6})
     a, b = faulty_pair(fault, autoreset)
-    run_fault(a, b, "corridor", autoreset)
+    run_fault(a, b, "non_finite", autoreset)
     if autoreset == "disabled":  # the last reported state is the last finite one
         assert all(np.isfinite(v[FAULTY]) for v in a.state().values())
 
@@ -223,7 +223,7 @@ def test_same_step_autoreset_keeps_the_end_reason():
         venv.close()
 
 
-@pytest.mark.parametrize("fault, reason", [("corridor", "corridor"), ("vehicle", "corridor")])
+@pytest.mark.parametrize("fault, reason", [("corridor", "corridor"), ("vehicle", "non_finite")])
 def test_gymnasium_env_reports_the_end_reason(fault, reason, blowup_vehicle):
     scenario = {"corridor": 0.05} if fault == "corridor" else {"vehicle": blowup_vehicle, "corridor": 1e6}
     env = gym.make(ENV_ID)

@@ -225,3 +225,13 @@ def test_engine_build_id():
     bid = _core.ENGINE_BUILD_ID
     assert isinstance(bid, str)
     assert bid.startswith(_core.__version__ + "+") and len(bid.split("+")[1].split(".")[0]) == 16
+# --------------------------------------------------------------------------- integration step
+def test_unstable_integration_step_is_refused():
+    # RK4 at 1 s per step blew up (|l_n| 1e14 m) and counted as an ordinary corridor exit
+    with pytest.raises(rt.ConfigError, match=r"control_period / substeps.* = 1 s .*largest stable step .*substeps >= 2"):
+        TRAIN.with_overrides({"control_period": 1.0, "substeps": 1})
+    TRAIN.with_overrides({"control_period": 1.0, "substeps": 2})
+    for name in rt.builtin_suites():  # every shipped suite stays valid, with either vehicle
+        s = rt.Suite.builtin(name)
+        for veh in rt.builtin_vehicles():
+            s.with_overrides({"vehicle": veh})

@@ -42,6 +42,12 @@ pub const END_TIME: u8 = 1;
 pub const END_CORRIDOR: u8 = 2;
 /// State became non-finite (termination).
 pub const END_NON_FINITE: u8 = 3;
+/// Surge or sway speed through the water (m/s) beyond which the state counts as exploding
+/// (ends the episode as [`END_NON_FINITE`]): five times the largest commanded speed a suite
+/// may set.
+pub const EXPLODING_SPEED: Real = 100.0;
+/// Yaw rate (rad/s) beyond which the state counts as exploding.
+pub const EXPLODING_YAW_RATE: Real = 100.0;
 
 /// Episode metrics, in output order.
 pub const METRIC_NAMES: [&str; 13] = [
@@ -794,6 +800,11 @@ pub fn period(b: &mut Block, scen: &[Scenario], c: &Coeffs, ctx: &Ctx, running: 
     let s_new = s + tv * (v(&smp.along) + V::splat(K_S) * v(&smp.l_t));
     let s_new = wrap_s(s_new, v(&c.path_len), v(&c.path_closed).gt(V::splat(0.5)), run_m);
     let new_finite = V::and(V::and(V::and(nx.finite(), ny.finite()), V::and(npsi.finite(), nu.finite())), V::and(V::and(nv.finite(), nr.finite()), s_new.finite()));
+    // an exploding state (speeds no vehicle reaches: the integration diverging) ends the
+    // episode as non-finite too, before it can pass for an ordinary corridor exit; NaN fails
+    // these comparisons as well
+    let sane = V::and(V::and(nu.abs().le(V::splat(EXPLODING_SPEED)), nv.abs().le(V::splat(EXPLODING_SPEED))), nr.abs().le(V::splat(EXPLODING_YAW_RATE)));
+    let new_finite = V::and(new_finite, sane);
     ending = V::select(V::and(V::and(run_m, ending.eq(zero)), !new_finite), V::splat(END_NON_FINITE as Real), ending);
     let adv = V::and(run_m, ending.eq(zero));
     b.x = V::select(adv, nx, x).0;

@@ -479,6 +479,24 @@ impl Suite {
                 (v, name)
             }
         };
+        // the integration step must be one RK4 can take on this vehicle
+        let u_top = u_cmd.hi.max(u_after.hi);
+        let h = f.control_period / f.substeps as Real;
+        let h_max = vehicle.rk4_max_step(u_top);
+        if h > h_max {
+            let need = (f.control_period / h_max).ceil();
+            return Err(Error::config(
+                s,
+                "control_period / substeps",
+                format!(
+                    "the RK4 step control_period / substeps = {} / {} = {h} s is larger than the largest stable step {h_max:.6} s of vehicle `{}` at {:.3} m/s (docs/CONVENTIONS.md, \"Integration step\"): use substeps >= {need} or a shorter control_period",
+                    f.control_period,
+                    f.substeps,
+                    vehicle.name,
+                    u_top.min(vehicle.top_speed()),
+                ),
+            ));
+        }
         Ok(Suite {
             name: f.name,
             description: f.description,
@@ -739,6 +757,25 @@ mod tests {
         let bad = s.resolved_toml().replacen("m = 30.48", "m = -1.0", 1);
         let err = Suite::from_toml(&bad, "s.toml", None).unwrap_err();
         assert!(err.to_string().contains("vehicle.rigid_body.m"), "{err}");
+    }
+
+    #[test]
+    fn unstable_integration_steps_are_refused() {
+        let s = Suite::builtin("train").unwrap();
+        let o = |cp: f64, sub: i64| s.with_overrides(&[("control_period".into(), toml::Value::Float(cp)), ("substeps".into(), toml::Value::Integer(sub)), ("duration".into(), toml::Value::Float(100.0))]);
+        let err = o(1.0, 1).unwrap_err();
+        let text = err.to_string();
+        assert!(text.contains("control_period") && text.contains("substeps") && text.contains("largest stable step"), "{text}");
+        assert!(text.contains("substeps >= 2"), "{text}");
+        o(1.0, 2).unwrap();
+        o(0.1, 1).unwrap();
+        for (name, _) in BUILTIN_SUITES {
+            let b = Suite::builtin(name).unwrap();
+            assert!(b.control_period / b.substeps as Real <= b.vehicle.rk4_max_step(b.u_cmd.hi.max(b.u_cmd_after.hi)));
+            for veh in crate::vehicle::BUILTIN_VEHICLES {
+                b.with_overrides(&[("vehicle".into(), toml::Value::String(veh.0.into()))]).unwrap();
+            }
+        }
     }
 
     #[test]

@@ -189,6 +189,58 @@ impl Vehicle {
         Vehicle::load(&full.to_string_lossy())
     }
 
+    /// Steady surge speed under the full surge force (`surge_force_limit`) against the surge
+    /// damping `X_u|u| u|u| + X_u u` (m/s; infinite without surge damping): the fastest the
+    /// vehicle can go through the water.
+    pub fn top_speed(&self) -> Real {
+        let (a, b, tau) = (-self.X_uu, -self.X_u, self.surge_force_limit.abs());
+        if a > 0.0 {
+            (-b + (b * b + 4.0 * a * tau).sqrt()) / (2.0 * a)
+        } else if b > 0.0 {
+            tau / b
+        } else {
+            Real::INFINITY
+        }
+    }
+
+    /// Eigenvalues `(re, im)` of the Jacobian of `nu_r_dot = M^-1 (D(nu_r) nu_r + ...)` at
+    /// straight running `nu_r = (u, 0, 0)`, zero yaw input: the surge one
+    /// `(2 X_u|u| |u| + X_u) / (m - X_udot)` and the two of the sway-yaw block
+    /// `M2^-1 [[Y_v + Y_uv u, (Y_ur - m) u], [N_uv u, N_r + N_ur u]]` (docs/CONVENTIONS.md,
+    /// "Integration step"). The kinematic states add zero eigenvalues.
+    pub fn straight_running_eigenvalues(&self, u: Real) -> [(Real, Real); 3] {
+        let surge = (self.inv_m11 * (2.0 * self.X_uu * u.abs() + self.X_u), 0.0);
+        let d = [self.Y_v + self.Y_uv * u, (self.Y_ur - self.m) * u, self.N_uv * u, self.N_r + self.N_ur * u];
+        let [i11, i12, i21, i22] = self.inv_m2;
+        let a = [i11 * d[0] + i12 * d[2], i11 * d[1] + i12 * d[3], i21 * d[0] + i22 * d[2], i21 * d[1] + i22 * d[3]];
+        let half_tr = 0.5 * (a[0] + a[3]);
+        let det = a[0] * a[3] - a[1] * a[2];
+        let disc = half_tr * half_tr - det;
+        let (l1, l2) = if disc >= 0.0 {
+            ((half_tr + disc.sqrt(), 0.0), (half_tr - disc.sqrt(), 0.0))
+        } else {
+            ((half_tr, (-disc).sqrt()), (half_tr, -(-disc).sqrt()))
+        };
+        [surge, l1, l2]
+    }
+
+    /// The largest step `h` (s) for which classical RK4 is stable on the vehicle's dynamics
+    /// linearised at straight running at every surge speed up to `u_max` (capped at
+    /// [`Vehicle::top_speed`]): `|R(lambda h)| <= 1` for each damped eigenvalue `lambda` of
+    /// [`Vehicle::straight_running_eigenvalues`] at speed 0 and at the cap, with
+    /// `R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24` (2.785 / |lambda| for a real one). Eigenvalues
+    /// with `re >= 0` (motion that grows or is undamped in the model itself) set no bound.
+    pub fn rk4_max_step(&self, u_max: Real) -> Real {
+        let u = u_max.abs().min(self.top_speed());
+        let mut best = Real::INFINITY;
+        for speed in [0.0, u] {
+            for lam in self.straight_running_eigenvalues(speed) {
+                best = best.min(rk4_ray_limit(lam));
+            }
+        }
+        best
+    }
+
     /// Parse and validate TOML text; `source` names the file in error messages.
     pub fn from_toml(text: &str, source: &str) -> Result<Vehicle> {
         let f: VehicleFile = toml::from_str(text).map_err(|e| Error::Parse { source_name: source.to_string(), msg: e.to_string() })?;
@@ -330,6 +382,42 @@ impl Vehicle {
     }
 }
 
+/// `|R(z)|^2` of classical RK4, `R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24`, for `z = (re, im)`.
+fn rk4_gain2((re, im): (Real, Real)) -> Real {
+    // Horner: R = 1 + z (1 + z (1/2 + z (1/6 + z / 24)))
+    let mul = |(a, b): (Real, Real), (c, d): (Real, Real)| (a * c - b * d, a * d + b * c);
+    let mut p = (1.0 / 24.0, 0.0);
+    for c in [1.0 / 6.0, 0.5, 1.0, 1.0] {
+        p = mul(p, (re, im));
+        p.0 += c;
+    }
+    p.0 * p.0 + p.1 * p.1
+}
+
+/// The largest `h` with `|R(lambda h)| <= 1` along the ray of `lambda` (infinite for
+/// `re(lambda) >= 0`), by doubling then 60 bisections.
+fn rk4_ray_limit(lam: (Real, Real)) -> Real {
+    if !(lam.0 < 0.0) {
+        return Real::INFINITY;
+    }
+    let at = |h: Real| rk4_gain2((lam.0 * h, lam.1 * h)) <= 1.0;
+    let mut hi = 1.0 / (lam.0 * lam.0 + lam.1 * lam.1).sqrt();
+    let mut lo = 0.0;
+    while at(hi) {
+        lo = hi;
+        hi *= 2.0;
+    }
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if at(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
 /// Dotted file field of a coefficient name, for error messages.
 fn section_of(field: &str) -> String {
     let section = match field {
@@ -347,6 +435,25 @@ fn section_of(field: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rk4_step_bound() {
+        // a real eigenvalue: the real-axis limit 2.785 / |lambda|
+        let h = rk4_ray_limit((-10.0, 0.0));
+        assert!((h * 10.0 - 2.785_293_563).abs() < 1e-6, "{h}");
+        // imaginary axis of the left half-plane side: 2 sqrt(2) / |lambda|
+        assert!((rk4_ray_limit((-1e-12, 1.0)) - 8f64.sqrt()).abs() < 1e-3);
+        assert_eq!(rk4_ray_limit((0.5, 1.0)), Real::INFINITY);
+        let remus = Vehicle::builtin("remus100").unwrap();
+        let blue = Vehicle::builtin("bluerov2_heavy").unwrap();
+        assert!((remus.top_speed() - (20.0f64 / 1.62).sqrt()).abs() < 1e-12);
+        let h_remus = remus.rk4_max_step(2.0);
+        assert!(h_remus > 0.1 && h_remus < 1.0, "{h_remus}");
+        // BlueROV2 cannot go faster than its thrust allows, whatever the commanded speed
+        let h_blue = blue.rk4_max_step(20.0);
+        assert_eq!(h_blue, blue.rk4_max_step(blue.top_speed()));
+        assert!(h_blue > 0.1, "{h_blue}");
+    }
 
     #[test]
     fn builtins_load_and_round_trip() {
