@@ -5,7 +5,7 @@ PY    := $(VENV)/bin/python
 STAMP := $(VENV)/.deps-installed
 export CARGO_TERM_COLOR := never
 
-.PHONY: demo test build venv test-rust test-python lint bench clean
+.PHONY: demo test build wheel venv test-rust test-python lint bench clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -17,8 +17,19 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 # Build the extension in release mode and install it (editable) into .venv.
+# Then keep only the extension just built in envs/rovtune: one of another ABI tag left by an
+# older build would shadow it (CPython prefers _core.cpython-3XY-*.so over _core.abi3.so).
 build: $(STAMP)
 	VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH $(VENV)/bin/maturin develop --release -q
+	@cd envs/rovtune && new=$$(ls -t _core*.so | head -n 1) && for f in _core*.so; do \
+	  if [ "$$f" != "$$new" ]; then echo "removing stale extension envs/rovtune/$$f"; rm -f "$$f"; fi; done
+
+# The wheel users install (dist/rovtune-VERSION-cp310-abi3-PLATFORM.whl: one for every
+# CPython >= 3.10, shipped models and hyperparameters inside; docs/install.md). Same cargo
+# profile and features as `build`, so after `build` it only re-packs (no compile).
+wheel: build
+	rm -f dist/rovtune-*.whl
+	VIRTUAL_ENV=$(abspath $(VENV)) PATH=$(abspath $(VENV))/bin:$$PATH $(VENV)/bin/maturin build --release -q -i $(PY) -o dist
 
 demo: build
 	$(VENV)/bin/rovtune demo --out results
@@ -27,8 +38,10 @@ test-rust:
 	cargo test --release -p rovtune-core
 	cargo clippy --release --workspace --all-targets -- -D warnings
 
-test-python: build
-	$(PY) -m pytest -q
+# ROVTUNE_WHEEL_DIR: tests/test_wheel.py installs the wheel from there and fails (not skips)
+# when it is missing.
+test-python: build wheel
+	ROVTUNE_WHEEL_DIR=$(abspath dist) $(PY) -m pytest -q
 
 test: build test-rust test-python
 
@@ -40,4 +53,4 @@ bench: build
 	$(VENV)/bin/rovtune bench --out results/bench
 
 clean:
-	rm -rf target $(VENV) results
+	rm -rf target $(VENV) results dist
