@@ -132,7 +132,7 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     except Exception:  # pragma: no cover - the native module failed to import
         version = "unknown"
     parser = OneLineParser(
-        prog="rovtune", description=(__doc__ or "").replace("``", ""), formatter_class=argparse.RawDescriptionHelpFormatter)
+        prog="rovtune", description=plain_text(__doc__ or ""), formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"rovtune {version}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
     chosen = _selected(argv)
@@ -150,10 +150,36 @@ def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
             parser.set_defaults(_unavailable=name)
             continue
         p = mod.add_parser(sub)
+        plain_help(p)
         if p.get_default("func") is None:
             p.set_defaults(func=mod.run)
         p.set_defaults(_out_dest=_output_folder_dest(p))
     return parser
+
+
+_ROLE = re.compile(r":[a-z]+:`~?([^`]+)`")  # :meth:`Engine.x`, :class:`~a.B`
+_LITERAL = re.compile(r"``([^`]+)``")
+_INTERPRETED = re.compile(r"`([^`]+)`")
+_BOLD = re.compile(r"\*\*([^*]+)\*\*")
+_BULLET = re.compile(r"^(\s*)\* ", re.MULTILINE)
+_LITERAL_BLOCK = re.compile(r"::$", re.MULTILINE)  # "Subcommands::" introduces a block
+
+
+def plain_text(text: str | None) -> str | None:
+    """Docstring markup (reStructuredText roles, literals, bold, ``*`` bullets) as plain
+    text, for ``--help``: the module docstrings double as help pages."""
+    if not text:
+        return text
+    for pattern in (_ROLE, _LITERAL, _INTERPRETED, _BOLD):
+        text = pattern.sub(r"\1", text)
+    return _LITERAL_BLOCK.sub(":", _BULLET.sub(r"\1- ", text))
+
+
+def plain_help(p: argparse.ArgumentParser) -> None:
+    """Rewrite a command parser's description, epilog and argument help as plain text."""
+    p.description, p.epilog = plain_text(p.description), plain_text(p.epilog)
+    for action in p._actions:
+        action.help = plain_text(action.help)
 
 
 def _output_folder_dest(p: argparse.ArgumentParser) -> str | None:

@@ -52,9 +52,10 @@ from rovtune.outputs import fsync_dir as _fsync_dir
 from rovtune.outputs import (jsonable, output_lock, read_json_object, remove_outputs, sha256_file, sha256_text,
                              write_atomic, write_json)
 from rovtune.policies import make_policy
+from rovtune.progress import bar as progress_bar
 
 # Imported where used, on purpose: rovtune.plots (matplotlib, ~1 s) only when figures are
-# drawn, ray only for --backend ray, tqdm only for a progress bar.
+# drawn, ray only for --backend ray, tqdm only for a progress bar (rovtune.progress).
 
 FORMAT_VERSION = 1
 DEFAULT_BATCH = 1024
@@ -416,13 +417,6 @@ def summarize(cols: dict[str, np.ndarray]) -> dict[str, Any]:
 # --------------------------------------------------------------------------- evaluate
 
 
-def _progress(total: int, initial: int, desc: str, enabled: bool):
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, initial=initial, desc=desc, unit="ep", disable=not enabled,
-                dynamic_ncols=True, file=sys.stderr)
-
-
 def plan_batches(pending: Sequence[int], batch_size: int) -> list[list[int]]:
     return [list(pending[i:i + batch_size]) for i in range(0, len(pending), batch_size)]
 
@@ -598,7 +592,7 @@ def _evaluate_locked(suite, policy, outdir: Path, *, batch_size, threads, backen
             time.sleep(delay)
 
     t0 = time.perf_counter()
-    bar = _progress(n, n - len(pending), f"{name} on {suite.name}", progress)
+    bar = progress_bar(n, n - len(pending), f"{name} on {suite.name}", progress)
     try:
         if backend == "local":
             for eps in batches:

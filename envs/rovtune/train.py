@@ -47,6 +47,7 @@ from rovtune.argtypes import non_negative_int, output_dir, positive_int
 from rovtune.engine_options import ENGINE_DEFAULTS, env_engine_kwargs
 from rovtune.stats import paired as paired_interval
 from rovtune.outputs import jsonable, write_json
+from rovtune.progress import is_terminal
 from rovtune.envs.options import resolve_suite, suite_label
 from rovtune.hyperparams import ENV_ID
 
@@ -445,7 +446,9 @@ def _clear_previous_outputs(out: Path, resume: Path | None) -> list[Path]:
 
 
 def _progress_bar_available() -> bool:
-    return importlib.util.find_spec("tqdm") is not None and importlib.util.find_spec("rich") is not None
+    """SB3's bar (tqdm + rich) only on a terminal: elsewhere it would write carriage returns."""
+    return (is_terminal() and importlib.util.find_spec("tqdm") is not None
+            and importlib.util.find_spec("rich") is not None)
 
 
 def _vecnormalize_for(checkpoint: Path) -> Path | None:

@@ -44,6 +44,7 @@ from rovtune.harness import HarnessError, load_suite
 from rovtune.objective import episode_seeds, eval_gains, objective_values  # noqa: F401  (re-exported)
 from rovtune.outputs import output_lock, read_json_object, remove_outputs, write_atomic, write_json
 from rovtune.policies import FUZZY_GAINS, GUIDANCE_GAINS, GainSpace, ScheduleTable, current_speed, load_gains_json
+from rovtune.progress import is_terminal, status
 
 # Imported where used, on purpose: cma / optuna (the chosen method only) and rovtune.plots
 # (matplotlib) only when the convergence figure is drawn.
@@ -326,12 +327,16 @@ def _tune_locked(*, method, suite, budget, outdir: Path, episodes, validate, sch
     else:
         paper_f = float(f0[0])
 
+    on_terminal = is_terminal()
+    next_line = [0]  # off a terminal: one line per tenth of the budget
+
     def progress(lg: _Log) -> None:
-        if not quiet:
-            b, _ = lg.best()
-            print(f"\r  {method}: {lg.sims:>7d}/{budget} simulations, best {b[2]:.4f} "
-                  f"(paper {paper_f:.4f}, {100 * (b[2] - paper_f) / paper_f:+.2f} %)",
-                  end="", file=sys.stderr, flush=True)
+        if quiet or (not on_terminal and lg.sims < next_line[0]):
+            return
+        next_line[0] = lg.sims + max(1, budget // 10)
+        b, _ = lg.best()
+        status(f"  {method}: {lg.sims:>7d}/{budget} simulations, best {b[2]:.4f} "
+               f"(paper {paper_f:.4f}, {100 * (b[2] - paper_f) / paper_f:+.2f} %)")
 
     if method == "cma":
         run_cma(problem, budget, popsize=popsize, seed=seed, sigma0=sigma0, logdir=outdir / "cma", log=log,
@@ -340,8 +345,8 @@ def _tune_locked(*, method, suite, budget, outdir: Path, episodes, validate, sch
     else:
         run_optuna(problem, budget, batch=popsize, seed=seed, logdir=outdir, log=log, progress=progress)
         own_log = "optuna_journal.log"
-    if not quiet:
-        print(file=sys.stderr)
+    if not quiet and on_terminal:
+        print(file=sys.stderr)  # end the redrawn status line
     wall = time.perf_counter() - t0
     (_, sims_best, best_f, _), best = log.best()
 
