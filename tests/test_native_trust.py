@@ -235,3 +235,57 @@ def test_unstable_integration_step_is_refused():
         s = rt.Suite.builtin(name)
         for veh in rt.builtin_vehicles():
             s.with_overrides({"vehicle": veh})
+
+
+# --------------------------------------------------------------------------- fork
+MID = TRAIN.with_overrides({"duration": 20000.0, "control_period": 0.01, "path.kinds": ["circle"]})  # 2e6 periods per episode
+
+
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")
+def test_fork_while_another_thread_is_inside_an_engine_call():
+    import os
+    import threading
+
+    n = 16
+    e = rt.Engine(MID, n, threads=1, autoreset="disabled")
+    e.reset(seeds=np.arange(n, dtype=np.uint64))
+    errors = []
+
+    def run():
+        while True:
+            try:
+                e.run_gains(np.tile(PAPER, (n, 1)))  # 3.2e7 control periods
+                return
+            except rt.StateError:  # the main thread's probe held the engine for a moment
+                continue
+            except BaseException as exc:  # pragma: no cover - reported below
+                errors.append(exc)
+                return
+
+    t = threading.Thread(target=run)
+    t.start()
+    busy = None
+    while t.is_alive() and busy is None:  # until the thread is inside the call
+        try:
+            e.num_envs
+        except RuntimeError as exc:
+            busy = exc
+    assert isinstance(busy, rt.StateError) and "another thread" in str(busy), busy
+    pid = os.fork()
+    if pid == 0:  # the child: a clear StateError, and a new engine works
+        code = 1
+        try:
+            try:
+                e.observe()
+            except rt.StateError as exc:
+                if "forked" in str(exc) and "create a new Engine" in str(exc):
+                    fresh = rt.Engine(TRAIN, 2, threads=1)
+                    fresh.reset(seeds=[1, 2])
+                    code = 0
+        finally:
+            os._exit(code)
+    _, status = os.waitpid(pid, 0)
+    t.join()
+    assert not errors, errors
+    assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0, status
+    assert e.done().all()  # the parent's call finished normally

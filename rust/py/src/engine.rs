@@ -13,12 +13,80 @@ use rovtune_core::kernel::{metrics_of, METRIC_NAMES};
 use rovtune_core::suite::SCENARIO_NAMES;
 use rovtune_core::{Engine, EngineConfig};
 
-use crate::errors::{action_err, config_err, signal_poll, IntoPy};
+use crate::errors::{action_err, config_err, signal_poll, state_err, IntoPy};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Mutex, MutexGuard, TryLockError};
 use crate::objects::PySuite;
 
 /// N environments of one suite, stepped together in Rust.
-#[pyclass(module = "rovtune._core", name = "Engine")]
+///
+/// The state sits behind a lock that records the process that took it: a second thread
+/// calling while a call runs gets `StateError` at once (never a wait), and so does a child
+/// forked while another thread was inside a call (that call's state is undefined there),
+/// with what to do instead of PyO3's "Already borrowed" for ever.
+#[pyclass(module = "rovtune._core", name = "Engine", frozen)]
 pub struct PyEngine {
+    state: Mutex<Inner>,
+    /// Id of the process whose thread holds `state` (0: free).
+    holder: AtomicU32,
+}
+
+/// The lock on a [`PyEngine`]'s state: clears the holder when released.
+struct Locked<'a> {
+    guard: MutexGuard<'a, Inner>,
+    holder: &'a AtomicU32,
+}
+
+impl std::ops::Deref for Locked<'_> {
+    type Target = Inner;
+    fn deref(&self) -> &Inner {
+        &self.guard
+    }
+}
+impl std::ops::DerefMut for Locked<'_> {
+    fn deref_mut(&mut self) -> &mut Inner {
+        &mut self.guard
+    }
+}
+impl Drop for Locked<'_> {
+    fn drop(&mut self) {
+        self.holder.store(0, Ordering::Release);
+    }
+}
+
+impl PyEngine {
+    fn wrap(inner: Inner) -> PyEngine {
+        PyEngine { state: Mutex::new(inner), holder: AtomicU32::new(0) }
+    }
+
+    /// The state, or `StateError` when another thread (of this process, or of the parent
+    /// this child was forked from) holds it.
+    fn lock(&self) -> PyResult<Locked<'_>> {
+        let guard = match self.state.try_lock() {
+            Ok(g) => g,
+            // a panic inside an earlier call (PyO3 raised it): the state is still memory-safe
+            Err(TryLockError::Poisoned(p)) => p.into_inner(),
+            Err(TryLockError::WouldBlock) => {
+                let h = self.holder.load(Ordering::Acquire);
+                return Err(if h != 0 && h != std::process::id() {
+                    state_err(
+                        "rovtune.Engine: the process forked while another thread was inside a call of this engine, so its state is undefined in this child process: create a new Engine in the child (engines idle at the fork keep working, serially), or use the 'spawn' or 'forkserver' start method",
+                    )
+                } else {
+                    state_err("rovtune.Engine is in use by another thread (already borrowed): call one engine from one thread at a time")
+                });
+            }
+        };
+        self.holder.store(std::process::id(), Ordering::Release);
+        Ok(Locked { guard, holder: &self.holder })
+    }
+}
+
+/// The `(low, high)` arrays of `gain_bounds`.
+type Bounds<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
+/// The state of a [`PyEngine`].
+pub struct Inner {
     inner: Engine,
     kwargs: Py<PyDict>,
     obs: Py<PyArray2<f32>>,
@@ -103,7 +171,7 @@ fn interrupted(complete: bool, err: Option<PyErr>) -> PyResult<()> {
     }
 }
 
-impl PyEngine {
+impl Inner {
     fn build(py: Python<'_>, suite: &PySuite, num_envs: usize, kwargs: Bound<'_, PyDict>) -> PyResult<Self> {
         let mut cfg = EngineConfig::default();
         let known = ["threads", "decision_periods", "action_mode", "gain_ranges", "residual_scale", "controller", "autoreset", "reward_weights", "project_certified"];
@@ -177,7 +245,7 @@ impl PyEngine {
         let n = num_envs;
         let mut input = Vec::new();
         input.try_reserve_exact(n * NUM_GAINS).map_err(|_| pyo3::exceptions::PyMemoryError::new_err(format!("<engine>: cannot allocate the input buffer of {n} envs")))?;
-        Ok(PyEngine {
+        Ok(Inner {
             inner,
             kwargs: kwargs.unbind(),
             obs: np_zeros(py, vec![n, OBS_DIM], "float32")?,
@@ -275,69 +343,37 @@ impl PyEngine {
     }
 }
 
-#[pymethods]
-impl PyEngine {
-    #[new]
-    #[pyo3(signature = (suite, num_envs, **kwargs))]
-    fn new(py: Python<'_>, suite: &Bound<'_, PySuite>, num_envs: &Bound<'_, PyAny>, kwargs: Option<Bound<'_, PyDict>>) -> PyResult<Self> {
-        let num_envs: i64 = num_envs
-            .extract()
-            .map_err(|_| config_err(format!("<engine>: field `num_envs`: must be an integer in [1, 2^26], got {}", num_envs.repr().map(|r| r.to_string()).unwrap_or_default())))?;
-        if num_envs < 1 {
-            return Err(config_err(format!("<engine>: field `num_envs`: must be >= 1, got {num_envs}")));
-        }
-        // own a deep copy: later changes to the caller's dicts must not reach config() or pickles
-        let kwargs = match kwargs {
-            Some(k) => py.import("copy")?.getattr("deepcopy")?.call1((k,))?.cast_into::<PyDict>()?,
-            None => PyDict::new(py),
-        };
-        PyEngine::build(py, suite.get(), num_envs as usize, kwargs)
-    }
-
-    #[getter]
+/// The engine methods behind the lock of [`PyEngine`].
+impl Inner {
     fn num_envs(&self) -> usize {
         self.inner.num_envs()
     }
-    #[getter]
     fn obs_dim(&self) -> usize {
         OBS_DIM
     }
-    #[getter]
     fn act_dim(&self) -> usize {
         self.inner.act_dim()
     }
-    #[getter]
     fn threads(&self) -> usize {
         self.inner.threads()
     }
-    #[getter]
     fn forked(&self) -> bool {
         self.inner.is_forked()
     }
-    #[getter]
     fn suite(&self) -> PySuite {
         PySuite { inner: self.inner.suite().clone() }
     }
-    #[getter]
     fn decision_periods(&self) -> u32 {
         self.inner.config().decision_periods
     }
-    #[getter]
     fn control_steps(&self) -> u64 {
         self.inner.control_steps()
     }
-    #[getter]
     fn max_decisions(&self) -> u32 {
         self.inner.max_decisions()
     }
-    #[getter]
     fn control_period(&self) -> f64 {
         self.inner.control_period()
-    }
-    /// Bytes of simulation state per environment (without its path).
-    #[staticmethod]
-    fn state_bytes_per_env() -> usize {
-        Engine::state_bytes_per_env()
     }
     fn gain_bounds<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
         let r = &self.inner.action_map().ranges;
@@ -349,8 +385,6 @@ impl PyEngine {
     fn set_suite(&mut self, suite: &Bound<'_, PySuite>) -> PyResult<()> {
         self.inner.set_suite(suite.get().inner.clone()).py_err()
     }
-
-    #[pyo3(signature = (seeds = None, mask = None, *, copy = true))]
     fn reset<'py>(&mut self, py: Python<'py>, seeds: Option<Bound<'py, PyAny>>, mask: Option<Bound<'py, PyAny>>, copy: bool) -> PyResult<Bound<'py, PyAny>> {
         let n = self.inner.num_envs();
         let seeds: Option<Vec<u64>> = match seeds {
@@ -396,23 +430,18 @@ impl PyEngine {
             Ok(obs.into_any())
         }
     }
-
-    #[pyo3(signature = (actions, *, copy = true))]
     fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>, copy: bool) -> PyResult<Bound<'py, PyTuple>> {
         let (n, d) = (self.inner.num_envs(), self.inner.act_dim());
         read_matrix(actions, "actions", n, d, &mut self.input)?;
         self.run_step(py, false)?;
         self.outputs(py, copy)
     }
-
-    #[pyo3(signature = (gains, *, copy = true))]
     fn step_gains<'py>(&mut self, py: Python<'py>, gains: &Bound<'py, PyAny>, copy: bool) -> PyResult<Bound<'py, PyTuple>> {
         let n = self.inner.num_envs();
         read_matrix(gains, "gains", n, NUM_GAINS, &mut self.input)?;
         self.run_step(py, true)?;
         self.outputs(py, copy)
     }
-
     fn run_gains(&mut self, py: Python<'_>, gains: &Bound<'_, PyAny>) -> PyResult<()> {
         let n = self.inner.num_envs();
         read_matrix(gains, "gains", n, NUM_GAINS, &mut self.input)?;
@@ -428,22 +457,18 @@ impl PyEngine {
         };
         interrupted(complete, err)
     }
-
     fn final_obs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         self.final_obs.bind(py).call_method0("copy")
     }
-
     fn observe<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
         let n = self.inner.num_envs();
         let mut v = vec![0f32; n * OBS_DIM];
         self.inner.observe(&mut v).py_err()?;
         PyArray1::from_vec(py, v).reshape([n, OBS_DIM])
     }
-
     fn done<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
         PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.done[l]))
     }
-
     fn episode_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let n = self.inner.num_envs();
@@ -453,7 +478,6 @@ impl PyEngine {
         }
         Ok(d)
     }
-
     fn running_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let n = self.inner.num_envs();
@@ -464,7 +488,6 @@ impl PyEngine {
         }
         Ok(d)
     }
-
     fn scenarios<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let n = self.inner.num_envs();
@@ -476,7 +499,6 @@ impl PyEngine {
         d.set_item("episode", PyArray1::from_vec(py, self.inner.visit(|_, _, _, sc| sc.episode)))?;
         Ok(d)
     }
-
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let t = self.inner.control_period();
@@ -495,7 +517,6 @@ impl PyEngine {
         d.set_item("gains", self.gains(py)?)?;
         Ok(d)
     }
-
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let n = self.inner.num_envs();
@@ -514,14 +535,12 @@ impl PyEngine {
         }
         Ok(d)
     }
-
     fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let n = self.inner.num_envs();
         let mut v = Vec::with_capacity(n * NUM_GAINS);
         self.inner.visit(|_, _, _, sc| v.extend_from_slice(&sc.gains));
         PyArray1::from_vec(py, v).reshape([n, NUM_GAINS])
     }
-
     fn map_actions<'py>(&self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
         let d = self.inner.act_dim();
         let shape: Vec<usize> = actions.getattr("shape").and_then(|s| s.extract()).map_err(|_| action_err("argument `actions`: expected a numpy array"))?;
@@ -548,8 +567,6 @@ impl PyEngine {
             Ok(a.reshape([rows, NUM_GAINS])?.into_any())
         }
     }
-
-    #[pyo3(signature = (env, n = 256))]
     fn path_points<'py>(&self, py: Python<'py>, env: i64, n: i64) -> PyResult<Bound<'py, PyArray2<f64>>> {
         if env < 0 || n < 2 {
             return Err(action_err(format!("arguments `env`, `n`: need 0 <= env < num_envs and n >= 2, got env={env}, n={n}")));
@@ -559,11 +576,9 @@ impl PyEngine {
         let flat: Vec<f64> = pts.iter().flat_map(|p| [p[0], p[1]]).collect();
         PyArray1::from_vec(py, flat).reshape([n, 2])
     }
-
     fn close(&mut self) {
         self.inner.close();
     }
-
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         let f = py.import("rovtune._core")?.getattr("_engine_from_state")?;
         let snap = self.inner.snapshot().py_err()?;
@@ -571,16 +586,168 @@ impl PyEngine {
         let args = (suite, self.inner.num_envs(), self.kwargs.bind(py).copy()?, PyBytes::new(py, &snap));
         PyTuple::new(py, [f.into_any(), args.into_pyobject(py)?.into_any()])
     }
-
     fn __repr__(&self) -> String {
         format!("Engine(suite={:?}, num_envs={}, threads={})", self.inner.suite().name, self.inner.num_envs(), self.inner.threads())
+    }
+}
+
+#[pymethods]
+impl PyEngine {
+    #[new]
+    #[pyo3(signature = (suite, num_envs, **kwargs))]
+    fn new(py: Python<'_>, suite: &Bound<'_, PySuite>, num_envs: &Bound<'_, PyAny>, kwargs: Option<Bound<'_, PyDict>>) -> PyResult<Self> {
+        let num_envs: i64 = num_envs
+            .extract()
+            .map_err(|_| config_err(format!("<engine>: field `num_envs`: must be an integer in [1, 2^26], got {}", num_envs.repr().map(|r| r.to_string()).unwrap_or_default())))?;
+        if num_envs < 1 {
+            return Err(config_err(format!("<engine>: field `num_envs`: must be >= 1, got {num_envs}")));
+        }
+        // own a deep copy: later changes to the caller's dicts must not reach config() or pickles
+        let kwargs = match kwargs {
+            Some(k) => py.import("copy")?.getattr("deepcopy")?.call1((k,))?.cast_into::<PyDict>()?,
+            None => PyDict::new(py),
+        };
+        Ok(PyEngine::wrap(Inner::build(py, suite.get(), num_envs as usize, kwargs)?))
+    }
+    #[getter]
+    fn num_envs(&self) -> PyResult<usize> {
+        Ok(self.lock()?.num_envs())
+    }
+    #[getter]
+    fn obs_dim(&self) -> PyResult<usize> {
+        Ok(self.lock()?.obs_dim())
+    }
+    #[getter]
+    fn act_dim(&self) -> PyResult<usize> {
+        Ok(self.lock()?.act_dim())
+    }
+    #[getter]
+    fn threads(&self) -> PyResult<usize> {
+        Ok(self.lock()?.threads())
+    }
+    #[getter]
+    fn forked(&self) -> PyResult<bool> {
+        Ok(self.lock()?.forked())
+    }
+    #[getter]
+    fn suite(&self) -> PyResult<PySuite> {
+        Ok(self.lock()?.suite())
+    }
+    #[getter]
+    fn decision_periods(&self) -> PyResult<u32> {
+        Ok(self.lock()?.decision_periods())
+    }
+    #[getter]
+    fn control_steps(&self) -> PyResult<u64> {
+        Ok(self.lock()?.control_steps())
+    }
+    #[getter]
+    fn max_decisions(&self) -> PyResult<u32> {
+        Ok(self.lock()?.max_decisions())
+    }
+    #[getter]
+    fn control_period(&self) -> PyResult<f64> {
+        Ok(self.lock()?.control_period())
+    }
+    /// Bytes of simulation state per environment (without its path).
+    #[staticmethod]
+    fn state_bytes_per_env() -> usize {
+        Engine::state_bytes_per_env()
+    }
+
+    fn gain_bounds<'py>(&self, py: Python<'py>) -> PyResult<Bounds<'py>> {
+        Ok(self.lock()?.gain_bounds(py))
+    }
+
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.lock()?.config(py)
+    }
+
+    fn set_suite(&self, suite: &Bound<'_, PySuite>) -> PyResult<()> {
+        self.lock()?.set_suite(suite)
+    }
+    #[pyo3(signature = (seeds = None, mask = None, *, copy = true))]
+    fn reset<'py>(&self, py: Python<'py>, seeds: Option<Bound<'py, PyAny>>, mask: Option<Bound<'py, PyAny>>, copy: bool) -> PyResult<Bound<'py, PyAny>> {
+        self.lock()?.reset(py, seeds, mask, copy)
+    }
+    #[pyo3(signature = (actions, *, copy = true))]
+    fn step<'py>(&self, py: Python<'py>, actions: &Bound<'py, PyAny>, copy: bool) -> PyResult<Bound<'py, PyTuple>> {
+        self.lock()?.step(py, actions, copy)
+    }
+    #[pyo3(signature = (gains, *, copy = true))]
+    fn step_gains<'py>(&self, py: Python<'py>, gains: &Bound<'py, PyAny>, copy: bool) -> PyResult<Bound<'py, PyTuple>> {
+        self.lock()?.step_gains(py, gains, copy)
+    }
+
+    fn run_gains(&self, py: Python<'_>, gains: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.lock()?.run_gains(py, gains)
+    }
+
+    fn final_obs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.lock()?.final_obs(py)
+    }
+
+    fn observe<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        self.lock()?.observe(py)
+    }
+
+    fn done<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<bool>>> {
+        Ok(self.lock()?.done(py))
+    }
+
+    fn episode_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.lock()?.episode_metrics(py)
+    }
+
+    fn running_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.lock()?.running_metrics(py)
+    }
+
+    fn scenarios<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.lock()?.scenarios(py)
+    }
+
+    fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.lock()?.info(py)
+    }
+
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.lock()?.state(py)
+    }
+
+    fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        self.lock()?.gains(py)
+    }
+
+    fn map_actions<'py>(&self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        self.lock()?.map_actions(py, actions)
+    }
+    #[pyo3(signature = (env, n = 256))]
+    fn path_points<'py>(&self, py: Python<'py>, env: i64, n: i64) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        self.lock()?.path_points(py, env, n)
+    }
+
+    fn close(&self) -> PyResult<()> {
+        self.lock()?.close();
+        Ok(())
+    }
+
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        self.lock()?.__reduce__(py)
+    }
+
+    fn __repr__(&self) -> String {
+        match self.lock() {
+            Ok(s) => s.__repr__(),
+            Err(_) => "Engine(<in use>)".into(),
+        }
     }
 }
 
 /// Unpickle an engine: rebuild from its arguments, then restore the state.
 #[pyfunction]
 pub fn _engine_from_state(py: Python<'_>, suite: &Bound<'_, PySuite>, num_envs: usize, kwargs: Bound<'_, PyDict>, state: &[u8]) -> PyResult<PyEngine> {
-    let mut e = PyEngine::build(py, suite.get(), num_envs, kwargs)?;
+    let mut e = Inner::build(py, suite.get(), num_envs, kwargs)?;
     e.inner.restore(state).py_err()?;
-    Ok(e)
+    Ok(PyEngine::wrap(e))
 }
