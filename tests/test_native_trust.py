@@ -289,3 +289,14 @@ def test_fork_while_another_thread_is_inside_an_engine_call():
     assert not errors, errors
     assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0, status
     assert e.done().all()  # the parent's call finished normally
+
+
+# --------------------------------------------------------------------------- streaming
+def test_a_billion_episode_suite_starts_at_once():
+    big = TRAIN.with_overrides({"episodes": 10**9})
+    assert big.episodes == 10**9
+    e = rt.Engine(big, 4, threads=1)  # nothing is sized by the episode count
+    e.reset(seeds=[big.base_seed + 10**9 - 4 + i for i in range(4)])
+    _, r, _, _ = e.step(np.zeros((4, e.act_dim), np.float32))
+    assert np.isfinite(r).all()
+    assert np.isfinite(list(big.sample(big.base_seed, 10**9 - 1).values())[0])

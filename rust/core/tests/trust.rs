@@ -172,3 +172,11 @@ fn an_exploding_state_ends_as_non_finite_not_as_a_corridor_exit() {
     let m = e.last_metrics();
     assert!(m[1].iter().all(|x| !x.is_infinite()));
 }
+
+#[test]
+fn memory_does_not_depend_on_the_episode_count() {
+    let s = Suite::builtin("train").unwrap();
+    let big = s.with_overrides(&[("episodes".into(), toml::Value::Integer(1_000_000_000))]).unwrap();
+    assert_eq!(big.episodes, 1_000_000_000);
+    assert_eq!(bytes_needed(&big, 4096), bytes_needed(&s, 4096));
+}
