@@ -43,7 +43,9 @@ test-rust:
 test-python: build wheel
 	ROVTUNE_WHEEL_DIR=$(abspath dist) $(PY) -m pytest -q
 
-test: build test-rust test-python
+# wheel right after build: cargo clippy (test-rust) re-runs pyo3's build script with another
+# environment, after which maturin would compile pyo3 and the binding again.
+test: build wheel test-rust test-python
 
 lint:
 	cargo clippy --release --workspace --all-targets -- -D warnings
