@@ -9,6 +9,8 @@
 //!   disturbances, RK4, virtual target, metrics (SPEC sections 3-6, 8).
 //! - [`control`]: gains, gain ranges and the action mapping of the tuning problem (SPEC 9).
 //! - [`certify`]: the stability-region check of retuned gains (circle criterion).
+//! - [`loop_certificate`]: the certificate of the whole sampled path-following loop;
+//!   [`falsification`] scores certificates against simulated random gains.
 //! - [`engine`]: N environments in blocks, stepped with rayon, with resets, rewards and
 //!   observations.
 //! - [`math`]: deterministic branch-free `sincos`, `exp`, `atan2`, `ln`, `wrap`.
@@ -29,7 +31,9 @@ pub mod control;
 pub mod engine;
 pub mod fuzzing;
 pub mod error;
+pub mod falsification;
 pub mod kernel;
+pub mod loop_certificate;
 pub mod math;
 pub mod simd;
 pub mod path;
