@@ -1,22 +1,22 @@
-"""Slow, obviously-correct pure-Python reference of SPEC.md sections 2-8 (one vehicle).
+"""Slow, obviously-correct pure-Python reference of docs/model.md sections 2-8 (one vehicle).
 
-This module re-implements, straight from ``/work/shared/SPEC.md`` and ``docs/CONVENTIONS.md``
+This module re-implements, straight from ``docs/model.md`` and ``docs/CONVENTIONS.md``
 and deliberately *not* from the Rust code, one episode of the rovtune simulation loop:
 
-* vehicle: REMUS-100, 3-DOF horizontal plane, coefficients hard-coded from the SPEC section 2
+* vehicle: REMUS-100, 3-DOF horizontal plane, coefficients hard-coded from the docs/model.md section 2
   table (not read from the repository's vehicle file), mass matrix solved by Cramer's rule;
 * paths: circle (``cw`` / ``ccw``, CONVENTIONS "Paths") and straight line, both starting at the
   origin heading north;
-* disturbances: the paper force (SPEC section 3) scaled by ``paper_force``, held over the
+* disturbances: the paper force (docs/model.md section 3) scaled by ``paper_force``, held over the
   period; a *constant* current (fixed speed and direction, no random process);
-* guidance (SPEC section 4): Serret-Frenet errors, sideslip, approach angle (eq. 6), heading
+* guidance (docs/model.md section 4): Serret-Frenet errors, sideslip, approach angle (eq. 6), heading
   reference (eq. 7), virtual target with ``k_s = 1``;
-* controllers (SPEC section 5): conventional PID (eq. 8) and hybrid fuzzy P+ID (eq. 9), the
+* controllers (docs/model.md section 5): conventional PID (eq. 8) and hybrid fuzzy P+ID (eq. 9), the
   conditional-integration anti-windup of CONVENTIONS (off in paper mode), feedback-linearised
   surge control, optional commanded-speed step;
-* time stepping (SPEC section 6): sample, record, classical RK4 with ``n_sub`` substeps and
+* time stepping (docs/model.md section 6): sample, record, classical RK4 with ``n_sub`` substeps and
   zero-order-hold inputs, then advance the virtual target; ``psi`` wrapped after every period;
-* metrics (SPEC section 8 as CONVENTIONS "Metrics" defines them).
+* metrics (docs/model.md section 8 as CONVENTIONS "Metrics" defines them).
 
 Everything is scalar Python ``math``; clarity over speed (one 100 s episode takes ~0.1 s).
 
@@ -42,7 +42,7 @@ import numpy as np
 PI = math.pi
 TWO_PI = 2.0 * math.pi
 
-# --- REMUS-100, SPEC section 2 table (Prestero 2001), dimensional, SI -----------------------
+# --- REMUS-100, docs/model.md section 2 table (Prestero 2001), dimensional, SI -----------------------
 M = 30.48  # kg
 IZZ = 3.45  # kg m^2
 X_UDOT = -0.93  # kg
@@ -67,11 +67,11 @@ RUDDER_LIMIT = math.radians(13.6)  # rad, |d| <= RUDDER_LIMIT
 RUDDER_SIGN = -1.0  # d = clip(RUDDER_SIGN * o): positive rudder gives a negative yaw moment
 SURGE_FORCE_LIMIT = 20.0  # N
 
-K_S = 1.0  # 1/s, virtual-target gain (SPEC section 4)
+K_S = 1.0  # 1/s, virtual-target gain (docs/model.md section 4)
 BETA_MIN_SPEED = 1e-3  # m/s, below this beta = 0
 CONVERGED_CROSS_TRACK = 0.5  # m
 
-#: The mass matrix of SPEC section 2 (rows of the 3x3 matrix).
+#: The mass matrix of docs/model.md section 2 (rows of the 3x3 matrix).
 MASS_MATRIX = (
     (M - X_UDOT, 0.0, 0.0),
     (0.0, M - Y_VDOT, -Y_RDOT),
@@ -97,7 +97,7 @@ TRACE_KEYS = (
     "current_x", "current_y", "u_cmd",
 )  # fmt: skip
 
-#: Metric keys this reference computes (the SPEC section 8 names plus diverged, duration).
+#: Metric keys this reference computes (the docs/model.md section 8 names plus diverged, duration).
 METRIC_KEYS = (
     "iae_cross_track", "rms_cross_track", "max_cross_track", "iae_along_track",
     "rms_heading_error", "rudder_effort", "rudder_variation", "saturation_fraction",
@@ -112,7 +112,7 @@ def wrap(a: float) -> float:
 
 
 def sign(a: float) -> float:
-    """Sign with ``sign(0) = +1`` (SPEC section 4)."""
+    """Sign with ``sign(0) = +1`` (docs/model.md section 4)."""
     return -1.0 if a < 0.0 else 1.0
 
 
@@ -196,7 +196,7 @@ def make_path(path: str, radius: float, direction: str):
 
 # --- vehicle ---------------------------------------------------------------------------------
 def paper_disturbance(t: float, scale: float) -> tuple[float, float, float]:
-    """SPEC section 3 paper disturbance ``[X_d, Y_d, N_d]`` (body axes) times ``scale``."""
+    """docs/model.md section 3 paper disturbance ``[X_d, Y_d, N_d]`` (body axes) times ``scale``."""
     return (
         scale * 2.0 * math.sin(0.2 * t),
         scale * 3.0 * math.sin(0.1 * t + 1.0),
@@ -205,7 +205,7 @@ def paper_disturbance(t: float, scale: float) -> tuple[float, float, float]:
 
 
 def derivative(state, rudder, tau_x, tau_d, current):
-    """Time derivative of ``(x, y, psi, u, v, r)`` (SPEC section 2)."""
+    """Time derivative of ``(x, y, psi, u, v, r)`` (docs/model.md section 2)."""
     x, y, psi, u, v, r = state
     d = rudder
     X = X_UU * u * abs(u) + (X_VR + M) * v * r + X_RR * r * r + tau_x

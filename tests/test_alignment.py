@@ -1,6 +1,6 @@
 """Step-by-step alignment of the native simulator with the pure-Python reference.
 
-For the paper scenario (``rovtune.Suite.builtin("paper")``, SPEC section 7) and variants of it
+For the paper scenario (``rovtune.Suite.builtin("paper")``, docs/model.md section 7) and variants of it
 built with ``Suite.with_overrides`` (anti-windup on, a straight line, lateral offset plus
 heading error, a wind-up case in paper mode, 4 RK4 substeps, a constant current, the
 counter-clockwise circle, a commanded-speed step, other gains, and a combination), and for

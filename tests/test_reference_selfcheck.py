@@ -1,6 +1,6 @@
 """Self-checks of the pure-Python reference ``tests/reference_spec.py`` (no native module).
 
-These tests check the reference against the paper, against SPEC/CONVENTIONS formulas written a
+These tests check the reference against the paper, against docs/model.md and CONVENTIONS formulas written a
 second way, and against identities that hold exactly (mirror symmetry, straight running) or in
 a stated limit (fuzzy P+ID -> PID). They do not import ``rovtune``. Whole file: a few seconds.
 """
@@ -72,7 +72,7 @@ def test_circle_geometry(direction):
     assert p.curvature(0.0) == (1.0 / R if direction == "cw" else -1.0 / R)
 
 
-# --- the paper scenario (SPEC section 7) -------------------------------------------------------
+# --- the paper scenario (docs/model.md section 7) -------------------------------------------------------
 def test_paper_start_and_shapes(paper):
     tr = paper["fuzzy"]
     for key in ref.TRACE_KEYS:
@@ -117,7 +117,7 @@ def test_paper_steady_state_sanity(paper):
 
 
 def test_guidance_identities(paper):
-    """e = wrap(psi_c - psi) equals wrap(psi_a - psi_ws) (SPEC section 4); errors recomputed."""
+    """e = wrap(psi_c - psi) equals wrap(psi_a - psi_ws) (docs/model.md section 4); errors recomputed."""
     for tr in paper.values():
         alt = np.array([ref.wrap(a - w) for a, w in zip(tr["psi_a"], tr["psi_ws"])])
         np.testing.assert_allclose(tr["heading_error"], alt, rtol=0, atol=1e-12)
@@ -128,7 +128,7 @@ def test_guidance_identities(paper):
         np.testing.assert_allclose(tr["l_n"], -s * (tr["x"] - px) + c * (tr["y"] - py), atol=1e-12)
         # the trace's rudder is the clipped, sign-flipped controller output
         np.testing.assert_array_equal(tr["rudder"], np.clip(-tr["o"], -ref.RUDDER_LIMIT, ref.RUDDER_LIMIT))
-        # the virtual-target update (SPEC section 4) reproduces the next s (mod L)
+        # the virtual-target update (docs/model.md section 4) reproduces the next s (mod L)
         L = 2 * math.pi * 24.0
         s_next = tr["s"][:-1] + 0.1 * (tr["V_t"][:-1] * np.cos(tr["psi_ws"][:-1]) + tr["l_t"][:-1])
         d = (s_next - tr["s"][1:]) / L
@@ -231,7 +231,7 @@ def test_constant_current_enters_ground_velocity():
 
 
 def test_windup_in_paper_mode_and_anti_windup_fix():
-    """SPEC section 5: from a few metres to the side, paper mode winds up and circles for ever;
+    """docs/model.md section 5: from a few metres to the side, paper mode winds up and circles for ever;
     the conditional-integration anti-windup recovers."""
     kw = dict(lateral_offset=8.0)
     for controller in ("fuzzy", "pid"):

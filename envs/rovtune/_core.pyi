@@ -4,7 +4,7 @@ Everything heavy happens here: vehicle dynamics, guidance, the hybrid fuzzy P+ID
 controller, disturbances, metrics, scenario sampling, and stepping of thousands
 of environments at once with the interpreter lock released.
 
-Conventions (see ``SPEC.md``):
+Conventions (see ``docs/model.md``):
 
 * SI units and radians everywhere; NED horizontal plane (``x`` north, ``y`` east,
   heading ``psi`` from north, positive clockwise).
@@ -32,7 +32,7 @@ ENGINE_BUILD_ID: str
 #: ``Gu``; PID ``Kp``, ``KI``, ``KD``; guidance ``k_N`` (1/m), ``psi_l`` (rad).
 GAIN_NAMES: tuple[str, ...]
 NUM_GAINS: int
-#: Episode metrics, in order (SPEC section 8 names, then extras): ``iae_cross_track``,
+#: Episode metrics, in order (docs/model.md section 8 names, then extras): ``iae_cross_track``,
 #: ``rms_cross_track``, ``max_cross_track``, ``iae_along_track``, ``rms_heading_error``,
 #: ``rudder_effort``, ``rudder_variation``, ``saturation_fraction``, ``converge_time``
 #: (NaN when the vehicle never converged), ``success`` (1.0 / 0.0), ``diverged``
@@ -82,7 +82,7 @@ def paper_gains() -> NDArray[np.float64]:
     Kp=2, KI=1, KD=2.2, k_N=0.3, psi_l=pi/2``)."""
 
 class Vehicle:
-    """A validated vehicle parameter set (SPEC section 2)."""
+    """A validated vehicle parameter set (docs/model.md section 2)."""
 
     @staticmethod
     def builtin(name: str) -> Vehicle: ...
@@ -98,7 +98,7 @@ class Vehicle:
     def to_toml(self) -> str: ...
 
 class Suite:
-    """A scenario distribution (ranges of SPEC section 9) plus episode count and base seed.
+    """A scenario distribution (ranges of docs/model.md section 9) plus episode count and base seed.
 
     Episode ``i`` of a suite evaluation uses seed ``base_seed + i``."""
 

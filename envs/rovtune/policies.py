@@ -66,7 +66,7 @@ DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_OPTIMIZED = DATA_DIR / "optimized_gains.json"
 DEFAULT_SCHEDULE = DATA_DIR / "schedule_default.json"
 
-#: The gains the fuzzy tuning problem (SPEC section 9) controls.
+#: The gains the fuzzy tuning problem (docs/model.md section 9) controls.
 FUZZY_GAINS = ("K", "lambda", "Ge", "Gu")
 #: Guidance gains added by the ``-ext`` variants.
 GUIDANCE_GAINS = ("k_N", "psi_l")
@@ -121,7 +121,7 @@ class GainSpace:
     """A box of gains, normalised to ``[0, 1]^d`` (log scale except ``lambda``, ``psi_l``).
 
     ``low``/``high`` come from :meth:`Engine.gain_bounds` of the engine the search runs
-    on (the SPEC section 9 ranges unless ``gain_ranges`` overrides them)."""
+    on (the docs/model.md section 9 ranges unless ``gain_ranges`` overrides them)."""
 
     def __init__(self, names: Sequence[str], low, high):
         import numpy as np

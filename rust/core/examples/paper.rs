@@ -1,5 +1,5 @@
-//! The paper scenario (SPEC section 7) from Rust: PID and hybrid fuzzy P+ID, printing the SPEC
-//! section 8 metrics. `cargo run --release -p rovtune-core --example paper`
+//! The paper scenario (docs/model.md section 7) from Rust: PID and hybrid fuzzy P+ID, printing the
+//! docs/model.md section 8 metrics. `cargo run --release -p rovtune-core --example paper`
 use rovtune_core::control::{Controller, PAPER_GAINS};
 use rovtune_core::engine::{Autoreset, OBS_DIM};
 use rovtune_core::kernel::METRIC_NAMES;

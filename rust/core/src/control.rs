@@ -1,4 +1,4 @@
-//! Gains of the heading controller and the action mapping of the tuning problem (SPEC 9).
+//! Gains of the heading controller and the action mapping of the tuning problem (docs/model.md section 9).
 //!
 //! A gain vector has [`NUM_GAINS`] entries in [`GAIN_NAMES`] order. An action in `[-1, 1]`
 //! maps to a gain through its range: log-scaled ranges as `lo (hi / lo)^((a + 1) / 2)`,
@@ -32,7 +32,7 @@ pub const G_KN: usize = 7;
 /// Index of guidance `psi_l` (rad).
 pub const G_PSIL: usize = 8;
 
-/// The paper's settings (SPEC section 7).
+/// The paper's settings (docs/model.md section 7).
 pub const PAPER_GAINS: [Real; NUM_GAINS] =
     [5.0, 0.9, 10.0 * math::PI / 180.0, 0.35, 2.0, 1.0, 2.2, 0.3, math::PI / 2.0];
 
@@ -77,7 +77,7 @@ pub struct GainRange {
     pub log: bool,
 }
 
-/// Default ranges: SPEC section 9 for the fuzzy gains; for the extended mode
+/// Default ranges: docs/model.md section 9 for the fuzzy gains; for the extended mode
 /// `Kp` [0.5, 8] log, `KI` [0.05, 4] log, `KD` [0.5, 8] log, `k_N` [0.05, 1.5] log,
 /// `psi_l` [0.2, pi/2] linear.
 pub const DEFAULT_RANGES: [GainRange; NUM_GAINS] = [

@@ -1,4 +1,4 @@
-//! One control period for a block of [`W`] vehicles (SPEC sections 3-6 and 8).
+//! One control period for a block of [`W`] vehicles (docs/model.md sections 3-6 and 8).
 //!
 //! State lives in a [`Block`]: a struct of `[f64; W]` lanes, one lane per environment
 //! (struct-of-arrays within the block, an array of blocks for the batch). The period runs in
@@ -27,9 +27,9 @@ pub use crate::simd::W;
 /// One value per lane.
 pub type Lane = [Real; W];
 
-/// Virtual-target gain k_s (1/s), SPEC section 4.
+/// Virtual-target gain k_s (1/s), docs/model.md section 4.
 pub const K_S: Real = 1.0;
-/// Cross-track error under which a vehicle counts as converged (m), SPEC section 8.
+/// Cross-track error under which a vehicle counts as converged (m), docs/model.md section 8.
 pub const CONVERGED: Real = 0.5;
 
 /// Why an episode ended (index = code).
@@ -133,7 +133,7 @@ impl Default for EpisodeConsts {
 /// The accelerations are kept in the form the RK4 stages evaluate them: the inverse mass
 /// matrix is multiplied into the hydrodynamic coefficients once here, so a stage computes
 /// `u' = cu . [u|u|, u, v r, r^2] + const`, `v' = cv . m + const`, `r' = cr . m + const`
-/// with the monomials `m = [v|v|, v, r, r|r|, u v, u r, u^2 delta]` (SPEC section 2's model,
+/// with the monomials `m = [v|v|, v, r, r|r|, u v, u r, u^2 delta]` (docs/model.md section 2's model,
 /// regrouped; the constant parts hold the period's inputs, see [`Held`]).
 #[allow(missing_docs)]
 #[derive(Clone, Copy)]

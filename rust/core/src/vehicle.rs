@@ -1,4 +1,4 @@
-//! Vehicle models as data: a TOML parameter file, validated on load (SPEC section 2).
+//! Vehicle models as data: a TOML parameter file, validated on load (docs/model.md section 2).
 //!
 //! The 3-DOF horizontal-plane model is
 //! `M nu_r_dot = [X, Y, N] + tau_d` with
@@ -9,7 +9,8 @@
 //! N = N_v|v| v|v| + N_r r + N_r|r| r|r| + N_uv u v + N_ur u r + N_uudr u^2 d + N_d d
 //! ```
 //! The linear damping terms `X_u, Y_v, N_r` and the direct actuator terms `Y_d, N_d`
-//! (thruster-steered vehicles) are optional and default to 0, which is exactly the SPEC model.
+//! (thruster-steered vehicles) are optional and default to 0, which is exactly the model of
+//! docs/model.md section 2.
 
 use serde::Deserialize;
 
@@ -105,7 +106,7 @@ struct VehicleFile {
     actuators: Actuators,
 }
 
-/// A validated vehicle: coefficients (SPEC section 2 names) plus the derived inverse mass
+/// A validated vehicle: coefficients (docs/model.md section 2 names) plus the derived inverse mass
 /// matrix used by the integrator.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[allow(non_snake_case, missing_docs)]
@@ -336,7 +337,7 @@ impl Vehicle {
         Ok(self)
     }
 
-    /// All coefficients by name (SPEC names, `rudder_limit` in rad).
+    /// All coefficients by name (the names of docs/model.md section 2, `rudder_limit` in rad).
     pub fn params(&self) -> Vec<(&'static str, Real)> {
         vec![
             ("m", self.m),
@@ -397,7 +398,7 @@ fn rk4_gain2((re, im): (Real, Real)) -> Real {
 /// The largest `h` with `|R(lambda h)| <= 1` along the ray of `lambda` (infinite for
 /// `re(lambda) >= 0`), by doubling then 60 bisections.
 fn rk4_ray_limit(lam: (Real, Real)) -> Real {
-    if !(lam.0 < 0.0) {
+    if lam.0 >= 0.0 || lam.0.is_nan() {
         return Real::INFINITY;
     }
     let at = |h: Real| rk4_gain2((lam.0 * h, lam.1 * h)) <= 1.0;
