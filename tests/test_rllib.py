@@ -26,12 +26,8 @@ ENV_ID = "rovtune/FuzzyPidTuning-v0"
 
 
 def _ppo_yml() -> dict:
-    """The SB3 PPO hyperparameters (``agents/hyperparams/ppo.yml``, or the package copy)."""
-    for path in (ROOT / "agents" / "hyperparams" / "ppo.yml",
-                 ROOT / "envs" / "rovtune" / "data" / "hyperparams" / "ppo.yml"):
-        if path.exists():
-            return yaml.safe_load(path.read_text())[ENV_ID]
-    raise AssertionError("ppo.yml not found")
+    """The SB3 PPO hyperparameters as shipped (package data ``rovtune/data/hyperparams/ppo.yml``)."""
+    return yaml.safe_load((ROOT / "envs" / "rovtune" / "data" / "hyperparams" / "ppo.yml").read_text())[ENV_ID]
 
 
 def test_creator_builds_native_vector_env():

@@ -10,7 +10,7 @@ with ``ray.tune.register_env`` under :data:`ENV_NAME` on the driver; Ray ships i
 workers.
 
 :func:`build_config` returns a ``PPOConfig`` whose defaults are those of the stable-baselines3
-hyperparameters ``agents/hyperparams/ppo.yml`` (:data:`SB3_PPO` lists them; a test compares
+hyperparameters ``rovtune/data/hyperparams/ppo.yml``, package data (:data:`SB3_PPO` lists them; a test compares
 the two) wherever RLlib has the same knob:
 
 * ``n_envs: 256``: 1 env runner x ``num_envs_per_env_runner=256``;
@@ -35,7 +35,7 @@ What RLlib cannot mirror (so results of the two are not expected to match):
   RLlib has no such connector: rewards go in unscaled.
 * ``log_std_init=-2`` (exploration std 0.14): RLlib's default Gaussian head computes the log
   std from the network (``free_log_std=False``), starting near std 1.
-* ``--init-gains agents/hyperparams/ppo_init_gains.json`` (the warm start of the shipped
+* ``--init-gains`` with ``rovtune/data/hyperparams/ppo_init_gains.json`` (the warm start of the shipped
   tuner, the policy's initial mean action at tuned gains) is a ``rovtune train`` option; here
   the initial mean action is 0, the middle of each gain range.
 * ``ortho_init``: RLlib initialises its layers with its own defaults.
@@ -48,7 +48,7 @@ from typing import Any
 #: Name the rovtune creator is registered under with ``ray.tune.register_env``.
 ENV_NAME = "rovtune-fuzzy-pid-tuning"
 
-#: The stable-baselines3 PPO hyperparameters this config mirrors (``agents/hyperparams/ppo.yml``,
+#: The stable-baselines3 PPO hyperparameters this config mirrors (``rovtune/data/hyperparams/ppo.yml``, package data,
 #: the numeric keys and the environment arguments).
 SB3_PPO: dict[str, Any] = {
     "n_envs": 256,
@@ -109,7 +109,7 @@ def build_config(
 ) -> Any:
     """A :class:`ray.rllib.algorithms.ppo.PPOConfig` for ``rovtune/FuzzyPidTuning-v0``.
 
-    The defaults mirror ``agents/hyperparams/ppo.yml`` (see the module docstring for the
+    The defaults mirror ``rovtune/data/hyperparams/ppo.yml``, package data (see the module docstring for the
     mapping and for what differs). ``train_batch_size`` defaults to
     ``max(num_env_runners, 1) * num_envs_per_env_runner * rollout_fragment_length``; the
     learning rate falls linearly from ``lr`` to 0 at ``total_timesteps`` (``None``: constant).
