@@ -66,7 +66,7 @@ def test_out_under_proc(tmp_path):
     assert_one_line_exit_2(evaluate("paper", "/proc/rovtune-out/x"), "/proc")
 
 
-@pytest.mark.parametrize("target", ["episodes.part.csv", "episodes.csv.tmp", "summary.json.tmp", "run.json.tmp"])
+@pytest.mark.parametrize("target", ["episodes.part.csv", "episodes.part.csv.tmp", "summary.json.tmp", "run.json.tmp"])
 def test_full_disk_is_one_line_and_leaves_no_tmp(tmp_path, monkeypatch, capsys, target):
     """A write that fails with ENOSPC (injected into os.fsync for the file ``target``)."""
     real_fsync = os.fsync

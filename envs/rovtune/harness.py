@@ -10,8 +10,8 @@ Output folder (``evaluate(..., out=DIR)``):
 
 * ``run.json``: what ran, its ``identity`` (:func:`run_identity`: every input that
   determines the numbers, by content), the manifest ``outputs`` and timing;
-* ``episodes.part.csv``: finished batches, appended and fsync'ed as they finish (the
-  resume point; removed at the end);
+* ``episodes.part.csv``: finished batches, appended in episode order and fsync'ed as they
+  finish (the resume point; renamed to ``episodes.csv`` when complete);
 * ``episodes.csv``: one row per episode, sorted by episode, floats as Python ``repr``
   (shortest round-trip), NaN as empty: byte-identical for any thread count, batch size
   and backend;
@@ -27,6 +27,11 @@ a folder whose ``run.json`` is missing, unreadable or has another identity (nami
 fields that changed). A run without ``resume`` first removes the files the previous
 run's manifest lists. The folder is locked for the whole run
 (:func:`rovtune.outputs.output_lock`). See docs/harness.md, "Run identity, resume, lock".
+
+Memory does not grow with the episode count while episodes run: batches are generated
+lazily from the ranges of unfinished episodes (:func:`iter_batches`), rows go straight to
+the part file, a resume reads files in streaming passes; the summary is computed at the end
+from the finished file (docs/harness.md, "Large suites stream").
 """
 
 from __future__ import annotations
@@ -278,27 +283,19 @@ def _ray_task(suite_toml: str, policy, episodes, threads):
 # --------------------------------------------------------------------------- files
 
 
-def _parse_rows(lines: Sequence[str], header: str, suite, path: Path) -> tuple[dict[int, str], int]:
+def _parse_rows(lines: Iterable[str], header: str, suite, path: Path) -> tuple[dict[int, str], int]:
     """The valid rows among ``lines`` (``episode -> line``) and the number of lines left out.
 
     A row is valid if it ends in a newline, has the header's number of fields, its episode is
     an index of the suite and its seed is ``base_seed + episode``; two valid rows of the same
-    episode must be identical (else :class:`HarnessError`)."""
-    ncol = header.count(",")
-    n, base = suite.episodes, suite.base_seed
+    episode must be identical (else :class:`HarnessError`). Holds every row in memory: the
+    fallback for files whose rows are not in ascending episode order (:func:`_scan_rows`)."""
     rows: dict[int, str] = {}
     bad = 0
+    check = _row_checker(header, suite)
     for line in lines:
-        if not line.endswith("\n") or line.count(",") != ncol:
-            bad += 1
-            continue
-        ep_text, seed_text, _ = line.split(",", 2)
-        try:
-            ep, seed = int(ep_text), int(seed_text)
-        except ValueError:
-            bad += 1
-            continue
-        if not 0 <= ep < n or seed != base + ep:
+        ep = check(line)
+        if ep is None:
             bad += 1
             continue
         if ep in rows and rows[ep] != line:
@@ -307,52 +304,269 @@ def _parse_rows(lines: Sequence[str], header: str, suite, path: Path) -> tuple[d
     return rows, bad
 
 
-def _read_part(path: Path, header: str, suite=None) -> dict[int, str]:
-    """Finished rows of a part file (``episode -> line``); a torn last line is dropped and
-    the file truncated to its last complete line."""
-    if not path.exists():
-        return {}
-    data = path.read_bytes()
-    end = data.rfind(b"\n") + 1
-    if end < len(data):
-        with open(path, "r+b") as f:
+def _row_checker(header: str, suite) -> Callable[[str], int | None]:
+    """A function giving a line's episode index if the line is a valid row (see
+    :func:`_parse_rows`), else ``None``."""
+    ncol = header.count(",")
+    n, base = suite.episodes, suite.base_seed
+
+    def check(line: str) -> int | None:
+        if not line.endswith("\n") or line.count(",") != ncol:
+            return None
+        ep_text, seed_text, _ = line.split(",", 2)
+        try:
+            ep, seed = int(ep_text), int(seed_text)
+        except ValueError:
+            return None
+        if not 0 <= ep < n or seed != base + ep:
+            return None
+        return ep
+
+    return check
+
+
+class _Ranges:
+    """Finished episodes as sorted, disjoint half-open ranges ``[a, b)`` (memory grows with
+    the number of gaps, not of episodes)."""
+
+    def __init__(self) -> None:
+        self.spans: list[list[int]] = []
+        self.count = 0
+
+    @classmethod
+    def of_sorted(cls, eps: Iterable[int]) -> "_Ranges":
+        r = cls()
+        for ep in eps:
+            r.append(ep)
+        return r
+
+    def append(self, ep: int) -> None:
+        """Add ``ep``, larger than every episode already added."""
+        if self.spans and self.spans[-1][1] == ep:
+            self.spans[-1][1] = ep + 1
+        else:
+            self.spans.append([ep, ep + 1])
+        self.count += 1
+
+    def is_prefix(self) -> bool:
+        """The finished episodes are exactly ``0 .. count - 1``."""
+        return not self.spans or (len(self.spans) == 1 and self.spans[0][0] == 0)
+
+    def pending(self, n: int) -> Iterable[tuple[int, int]]:
+        """The ranges of ``[0, n)`` not finished, ascending."""
+        at = 0
+        for a, b in self.spans:
+            if a > at:
+                yield at, a
+            at = max(at, b)
+        if at < n:
+            yield at, n
+
+
+def iter_batches(spans: Iterable[tuple[int, int]], batch_size: int) -> Iterable[list[int]]:
+    """Batches of ``batch_size`` episodes (the last one shorter) over the ascending ranges
+    ``spans``, generated lazily: the same batches as :func:`plan_batches` of the episodes."""
+    batch: list[int] = []
+    for a, b in spans:
+        i = a
+        while i < b:
+            take = min(batch_size - len(batch), b - i)
+            batch.extend(range(i, i + take))
+            i += take
+            if len(batch) == batch_size:
+                yield batch
+                batch = []
+    if batch:
+        yield batch
+
+
+def _lines(path: Path) -> Iterable[str]:
+    """The lines of a file, read in chunks (each line keeps its newline; undecodable bytes
+    replaced)."""
+    with open(path, encoding="utf-8", errors="replace", newline="") as f:
+        yield from f
+
+
+def _count_lines(path: Path) -> int:
+    """Newlines of a file, counted in chunks."""
+    n = 0
+    with open(path, "rb") as f:
+        while chunk := f.read(1 << 20):
+            n += chunk.count(b"\n")
+    return n
+
+
+def _scan_rows(lines: Iterable[str], header: str, suite, sink=None) -> tuple[_Ranges, int, bool]:
+    """One streaming pass over the rows of a results file (after its header): the finished
+    episodes as :class:`_Ranges`, the number of invalid lines, and whether the valid rows are
+    in strictly ascending episode order. Valid rows are written to ``sink`` (a binary file) if
+    given. Stops (returning ``False``) at the first row out of order: the caller then falls
+    back to :func:`_parse_rows`."""
+    check = _row_checker(header, suite)
+    done = _Ranges()
+    bad = 0
+    last = -1
+    for line in lines:
+        ep = check(line)
+        if ep is None:
+            bad += 1
+            continue
+        if ep <= last:
+            return done, bad, False
+        last = ep
+        done.append(ep)
+        if sink is not None:
+            sink.write(line.encode())
+    return done, bad, True
+
+
+def _truncate_torn_tail(path: Path) -> None:
+    """Cut a file after its last newline (a torn last line of an interrupted append)."""
+    size = path.stat().st_size
+    with open(path, "r+b") as f:
+        pos = size
+        while pos > 0:
+            step = min(1 << 16, pos)
+            f.seek(pos - step)
+            chunk = f.read(step)
+            k = chunk.rfind(b"\n")
+            if k >= 0:
+                end = pos - step + k + 1
+                break
+            pos -= step
+        else:
+            end = 0
+        if end < size:
             f.truncate(end)
             f.flush()
             os.fsync(f.fileno())
-        data = data[:end]
-    lines = data.decode("utf-8", errors="replace").splitlines(keepends=True)
-    if not lines:
-        return {}
-    if lines[0] != header:
+
+
+def _write_part(path: Path, header: str, rows: Iterable[str] | None = None, copy_from: Path | None = None,
+                suite=None) -> _Ranges | None:
+    """Write a part file atomically (temporary name, fsync, rename): the header and either
+    ``rows`` or the valid rows of ``copy_from`` (in ascending order) in a streaming pass,
+    then return their :class:`_Ranges`."""
+    tmp = path.with_name(path.name + ".tmp")
+    result = None
+    try:
+        with open(tmp, "wb") as f:
+            f.write(header.encode())
+            if copy_from is not None:
+                src = iter(_lines(copy_from))
+                next(src, None)  # header
+                result, _, ordered = _scan_rows(src, header, suite, sink=f)
+                if not ordered:  # callers check the order first
+                    raise RuntimeError(f"{copy_from}: rows out of order")
+            else:
+                for line in rows or ():
+                    f.write(line.encode())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+    return result
+
+
+def _first_line_of(path: Path) -> str:
+    with open(path, encoding="utf-8", errors="replace", newline="") as f:
+        return f.readline()
+
+
+def _resume_part(path: Path, header: str, suite) -> tuple[_Ranges, bool]:
+    """The finished episodes of a part file, read in a streaming pass, and whether its rows
+    are exactly episodes ``0 .. k-1`` in order (the part file can then become
+    ``episodes.csv`` by a rename). A torn last line is dropped (the file truncated to its
+    last complete line); a file with other invalid lines is rewritten with its valid rows;
+    one whose rows are out of order (or repeated) is read into memory, checked for
+    conflicting duplicates and rewritten sorted."""
+    _truncate_torn_tail(path)
+    first = _first_line_of(path)
+    if not first:
+        _write_part(path, header)
+        return _Ranges(), True
+    if first != header:
         raise HarnessError(f"{path}: columns differ from this version's; remove it or drop --resume")
-    if suite is None:
-        ncol = header.count(",")
-        return {int(line.split(",", 1)[0]): line for line in lines[1:] if line.count(",") == ncol}
-    return _parse_rows(lines[1:], header, suite, path)[0]
+    src = iter(_lines(path))
+    next(src)
+    done, bad, ordered = _scan_rows(src, header, suite)
+    if ordered and bad:
+        done = _rewrite_valid(path, header, suite)
+    if not ordered:
+        src = iter(_lines(path))
+        next(src)
+        rows = _parse_rows(src, header, suite, path)[0]
+        keys = sorted(rows)
+        _write_part(path, header, (rows[k] for k in keys))
+        done = _Ranges.of_sorted(keys)
+    return done, done.is_prefix()
 
 
-def _read_final(path: Path, header: str, suite) -> tuple[dict[int, str], int]:
-    """Rows of a finished ``episodes.csv`` that can be kept, and how many lines could not:
-    a file cut mid-line loses its last (partial) row, never glues it to the next one."""
-    lines = path.read_bytes().decode("utf-8", errors="replace").splitlines(keepends=True)
-    if not lines or lines[0] != header:
-        return {}, max(len(lines) - 1, 0) + (1 if lines else 0)
-    return _parse_rows(lines[1:], header, suite, path)
+def _rewrite_valid(path: Path, header: str, suite) -> _Ranges:
+    """Rewrite an ascending part file keeping only its valid rows (streaming)."""
+    copy = path.with_name(path.name + ".old")
+    os.replace(path, copy)
+    try:
+        done = _write_part(path, header, copy_from=copy, suite=suite)
+    except BaseException:
+        if not path.exists():
+            os.replace(copy, path)
+        raise
+    copy.unlink()
+    assert done is not None
+    return done
+
+
+def _resume_final(final_path: Path, part_path: Path, header: str, suite) -> tuple[_Ranges, int, bool]:
+    """Make the part file of a resume from a finished (possibly cut or damaged)
+    ``episodes.csv``: its valid rows, copied in a streaming pass (a file cut mid-line loses
+    its last, partial row, never glues it to the next one). Returns the finished episodes,
+    the number of unusable lines and whether the rows are exactly ``0 .. k-1``."""
+    first = _first_line_of(final_path)
+    if first != header:
+        bad = _count_lines(final_path) + (0 if first.endswith("\n") or not first else 1)
+        _write_part(part_path, header)
+        return _Ranges(), max(bad, 1) if first else 0, True
+    src = iter(_lines(final_path))
+    next(src)
+    done, bad, ordered = _scan_rows(src, header, suite)
+    if ordered:
+        done = _write_part(part_path, header, copy_from=final_path, suite=suite)
+        assert done is not None
+    else:
+        src = iter(_lines(final_path))
+        next(src)
+        rows, bad = _parse_rows(src, header, suite, final_path)
+        keys = sorted(rows)
+        _write_part(part_path, header, (rows[k] for k in keys))
+        done = _Ranges.of_sorted(keys)
+    return done, bad, done.is_prefix()
 
 
 def read_episodes(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """Columns of an ``episodes.csv`` (numbers as float64, NaN for empty; ``path`` as str)."""
+    """Columns of an ``episodes.csv`` (numbers as float64, NaN for empty; ``path`` as str),
+    read row by row into typed buffers (8 bytes per number, no list of rows)."""
+    from array import array
+
+    nan = math.nan
     with open(path, newline="") as f:
         reader = csv.reader(f)
         header = next(reader)
-        rows = list(reader)
+        bufs: list[Any] = [[] if name == "path" else array("d") for name in header]
+        for r in reader:
+            if len(r) != len(header):
+                raise HarnessError(f"{path}: line {reader.line_num} has {len(r)} fields, the header {len(header)}")
+            for buf, v, name in zip(bufs, r, header):
+                buf.append(v if name == "path" else (float(v) if v != "" else nan))
     out: dict[str, np.ndarray] = {}
-    for k, name in enumerate(header):
-        vals = [r[k] for r in rows]
+    for name, buf in zip(header, bufs):
         if name == "path":
-            out[name] = np.asarray(vals, dtype=object)
+            out[name] = np.asarray(buf, dtype=object)
         else:
-            out[name] = np.asarray([float(v) if v != "" else math.nan for v in vals], dtype=np.float64)
+            out[name] = np.frombuffer(buf, dtype=np.float64).copy() if len(buf) else np.zeros(0)
     return out
 
 
@@ -483,9 +697,11 @@ def _start_over_hint(outdir: Path) -> str:
             "or use another --out")
 
 
-def _resume_rows(outdir: Path, header: str, suite, identity: dict, log) -> tuple[dict[int, str], dict | None]:
-    """Finished rows to keep for ``--resume`` and the previous ``run.json`` (``None`` for an
-    empty folder); :class:`HarnessError` when the folder's results cannot be trusted."""
+def _resume_rows(outdir: Path, header: str, suite, identity: dict, log) -> tuple[_Ranges, bool, dict | None]:
+    """For ``--resume``: prepare the part file with the finished rows to keep and return the
+    finished episodes, whether they are exactly ``0 .. k-1`` in order, and the previous
+    ``run.json`` (``None`` for an empty folder); :class:`HarnessError` when the folder's
+    results cannot be trusted. Files are read in streaming passes."""
     run_path, part_path, final_path = outdir / "run.json", outdir / "episodes.part.csv", outdir / "episodes.csv"
     try:
         old = read_json_object(run_path)
@@ -496,21 +712,22 @@ def _resume_rows(outdir: Path, header: str, suite, identity: dict, log) -> tuple
         if found:
             raise HarnessError(f"cannot resume: {outdir} has {' and '.join(found)} but no run.json to say which run "
                                f"they belong to; {_start_over_hint(outdir)}")
-        return {}, None
+        return _Ranges(), True, None
     changed = identity_changes(old.get("identity"), identity)
     if changed:
         raise HarnessError(f"{outdir} holds results of a different run (changed: {', '.join(changed)}); "
                            "use another --out or drop --resume")
     n = suite.episodes
     if part_path.exists():
-        return _read_part(part_path, header, suite), old
+        done, in_order = _resume_part(part_path, header, suite)
+        return done, in_order, old
     if final_path.exists():
-        done, bad = _read_final(final_path, header, suite)
-        if bad or len(done) != n:
-            log(f"resume: {final_path} is incomplete or damaged ({len(done)} of {n} rows usable, "
+        done, bad, in_order = _resume_final(final_path, part_path, header, suite)
+        if bad or done.count != n:
+            log(f"resume: {final_path} is incomplete or damaged ({done.count} of {n} rows usable, "
                 f"{bad} unusable lines); recomputing the missing episodes")
-        return done, old
-    return {}, old
+        return done, in_order, old
+    return _Ranges(), True, old
 
 
 def _evaluate_locked(suite, policy, outdir: Path, *, batch_size, threads, backend, ray_address, ray_num_cpus,
@@ -532,9 +749,12 @@ def _evaluate_locked(suite, policy, outdir: Path, *, batch_size, threads, backen
     }
     run_path, part_path = outdir / "run.json", outdir / "episodes.part.csv"
     final_path = outdir / "episodes.csv"
-    done: dict[int, str] = {}
+    done = _Ranges()
+    # in_order: the part file holds exactly episodes 0 .. next_ep - 1 in order (then it
+    # becomes episodes.csv by a rename); else it is sorted in memory at the end
+    in_order = True
     if resume:
-        done, old = _resume_rows(outdir, header, suite, identity, log)
+        done, in_order, old = _resume_rows(outdir, header, suite, identity, log)
         if old is not None and isinstance(old.get("outputs"), list):
             outputs = list(dict.fromkeys(outputs + [o for o in old["outputs"] if isinstance(o, str)]))
     else:
@@ -544,7 +764,7 @@ def _evaluate_locked(suite, policy, outdir: Path, *, batch_size, threads, backen
             old = None
         previous = old.get("outputs") if old is not None and isinstance(old.get("outputs"), list) else LEGACY_OUTPUTS
         if part_path.exists():
-            kept = max(part_path.read_bytes().count(b"\n") - 1, 0)
+            kept = max(_count_lines(part_path) - 1, 0)
             if kept:
                 log(f"starting over in {outdir}: discarding {kept} finished episodes of an earlier run "
                     "(use --resume to keep them)")
@@ -554,26 +774,16 @@ def _evaluate_locked(suite, policy, outdir: Path, *, batch_size, threads, backen
     meta_run = dict(meta, outputs=outputs, started=time.strftime("%Y-%m-%dT%H:%M:%S"))
     write_json(run_path, meta_run)
     if not part_path.exists():
-        tmp = part_path.with_name(part_path.name + ".tmp")
-        try:
-            with open(tmp, "wb") as f:
-                f.write(header.encode())
-                for ep in sorted(done):
-                    f.write(done[ep].encode())
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, part_path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
-        _fsync_dir(outdir)
+        _write_part(part_path, header)
 
-    pending = [i for i in range(n) if i not in done]
-    batches = plan_batches(pending, batch_size)
+    kept = done.count
+    to_run = n - kept
+    batches = iter_batches(done.pending(n), batch_size)  # lazily: nothing is enumerated up front
     delay = float(os.environ.get(DELAY_ENV, "0") or 0)
     name = label or policy.spec
-    if resume and done:
-        log(f"resume: {len(done)} of {n} episodes already done, {len(pending)} to go")
+    if resume and kept:
+        log(f"resume: {kept} of {n} episodes already done, {to_run} to go")
+    state = {"saved": kept, "next": kept if in_order else -1}
 
     def on_done(eps: list[int], lines: list[str]) -> None:
         try:
@@ -585,14 +795,18 @@ def _evaluate_locked(suite, policy, outdir: Path, *, batch_size, threads, backen
             if e.filename is None:
                 e.filename = str(part_path)  # a full disk: say where
             raise
-        for ep, line in zip(eps, lines):
-            done[ep] = line
+        # batches are ascending; contiguous from the expected next episode keeps the order
+        if eps and state["next"] == eps[0] and eps[-1] - eps[0] == len(eps) - 1:
+            state["next"] = eps[-1] + 1
+        else:
+            state["next"] = -1
+        state["saved"] += len(eps)
         bar.update(len(eps))
         if delay:
             time.sleep(delay)
 
     t0 = time.perf_counter()
-    bar = progress_bar(n, n - len(pending), f"{name} on {suite.name}", progress)
+    bar = progress_bar(n, kept, f"{name} on {suite.name}", progress)
     try:
         if backend == "local":
             for eps in batches:
@@ -601,32 +815,45 @@ def _evaluate_locked(suite, policy, outdir: Path, *, batch_size, threads, backen
             _run_ray(suite, policy, batches, threads, ray_address, ray_num_cpus, on_done)
     except KeyboardInterrupt:
         bar.close()
-        log(f"interrupted: {len(done)} of {n} episodes are saved in {part_path}; rerun with --resume")
+        log(f"interrupted: {state['saved']} of {n} episodes are saved in {part_path}; rerun with --resume")
         raise
     bar.close()
     wall = time.perf_counter() - t0
 
-    missing = [i for i in range(n) if i not in done]
-    if missing:
-        raise RuntimeError(f"episodes missing after the run: {missing[:10]}")
-    body = header + "".join(done[i] for i in range(n))
-    write_atomic(final_path, body)
-    part_path.unlink()
+    if state["next"] == n:
+        # the part file is episodes.csv already (fsync'ed after each batch): rename it
+        os.replace(part_path, final_path)
+    else:  # rows out of order (a resume of a damaged or reordered file): sort in memory
+        src = iter(_lines(part_path))
+        next(src, None)
+        rows = _parse_rows(src, header, suite, part_path)[0]
+        missing = [i for i in range(n) if i not in rows]
+        if missing:
+            raise RuntimeError(f"episodes missing after the run: {missing[:10]}")
+        write_atomic(final_path, header + "".join(rows[i] for i in range(n)))
+        del rows
+        part_path.unlink()
     _fsync_dir(outdir)
 
+    # the summary (and the figures) need the finished columns: one streaming read of the file
     cols_data = read_episodes(final_path)
     summary = summarize(cols_data)
     summary = {"suite": suite.name, "policy": policy.describe(), **summary}
     write_json(outdir / "summary.json", jsonable(summary))
     meta_run.update(finished=time.strftime("%Y-%m-%dT%H:%M:%S"), wall_time_s=wall,
-                    episodes_run=len(pending), backend=backend, batch_size=batch_size,
-                    threads=threads, episodes_per_s=(len(pending) / wall if wall > 0 else None))
+                    episodes_run=to_run, backend=backend, batch_size=batch_size,
+                    threads=threads, episodes_per_s=(to_run / wall if wall > 0 else None))
     write_json(run_path, jsonable(meta_run))
     if plots:
         make_plots(suite, policy, cols_data, outdir, trajectories=trajectories, threads=threads, label=name)
     summary["wall_time_s"] = wall
-    summary["episodes_run"] = len(pending)
+    summary["episodes_run"] = to_run
     return summary
+
+
+#: Ray batches in flight (submitted or finished but not yet written) per Ray CPU: the
+#: reorder buffer that writes batches in episode order holds at most this many per CPU.
+RAY_WINDOW_PER_CPU = 2
 
 
 def _run_ray(suite, policy, batches, threads, address, num_cpus, on_done) -> None:
@@ -649,18 +876,37 @@ def _run_ray(suite, policy, batches, threads, address, num_cpus, on_done) -> Non
         task = ray.remote(num_cpus=1)(_ray_task)
         toml = suite.to_toml()
         pol_ref = ray.put(policy)
-        pending = [task.remote(toml, pol_ref, eps, threads or 1) for eps in batches]
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
+        cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        window = max(2, RAY_WINDOW_PER_CPU * cpus)
+        # a bounded window of batches: submitted lazily, written in submission order
+        inflight: dict[Any, int] = {}  # ref -> sequence number
+        finished: dict[int, tuple[list[int], list[str]]] = {}
+        seq_next, seq_write = 0, 0
+        batches = iter(batches)
+        exhausted = False
+        while True:
+            while not exhausted and len(inflight) + len(finished) < window:
+                eps = next(batches, None)
+                if eps is None:
+                    exhausted = True
+                    break
+                inflight[task.remote(toml, pol_ref, eps, threads or 1)] = seq_next
+                seq_next += 1
+            if not inflight:
+                break
+            ready, _ = ray.wait(list(inflight), num_returns=1)
             for ref in ready:
+                seq = inflight.pop(ref)
                 try:
-                    eps, lines = ray.get(ref)
+                    finished[seq] = ray.get(ref)
                 except ray.exceptions.RayError as e:
                     cause = getattr(e, "cause", None) or e
                     raise HarnessError(f"--backend ray: a batch failed: {type(cause).__name__}: "
                                        f"{_first_line(cause)}; finished batches are saved, rerun with "
                                        "--resume") from None
-                on_done(eps, lines)
+            while seq_write in finished:
+                on_done(*finished.pop(seq_write))
+                seq_write += 1
     finally:
         if started:
             ray.shutdown()
