@@ -124,3 +124,69 @@ def test_lazy_batches_match_the_planned_ones():
         assert list(harness.iter_batches(r.pending(13), b)) == harness.plan_batches(pending, b)
     first = next(iter(harness.iter_batches(harness._Ranges().pending(10**18), 3)))
     assert first == [0, 1, 2]
+
+
+class _FakeRay:
+    """Just enough of ``ray`` for :func:`harness._run_ray`: tasks run when waited for, the
+    newest first (so results arrive out of order); records the most tasks in flight."""
+
+    class exceptions:  # noqa: N801  (mirrors ray.exceptions)
+        class RayError(Exception):
+            pass
+
+    def __init__(self, cpus: int):
+        self.cpus = cpus
+        self.inflight: list = []
+        self.max_inflight = 0
+        self.results: dict = {}
+
+    def is_initialized(self):
+        return True
+
+    def cluster_resources(self):
+        return {"CPU": float(self.cpus)}
+
+    def put(self, obj):
+        return obj
+
+    def remote(self, num_cpus=1):
+        fake = self
+
+        def wrap(fn):
+            class Task:
+                @staticmethod
+                def remote(*args):
+                    ref = object()
+                    fake.inflight.append((ref, fn, args))
+                    fake.max_inflight = max(fake.max_inflight, len(fake.inflight))
+                    return ref
+            return Task
+
+        return wrap
+
+    def wait(self, refs, num_returns=1):
+        ref, fn, args = next(t for t in reversed(self.inflight) if t[0] in refs)
+        self.inflight = [t for t in self.inflight if t[0] is not ref]
+        self.results[id(ref)] = fn(*args)
+        return [ref], [r for r in refs if r is not ref]
+
+    def get(self, ref):
+        return self.results.pop(id(ref))
+
+
+def test_ray_window_is_bounded_and_rows_are_written_in_order(monkeypatch, tmp_path):
+    n = 40
+    ref = tmp_path / "ref"
+    harness.evaluate(_suite(n), "paper", ref, batch_size=n, progress=False, plots=False)
+    fake = _FakeRay(cpus=2)
+    monkeypatch.setitem(__import__("sys").modules, "ray", fake)
+    monkeypatch.setattr(harness, "check_backend", lambda backend, address: None)
+
+    def no_sort(*a, **k):
+        raise AssertionError("rows were not written in order: the final file was sorted in memory")
+
+    monkeypatch.setattr(harness, "_parse_rows", no_sort)
+    out = tmp_path / "ray"
+    harness.evaluate(_suite(n), "paper", out, batch_size=3, backend="ray", progress=False, plots=False)
+    assert fake.max_inflight == harness.RAY_WINDOW_PER_CPU * 2
+    assert (out / "episodes.csv").read_bytes() == (ref / "episodes.csv").read_bytes()
