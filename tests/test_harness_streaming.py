@@ -190,3 +190,28 @@ def test_ray_window_is_bounded_and_rows_are_written_in_order(monkeypatch, tmp_pa
     harness.evaluate(_suite(n), "paper", out, batch_size=3, backend="ray", progress=False, plots=False)
     assert fake.max_inflight == harness.RAY_WINDOW_PER_CPU * 2
     assert (out / "episodes.csv").read_bytes() == (ref / "episodes.csv").read_bytes()
+
+
+def test_resume_reads_the_part_file_streaming(monkeypatch, tmp_path):
+    """Resuming a part file of thousands of rows (of a 1e9-episode run) takes memory far
+    below the file's size: the rows are scanned, only ranges are kept."""
+    out = tmp_path / "o"
+    _interrupt_after(monkeypatch, 16)
+    with pytest.raises(KeyboardInterrupt):
+        harness.evaluate(_suite(10**9), "paper", out, batch_size=256, threads=1, progress=False, plots=False,
+                         log=lambda m: None)
+    part = out / "episodes.part.csv"
+    size = part.stat().st_size
+    _interrupt_after(monkeypatch, 0)
+    msgs: list[str] = []
+    tracemalloc.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            harness.evaluate(_suite(10**9), "paper", out, batch_size=256, threads=1, resume=True, progress=False,
+                             plots=False, log=msgs.append)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    print(f"part file {size / 2**20:.2f} MiB, resume peak traced memory {peak / 2**20:.2f} MiB")
+    assert any(f"resume: {16 * 256} of {10**9} episodes already done" in m for m in msgs)
+    assert peak < size / 4
