@@ -506,16 +506,9 @@ def _resume_part(path: Path, header: str, suite) -> tuple[_Ranges, bool]:
 
 
 def _rewrite_valid(path: Path, header: str, suite) -> _Ranges:
-    """Rewrite an ascending part file keeping only its valid rows (streaming)."""
-    copy = path.with_name(path.name + ".old")
-    os.replace(path, copy)
-    try:
-        done = _write_part(path, header, copy_from=copy, suite=suite)
-    except BaseException:
-        if not path.exists():
-            os.replace(copy, path)
-        raise
-    copy.unlink()
+    """Rewrite an ascending part file keeping only its valid rows (streaming, into a
+    temporary file renamed over it: a kill leaves the old or the new file)."""
+    done = _write_part(path, header, copy_from=path, suite=suite)
     assert done is not None
     return done
 
