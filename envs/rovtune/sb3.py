@@ -121,6 +121,16 @@ class RovtuneVecEnv(VecEnv):
             self.seed(seed)
 
     # ------------------------------------------------------------------ VecEnv API
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """SB3's ``seed``: environment ``i`` gets ``seed + i`` at the next ``reset()``.
+
+        A seed that is not an int in ``[0, 2**64 - num_envs]`` is a ``ConfigError`` naming
+        the value received (SB3's own version fails on ``"x"`` with an unrelated message)."""
+        if seed is not None and not (_valid_seed(seed) and int(seed) + self.num_envs - 1 < 2**64):
+            raise rovtune.ConfigError(
+                f"seed: expected an int in [0, 2**64 - num_envs] or None, got {seed!r}")
+        return super().seed(None if seed is None else int(seed))
+
     def reset(self) -> np.ndarray:
         """Reset every environment with the pending seeds and options; returns observations."""
         self._check_open()

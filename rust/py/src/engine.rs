@@ -120,6 +120,16 @@ fn read_matrix(obj: &Bound<'_, PyAny>, name: &str, rows: usize, cols: usize, out
     if !c_contig {
         return Err(action_err(format!("argument `{name}`: array must be C-contiguous (use numpy.ascontiguousarray)")));
     }
+    // A contiguous but unaligned view (e.g. a float64 view at an odd byte offset of a
+    // buffer) cannot be read as a slice: take an aligned copy of it instead of refusing.
+    let aligned: bool = obj.getattr("flags")?.getattr("aligned")?.extract()?;
+    let copy;
+    let obj = if aligned {
+        obj
+    } else {
+        copy = obj.call_method0("copy")?;
+        &copy
+    };
     if let Ok(a) = obj.cast::<numpy::PyArrayDyn<f64>>() {
         if !shape_ok(a.shape()) {
             return Err(action_err(format!("argument `{name}`: expected shape ({rows}, {cols}), got {:?}", a.shape())));
