@@ -12,12 +12,14 @@ use std::path::{Path as FsPath, PathBuf};
 
 use rand_xoshiro::rand_core::{Rng, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::path::{Path, PathKind, PATH_KIND_NAMES};
 use crate::vehicle::Vehicle;
 use crate::Real;
+
+pub mod schema;
 
 /// Built-in suites: (name, TOML text).
 pub const BUILTIN_SUITES: &[(&str, &str)] = &[
@@ -27,7 +29,8 @@ pub const BUILTIN_SUITES: &[(&str, &str)] = &[
     ("stress", include_str!("../suites/stress.toml")),
 ];
 
-/// Every key a suite file may contain (dotted), for override validation.
+/// Every key a suite file may contain (dotted), for override validation: the paths of
+/// [`schema::SUITE_FIELDS`] (a test checks they agree).
 pub const SUITE_KEYS: &[&str] = &[
     "name",
     "description",
@@ -97,7 +100,7 @@ pub fn episode_rng(seed: u64, episode: u64) -> Xoshiro256PlusPlus {
     Xoshiro256PlusPlus::seed_from_u64(stream_seed(seed, episode))
 }
 
-#[derive(Deserialize, Clone)]
+#[derive(Deserialize, Serialize, Clone)]
 #[serde(untagged)]
 enum RangeRepr {
     Point(Real),
@@ -106,21 +109,21 @@ enum RangeRepr {
 
 /// The `vehicle` field: a built-in name or file path, or the vehicle's parameters inline (a
 /// `[vehicle]` table in vehicle-file form, as [`Suite::to_toml`] writes it).
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(untagged)]
 enum VehicleRepr {
     Name(String),
     Inline(toml::Table),
 }
 
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct PathSec {
     kinds: Vec<String>,
     size: RangeRepr,
     direction: String,
 }
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct SpeedSec {
     u_cmd: RangeRepr,
@@ -129,7 +132,7 @@ struct SpeedSec {
     step_time: RangeRepr,
     u_cmd_after: RangeRepr,
 }
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct CurrentSec {
     speed: RangeRepr,
@@ -139,20 +142,20 @@ struct CurrentSec {
     sigma_direction: Real,
     max_speed: Real,
 }
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct StartSec {
     along_offset: RangeRepr,
     lateral_offset: RangeRepr,
     heading_error_deg: RangeRepr,
 }
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct DistSec {
     paper_force: RangeRepr,
     random_force: RangeRepr,
 }
-#[derive(Deserialize)]
+#[derive(Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 struct SuiteFile {
     name: String,
@@ -392,7 +395,10 @@ impl Suite {
         Suite::from_table(table, source, base_dir)
     }
 
-    fn from_table(table: toml::Table, source: &str, base_dir: Option<PathBuf>) -> Result<Suite> {
+    /// Parse and validate a table: unknown fields are refused all at once, missing fields take
+    /// their defaults ([`schema::SUITE_FIELDS`]); the suite keeps the completed table.
+    fn from_table(mut table: toml::Table, source: &str, base_dir: Option<PathBuf>) -> Result<Suite> {
+        schema::resolve(&mut table, source)?;
         let f: SuiteFile = toml::Value::Table(table.clone())
             .try_into()
             .map_err(|e: toml::de::Error| Error::Parse { source_name: source.into(), msg: e.to_string() })?;
@@ -750,8 +756,6 @@ mod tests {
         }
         let err = Suite::from_toml(&text.replacen("kinds = [", "kinds = [\"zigzag\", ", 1), "s.toml", None).unwrap_err();
         assert!(err.to_string().contains("zigzag"));
-        let err = Suite::from_toml(&text.replacen("corridor = 30.0\n", "", 1), "s.toml", None).unwrap_err();
-        assert!(err.to_string().contains("corridor"), "{err}");
         // an inline vehicle is validated with its dotted field named
         let s = Suite::builtin("train").unwrap();
         let bad = s.resolved_toml().replacen("m = 30.48", "m = -1.0", 1);
@@ -817,5 +821,87 @@ mod tests {
         let (a, _) = s.sample(1, 0);
         let (b, _) = s.sample(1, 1);
         assert_ne!(a.u_cmd, b.u_cmd);
+    }
+
+    /// Dotted leaf keys of a table (the `vehicle` value is one leaf).
+    fn leaf_keys(t: &toml::Table) -> Vec<String> {
+        let mut out = Vec::new();
+        for (k, v) in t {
+            match v.as_table() {
+                Some(sec) if k != "vehicle" => out.extend(sec.keys().map(|kk| format!("{k}.{kk}"))),
+                _ => out.push(k.clone()),
+            }
+        }
+        out.sort();
+        out
+    }
+
+    #[test]
+    fn every_parsed_field_has_a_schema_row() {
+        // the fields the typed parser reads, from serialising what it parsed (a field added to
+        // SuiteFile without a SUITE_FIELDS row shows up here)
+        let t = schema::default_table();
+        let f: SuiteFile = toml::Value::Table(t.clone()).try_into().unwrap();
+        let parsed = leaf_keys(&toml::Table::try_from(&f).unwrap());
+        let mut documented: Vec<String> = schema::SUITE_FIELDS.iter().map(|f| f.path.to_string()).collect();
+        documented.sort();
+        assert_eq!(parsed, documented);
+        let mut keys: Vec<String> = SUITE_KEYS.iter().map(|k| k.to_string()).collect();
+        keys.sort();
+        assert_eq!(keys, documented);
+        assert_eq!(leaf_keys(&t), documented);
+    }
+
+    #[test]
+    fn builtin_suites_are_complete_and_unchanged_by_defaults() {
+        for (name, text) in BUILTIN_SUITES {
+            let raw: toml::Table = text.parse().unwrap();
+            let s = Suite::builtin(name).unwrap();
+            assert_eq!(s.table, raw, "{name}: a default was filled into a built-in suite");
+            assert!(schema::unknown_fields(&raw).is_empty());
+        }
+    }
+
+    #[test]
+    fn a_two_line_suite_loads_with_the_defaults() {
+        let s = Suite::from_toml("[path]\nkinds = [\"circle\", \"line\"]\n", "s.toml", None).unwrap();
+        assert_eq!(s.path_kinds, vec![PathKind::Circle, PathKind::Line]);
+        assert_eq!(s.name, "custom");
+        assert_eq!(s.episodes, 100);
+        assert_eq!(s.vehicle_name, "remus100");
+        let train = Suite::builtin("train").unwrap();
+        assert_eq!((s.u_cmd, s.current_speed, s.heading_error, s.duration), (train.u_cmd, train.current_speed, train.heading_error, train.duration));
+        // the completed table round-trips
+        let again = Suite::from_toml(&s.resolved_toml(), "<rt>", None).unwrap();
+        assert_eq!(again.resolved_toml(), s.resolved_toml());
+        let empty = Suite::from_toml("", "e.toml", None).unwrap();
+        assert_eq!(empty.table, schema::default_table());
+        assert_eq!(empty.path_kinds.len(), 4);
+    }
+
+    #[test]
+    fn unknown_fields_are_reported_at_once() {
+        let text = "nme = \"x\"\n[paths]\nkinds = [\"line\"]\n[speed]\nucmd = 1.0\nk_u = 2.0\n[current]\nspeeed = 0.1\n";
+        match Suite::from_toml(text, "s.toml", None).unwrap_err() {
+            Error::Config { field, msg, source_name } => {
+                assert_eq!(field, "current.speeed, nme, paths, speed.ucmd");
+                assert_eq!(source_name, "s.toml");
+                assert!(msg.contains("unknown suite fields") && msg.contains("speed.u_cmd"), "{msg}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // invalid values still name their field
+        let err = Suite::from_toml("[speed]\nu_cmd = [2.0, 1.0]\n", "s.toml", None).unwrap_err();
+        assert!(matches!(&err, Error::Config { field, .. } if field == "speed.u_cmd"), "{err:?}");
+    }
+
+    #[test]
+    fn the_template_loads_as_the_defaults() {
+        let t: toml::Table = schema::template().parse().unwrap();
+        assert_eq!(t, schema::default_table());
+        let s = Suite::from_toml(&schema::template(), "t.toml", None).unwrap();
+        assert_eq!(s.resolved_toml(), Suite::from_toml("", "e.toml", None).unwrap().resolved_toml());
+        let md = schema::markdown_table();
+        assert_eq!(md.lines().count(), schema::SUITE_FIELDS.len() + 2);
     }
 }

@@ -209,6 +209,32 @@ impl PySuite {
         }
         Ok(d)
     }
+    /// The suite file schema: one dict per field (path, unit, range, default, meaning).
+    #[staticmethod]
+    fn schema<'py>(py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        rovtune_core::suite::schema::SUITE_FIELDS
+            .iter()
+            .map(|f| {
+                let d = PyDict::new(py);
+                d.set_item("path", f.path)?;
+                d.set_item("unit", f.unit)?;
+                d.set_item("range", f.range)?;
+                d.set_item("default", f.default)?;
+                d.set_item("meaning", f.meaning)?;
+                Ok(d)
+            })
+            .collect()
+    }
+    /// The field table of docs/suites.md (Markdown).
+    #[staticmethod]
+    fn schema_markdown() -> String {
+        rovtune_core::suite::schema::markdown_table()
+    }
+    /// A commented suite file with every field at its default.
+    #[staticmethod]
+    fn template() -> String {
+        rovtune_core::suite::schema::template()
+    }
     fn __repr__(&self) -> String {
         format!("Suite({:?}, episodes={}, base_seed={})", self.inner.name, self.inner.episodes, self.inner.base_seed)
     }
