@@ -469,7 +469,7 @@ def test_envs_close_twice_and_calls_after_close():
 
 
 # --------------------------------------------------------------------------- (e) CLI
-SUBCOMMANDS = ("reproduce", "evaluate", "compare", "tune", "train", "bench", "demo", "animate")
+SUBCOMMANDS = ("reproduce", "evaluate", "compare", "tune", "train", "bench", "demo", "animate", "suite")
 TRAIN_FAST = ["--eval-episodes", "1", "--no-progress", "--no-tensorboard"]
 
 def _cases():
@@ -484,6 +484,7 @@ def _cases():
         "bench": ["--quick", "--out", "{o}"],
         "demo": ["--out", "{o}"],
         "animate": ["--suite", "test", "--out", "{o}.gif"],
+        "suite": ["show", "test"],
     }
     for cmd in SUBCOMMANDS:
         c.append((f"{cmd}-unknown-option", [cmd, *required[cmd], "--bogus-option"], ["--bogus-option"], None))
@@ -524,7 +525,9 @@ def _cases():
         c.append((f"{cmd}-missing-suite-file", [*argv, "--suite", "{tmp}/no_such_suite.toml"], ["no_such_suite.toml"], None))
         c.append((f"{cmd}-invalid-suite-file", [*argv, "--suite", "{tmp}/bad_range.toml"], ["episodes"], None))
     c += [
-        ("evaluate-suite-missing-field", [*suite_cmds["evaluate"], "--suite", "{tmp}/missing_field.toml"], ["base_seed"], None),
+        ("evaluate-suite-unknown-field", [*suite_cmds["evaluate"], "--suite", "{tmp}/unknown_field.toml"], ["base_sed"], None),
+        ("suite-check-invalid-file", ["suite", "check", "{tmp}/bad_range.toml"], ["episodes"], None),
+        ("suite-check-unknown-field", ["suite", "check", "{tmp}/unknown_field.toml"], ["base_sed"], None),
         ("evaluate-suite-wrong-type", [*suite_cmds["evaluate"], "--suite", "{tmp}/bad_type.toml"], ["name"], None),
         ("evaluate-suite-syntax-error", [*suite_cmds["evaluate"], "--suite", "{tmp}/bad_syntax.toml"], ["bad_syntax.toml"],
          None),
@@ -553,7 +556,7 @@ def cli_results(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("cli")
     text = rt.Suite.builtin("test").to_toml()
     (tmp / "bad_range.toml").write_text(text.replace("episodes = ", "episodes = -", 1))
-    (tmp / "missing_field.toml").write_text("\n".join(l for l in text.splitlines() if not l.startswith("base_seed")))
+    (tmp / "unknown_field.toml").write_text(text.replace("base_seed = ", "base_sed = ", 1))  # missing fields have defaults
     (tmp / "bad_type.toml").write_text(text.replace('name = "test"', "name = 3", 1))
     (tmp / "bad_syntax.toml").write_text('name = "unterminated\n')
 

@@ -106,7 +106,8 @@ class Suite:
     def builtin(name: str) -> Suite: ...
     @staticmethod
     def load(path: str) -> Suite:
-        """Load and validate a suite TOML file; :class:`ConfigError` names field and file."""
+        """Load and validate a suite TOML file; :class:`ConfigError` names field and file.
+        Missing fields take their defaults (:meth:`schema`, docs/suites.md)."""
     @staticmethod
     def from_toml(text: str, source: str = "<string>") -> Suite: ...
     @property
@@ -142,6 +143,17 @@ class Suite:
     def resolved_toml(self) -> str:
         """The suite's full resolved content as TOML, the vehicle's parameters always
         embedded as a ``[vehicle]`` table: hash it for a run's identity."""
+    @staticmethod
+    def schema() -> list[dict[str, str]]:
+        """Every suite file field: ``{"path", "unit", "range", "default", "meaning"}`` (the
+        default as a TOML value). Missing fields take their default; unknown fields are all
+        reported in one ConfigError."""
+    @staticmethod
+    def schema_markdown() -> str:
+        """The field table of docs/suites.md (Markdown), generated from :meth:`schema`."""
+    @staticmethod
+    def template() -> str:
+        """A commented suite file with every field at its default (``rovtune suite init``)."""
 
 class Engine:
     """``num_envs`` environments of one suite, stepped together in Rust.
