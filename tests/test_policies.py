@@ -12,6 +12,7 @@ import pytest
 
 import rovtune as rt
 from rovtune import harness, policies
+from rovtune.outputs import sha256_file
 from rovtune.policies import PolicyError, ScheduleTable, make_policy
 
 EPISODES = 6
@@ -326,8 +327,8 @@ def test_provenance_follows_content_not_names(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     p1 = make_policy("schedule:prov_sched_mod:gains").provenance()
     assert _is_digests(p1) and "source" in p1
-    from rovtune.policies import file_digest
-    assert p1["source"] == file_digest(mod)
+    from rovtune.outputs import sha256_file
+    assert p1["source"] == sha256_file(mod)
     # the base default digests describe()
     o = make_policy("oracle:9")
     assert _is_digests(o.provenance()) and o.provenance() != make_policy("oracle:10").provenance()
@@ -367,14 +368,14 @@ def test_schedule_and_policy_from_python_files(tmp_path, monkeypatch, suite):
     s = make_policy("schedule:./sched.py:gains")
     assert s.target == f"{tmp_path / 'sched.py'}:gains"  # absolute: workers find it
     assert len(harness.run_batch(suite, pickle.loads(pickle.dumps(s)), [0, 1], threads=1)) == 2
-    assert s.provenance()["source"] == policies.file_digest(tmp_path / "sched.py")
+    assert s.provenance()["source"] == sha256_file(tmp_path / "sched.py")
     online = make_policy("policy:./mypolicy.py:Online")
     assert online.spec == "policy:./mypolicy.py:Online" and online.episode_gains(suite, [0]) is None
     lines = harness.run_batch(suite, pickle.loads(pickle.dumps(online)), [0, 1], threads=1)
     assert lines == harness.run_batch(suite, online, [0, 1], threads=1)
     const = make_policy("policy:mypolicy.py:Constant")
     assert const.episode_gains(suite, [0, 1]).shape == (2, rt.NUM_GAINS)
-    assert const.provenance()["source"] == policies.file_digest(tmp_path / "mypolicy.py")
+    assert const.provenance()["source"] == sha256_file(tmp_path / "mypolicy.py")
     with pytest.raises(PolicyError, match="NotAPolicy is not a subclass.*accepted forms"):
         make_policy("policy:./mypolicy.py:NotAPolicy")
     with pytest.raises(PolicyError, match="has no attribute 'Missing'"):

@@ -155,6 +155,24 @@ def _safe_name(name) -> str | None:
     return name
 
 
+def remove_previous_run(folder: str | os.PathLike, manifest: str, *, legacy_marker: str,
+                        legacy_outputs: Iterable[str]) -> list[str]:
+    """Remove what the previous run into ``folder`` wrote: the files its ``manifest`` (a JSON
+    object with an ``outputs`` list) names, or, for a folder an older version wrote before
+    there was a manifest (``legacy_marker`` exists), ``legacy_outputs``. Returns the names
+    removed; never touches other files."""
+    folder = Path(folder)
+    try:
+        old = read_json_object(folder / manifest)
+    except (OSError, ValueError):
+        old = None
+    if old is not None and isinstance(old.get("outputs"), list):
+        return remove_outputs(folder, old["outputs"])
+    if (folder / legacy_marker).exists():
+        return remove_outputs(folder, legacy_outputs)
+    return []
+
+
 def remove_outputs(folder: str | os.PathLike, names: Iterable, *, keep: Iterable[str] = ()) -> list[str]:
     """Remove the files ``names`` (relative to ``folder``, as listed by a previous run's
     manifest) except ``keep``; entries that are not plain relative paths inside the folder,

@@ -61,6 +61,8 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from rovtune.objective import objective_values  # the oracle optimises the tuning objective
+from rovtune.outputs import sha256_file
+from rovtune.outputs import sha256_text as sha256_hex  # bytes or text -> 64 hex characters
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_OPTIMIZED = DATA_DIR / "optimized_gains.json"
@@ -176,20 +178,6 @@ class GainSpace:
         out = np.broadcast_to(base, z.shape[:-1] + (len(base),)).copy()
         out[..., self.index] = vals
         return out
-
-
-def sha256_hex(data: bytes) -> str:
-    """The sha256 digest of ``data`` as 64 hex characters."""
-    return hashlib.sha256(data).hexdigest()
-
-
-def file_digest(path: str | os.PathLike) -> str:
-    """The sha256 hex digest of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def array_digest(*arrays) -> str:
@@ -586,7 +574,7 @@ class CallableSchedule(Policy):
         files = _module_files(fn, *(m for m in (sys.modules.get(self.target.rpartition(":")[0]),) if m))
         out = {"target": sha256_hex(self.target.rpartition(":")[2].encode())}
         for i, f in enumerate(files):
-            out["source" if i == 0 else f"source_{i}"] = file_digest(f)
+            out["source" if i == 0 else f"source_{i}"] = sha256_file(f)
         return out
 
     def act(self, engine, obs):
@@ -663,7 +651,7 @@ class CodePolicy(Policy):
     def provenance(self):
         out = {f"inner_{k}": v for k, v in self._inner.provenance().items()}
         for i, f in enumerate(_module_files(type(self._inner))):
-            out["source" if i == 0 else f"source_{i}"] = file_digest(f)
+            out["source" if i == 0 else f"source_{i}"] = sha256_file(f)
         return out
 
     def episode_gains(self, suite, seeds, *, threads=None):
@@ -892,10 +880,10 @@ class SB3Policy(Policy):
         else:
             zip_path = self.path if self.path.is_file() else self.path / "model.zip"
             files = (("weights", zip_path), ("normalization", folder / "vecnormalize.pkl"))
-        out = {key: file_digest(f) for key, f in files if f.is_file()}
+        out = {key: sha256_file(f) for key, f in files if f.is_file()}
         cfg = self._config_path()
         if cfg is not None:
-            out["config"] = file_digest(cfg)
+            out["config"] = sha256_file(cfg)
         return out
 
     def engine_kwargs(self) -> dict[str, Any]:

@@ -19,7 +19,7 @@ import numpy as np
 
 import rovtune as rt
 from rovtune.argtypes import output_dir
-from rovtune.outputs import output_lock, read_json_object, remove_outputs, write_json
+from rovtune.outputs import output_lock, remove_previous_run, write_json
 
 # rovtune.plots (matplotlib) is imported only when figures are drawn.
 
@@ -90,14 +90,7 @@ def reproduce(out: str | os.PathLike, *, plots: bool = True) -> dict:
     folder is locked for the run; the files of the previous run's manifest are removed first
     (no stale figures beside new metrics with ``plots=False``)."""
     with output_lock(out) as outdir:
-        try:
-            old = read_json_object(outdir / MANIFEST)
-        except (OSError, ValueError):
-            old = None
-        if old is not None and isinstance(old.get("outputs"), list):
-            remove_outputs(outdir, old["outputs"])
-        elif (outdir / "metrics.json").exists():  # an older version's folder
-            remove_outputs(outdir, FIGURES)
+        remove_previous_run(outdir, MANIFEST, legacy_marker="metrics.json", legacy_outputs=FIGURES)
         planned = [MANIFEST, "metrics.json", *(FIGURES if plots else ())]
         write_json(outdir / MANIFEST, {"command": "reproduce", "outputs": planned})
         traces = run_paper()

@@ -42,7 +42,7 @@ from rovtune import stats
 from rovtune.argtypes import non_negative_int, output_dir, positive_float, positive_int
 from rovtune.harness import HarnessError, load_suite
 from rovtune.objective import episode_seeds, eval_gains, objective_values  # noqa: F401  (re-exported)
-from rovtune.outputs import output_lock, read_json_object, remove_outputs, write_atomic, write_json
+from rovtune.outputs import output_lock, remove_previous_run, write_atomic, write_json
 from rovtune.policies import FUZZY_GAINS, GUIDANCE_GAINS, GainSpace, ScheduleTable, current_speed, load_gains_json
 from rovtune.progress import is_terminal, status
 
@@ -283,14 +283,8 @@ def _written(outdir: Path, planned: Sequence[str]) -> list[str]:
 
 
 def _clean_previous(outdir: Path) -> None:
-    try:
-        old = read_json_object(outdir / MANIFEST)
-    except (OSError, ValueError):
-        old = None
-    if old is not None and isinstance(old.get("outputs"), list):
-        remove_outputs(outdir, old["outputs"])
-    elif (outdir / "tune.json").exists():
-        remove_outputs(outdir, _written(outdir, LEGACY_OUTPUTS))
+    remove_previous_run(outdir, MANIFEST, legacy_marker="tune.json",
+                        legacy_outputs=_written(outdir, LEGACY_OUTPUTS))
 
 
 def _tune_locked(*, method, suite, budget, outdir: Path, episodes, validate, schedule, extended, init, popsize,
