@@ -77,7 +77,7 @@ def test_full_disk_is_one_line_and_leaves_no_tmp(tmp_path, monkeypatch, capsys, 
         except OSError:
             name = ""
         if name.endswith("/" + target):
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), name)
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # as fsync raises it: no file name
         return real_fsync(fd)
 
     monkeypatch.setattr(os, "fsync", fsync)

@@ -464,8 +464,10 @@ def _write_part(path: Path, header: str, rows: Iterable[str] | None = None, copy
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         tmp.unlink(missing_ok=True)
+        if isinstance(e, OSError) and e.filename is None:
+            e.filename = str(path)  # a full disk: say where
         raise
     _fsync_dir(path.parent)
     return result
