@@ -31,3 +31,12 @@ def test_top_level_help_is_plain_text(capsys):
     with pytest.raises(SystemExit):
         cli.main(["--help"])
     assert not MARKUP.search(capsys.readouterr().out)
+
+
+def test_every_metric_has_a_unit_and_compare_labels_carry_it():
+    import rovtune
+    from rovtune import compare
+
+    assert set(rovtune.METRIC_UNITS) == set(rovtune.METRIC_NAMES)
+    assert compare._with_unit("iae_cross_track") == "iae_cross_track (m s)"
+    assert compare._with_unit("success") == "success"

@@ -31,10 +31,20 @@ from rovtune._core import (
     trace_episode,
 )
 
+#: Unit of each episode metric (docs/model.md section 8; "" for fractions and flags). The
+#: rudder terms are in rad for a rudder-steered vehicle, in the normalised command otherwise.
+METRIC_UNITS: dict[str, str] = {
+    "iae_cross_track": "m s", "rms_cross_track": "m", "max_cross_track": "m", "iae_along_track": "m s",
+    "rms_heading_error": "rad", "rudder_effort": "rad^2 s", "rudder_variation": "rad",
+    "saturation_fraction": "", "converge_time": "s", "success": "", "diverged": "", "duration": "s",
+    "certified_fraction": "",
+}
+
 __all__ = [
     "END_REASONS",
     "GAIN_NAMES",
     "METRIC_NAMES",
+    "METRIC_UNITS",
     "NUM_GAINS",
     "OBS_DESCRIPTIONS",
     "OBS_NAMES",

@@ -37,6 +37,12 @@ from rovtune.policies import make_policy, parse_policy_list
 # rovtune.plots (matplotlib) is imported only when figures are drawn.
 
 
+def _with_unit(metric: str) -> str:
+    """An axis label: the metric's name and its unit (``rovtune.METRIC_UNITS``) if it has one."""
+    unit = rt.METRIC_UNITS.get(metric, "")
+    return f"{metric} ({unit})" if unit else metric
+
+
 def slug(label: str) -> str:
     s = re.sub(r"[^A-Za-z0-9._-]+", "_", label).strip("_.")
     return s or "policy"
@@ -277,7 +283,7 @@ def _compare_locked(suite, built, slugs, outdir: Path, *, reference, metric, bat
         groups = {lab: [cols[metric][idx == b] for b in range(len(edges) - 1)] for lab, cols in results.items()}
         P.box_by_bin(groups, [harness.bin_label(edges, b) for b in range(len(edges) - 1)],
                      outdir / "iae_by_current.png", xlabel="mean current speed bin (m/s)",
-                     ylabel=f"{metric}", title=f"{metric} per current-speed bin, {suite.name}")
+                     ylabel=_with_unit(metric), title=f"{metric} per current-speed bin, {suite.name}")
     cmp["markdown"] = md
     return cmp
 

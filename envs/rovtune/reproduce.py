@@ -28,10 +28,6 @@ SPEC_METRICS = ("iae_cross_track", "rms_cross_track", "max_cross_track", "iae_al
                 "rms_heading_error", "rudder_effort", "rudder_variation", "saturation_fraction",
                 "converge_time", "success")
 _BOOL = ("success", "diverged")
-_UNITS = {"iae_cross_track": "m s", "rms_cross_track": "m", "max_cross_track": "m",
-          "iae_along_track": "m s", "rms_heading_error": "rad", "rudder_effort": "rad^2 s",
-          "rudder_variation": "rad", "saturation_fraction": "", "converge_time": "s", "success": "",
-          "diverged": "", "duration": "s", "certified_fraction": ""}
 
 
 def json_metrics(metrics: dict) -> dict:
@@ -75,7 +71,7 @@ def table(results: dict) -> str:
         for c in ctrls:
             v = results[c][k]
             cells.append("never" if v is None else (str(v).lower() if isinstance(v, bool) else f"{v:.4g}"))
-        lines.append(f"| {k} | {_UNITS.get(k, '')} | " + " | ".join(cells) + " |")
+        lines.append(f"| {k} | {rt.METRIC_UNITS.get(k, '')} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -2,12 +2,14 @@
 //! fuzzy P+ID heading controller, in pure Rust (no Python).
 //!
 //! The pieces are separate and swappable, and [`engine::Engine`] composes them:
-//! - [`vehicle`]: vehicle parameter files (TOML), validated; the 3-DOF model of SPEC section 2.
+//! - [`vehicle`]: vehicle parameter files (TOML), validated; the 3-DOF model of
+//!   docs/model.md section 2.
 //! - [`path`]: paths as constant-curvature pieces (circle, line, lawnmower, sinusoid, spline).
 //! - [`suite`]: scenario suites (ranges, seeds) and the per-episode scenario sampler.
 //! - [`kernel`]: one control period of a block of [`kernel::W`] vehicles: guidance, controller,
-//!   disturbances, RK4, virtual target, metrics (SPEC sections 3-6, 8).
-//! - [`control`]: gains, gain ranges and the action mapping of the tuning problem (SPEC 9).
+//!   disturbances, RK4, virtual target, metrics (docs/model.md sections 3-6, 8).
+//! - [`control`]: gains, gain ranges and the action mapping of the tuning problem
+//!   (docs/model.md section 9).
 //! - [`certify`]: the stability-region check of retuned gains (circle criterion).
 //! - [`loop_certificate`]: the certificate of the whole sampled path-following loop;
 //!   [`falsification`] scores certificates against simulated random gains.

@@ -1,5 +1,5 @@
-//! Scenario suites: TOML files of scenario ranges (SPEC section 9) plus an episode count and a
-//! base seed, and the per-episode scenario sampler.
+//! Scenario suites: TOML files of scenario ranges (docs/model.md section 9) plus an episode
+//! count and a base seed, and the per-episode scenario sampler.
 //!
 //! A range is written either as a number (a point) or as `[low, high]`. Episode `j` of a stream
 //! seeded with `seed` samples its scenario from `Xoshiro256++` seeded with
@@ -297,7 +297,7 @@ pub struct Scenario {
     /// Metrics of the environment's last ended episode, saved when a new episode replaced it
     /// (see [`crate::kernel::last_metrics`]).
     pub last_metrics: [Real; crate::kernel::NUM_METRICS],
-    /// Stream ids of the episode: `(seed, episode)` chose its draws (SPEC section 9).
+    /// Stream ids of the episode: `(seed, episode)` chose its draws (docs/model.md section 9).
     pub seed: u64,
     /// Episode number within the environment's stream.
     pub episode: u64,
