@@ -41,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from rovtune.outputs import load_json, write_atomic
+
 #: Format tag written to ``model.json``.
 FORMAT = "rovtune-sb3-model/1"
 POLICY_FILE = "policy.pt"
@@ -287,16 +289,6 @@ def restore_vecnormalize(vecnormalize, norm: ObsNormalizer) -> None:
 # ---------------------------------------------------------------------------- save / load
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def save_safe(model, vecnormalize, folder: str | os.PathLike, *, algo: str, optimizer: bool = True) -> Path:
     """Write ``model`` (an SB3 algorithm) and its ``VecNormalize`` (or ``None``) to
     ``folder`` in the safe format; returns the folder."""
@@ -327,18 +319,18 @@ def save_safe(model, vecnormalize, folder: str | os.PathLike, *, algo: str, opti
     }
     buf = io.BytesIO()
     torch.save({k: v.detach().cpu() for k, v in policy.state_dict().items()}, buf)
-    _write_atomic(folder / POLICY_FILE, buf.getvalue())
+    write_atomic(folder / POLICY_FILE, buf.getvalue())
     if optimizer:
         buf = io.BytesIO()
         torch.save(training_state(model), buf)
-        _write_atomic(folder / OPTIMIZER_FILE, buf.getvalue())
+        write_atomic(folder / OPTIMIZER_FILE, buf.getvalue())
     elif (folder / OPTIMIZER_FILE).exists():
         (folder / OPTIMIZER_FILE).unlink()
     if vecnormalize is not None:
-        _write_atomic(folder / NORM_FILE, (json.dumps(normalization_to_json(vecnormalize), indent=1) + "\n").encode())
+        write_atomic(folder / NORM_FILE, (json.dumps(normalization_to_json(vecnormalize), indent=1) + "\n").encode())
     elif (folder / NORM_FILE).exists():
         (folder / NORM_FILE).unlink()
-    _write_atomic(folder / MODEL_FILE, (json.dumps(meta, indent=1) + "\n").encode())
+    write_atomic(folder / MODEL_FILE, (json.dumps(meta, indent=1) + "\n").encode())
     return folder
 
 
@@ -351,11 +343,9 @@ def is_safe_folder(folder: str | os.PathLike) -> bool:
 def read_model_json(folder: str | os.PathLike) -> dict[str, Any]:
     path = Path(folder) / MODEL_FILE
     try:
-        meta = json.loads(path.read_bytes())
-    except OSError as e:
+        meta = load_json(path, ModelFormatError)
+    except FileNotFoundError as e:
         raise ModelFormatError(f"cannot read {path}: {e.strerror}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ModelFormatError(f"{path}: not valid JSON (line {getattr(e, 'lineno', '?')})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ModelFormatError(f"{path}: not a rovtune model description (format must be {FORMAT!r})")
     return meta
@@ -367,11 +357,9 @@ def load_normalization(folder: str | os.PathLike) -> ObsNormalizer | None:
     if not path.exists():
         return None
     try:
-        data = json.loads(path.read_bytes())
-    except OSError as e:
+        data = load_json(path, ModelFormatError)
+    except FileNotFoundError as e:
         raise ModelFormatError(f"cannot read {path}: {e.strerror}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ModelFormatError(f"{path}: not valid JSON (line {getattr(e, 'lineno', '?')})") from None
     return ObsNormalizer(data, str(path))
 
 

@@ -123,20 +123,34 @@ def write_json(path: str | os.PathLike, obj) -> None:
     write_atomic(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
 
 
+def load_json(path: str | os.PathLike, error: type[Exception] = ValueError) -> Any:
+    """The JSON value in the file ``path``. Any failure is ``error`` with a message naming the
+    file and saying why (unreadable, not UTF-8, not JSON with the position), never echoing the
+    content; a missing file is :class:`FileNotFoundError` (callers that treat it as "none"
+    catch it)."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise
+    except OSError as e:
+        raise error(f"cannot read {p}: {e.strerror}") from None
+    try:
+        return json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise error(f"{p}: not UTF-8 text") from None
+    except json.JSONDecodeError as e:
+        raise error(f"{p}: not valid JSON ({e.msg} at line {e.lineno}, column {e.colno})") from None
+
+
 def read_json_object(path: str | os.PathLike) -> dict | None:
     """The JSON object in ``path``; ``None`` if the file is missing; :class:`ValueError`
     (saying why, without echoing the content) if it is not a readable JSON object."""
     p = Path(path)
     try:
-        raw = p.read_bytes()
+        obj = load_json(p)
     except FileNotFoundError:
         return None
-    try:
-        obj = json.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ValueError(f"{p}: not UTF-8 text") from None
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{p}: not valid JSON ({e.msg} at line {e.lineno}, column {e.colno})") from None
     if not isinstance(obj, dict):
         raise ValueError(f"{p}: expected a JSON object, got {type(obj).__name__}")
     return obj

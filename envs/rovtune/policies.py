@@ -61,7 +61,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from rovtune.objective import objective_values  # the oracle optimises the tuning objective
-from rovtune.outputs import sha256_file
+from rovtune.outputs import load_json, sha256_file
 from rovtune.outputs import sha256_text as sha256_hex  # bytes or text -> 64 hex characters
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
@@ -290,13 +290,9 @@ def load_gains_json(path: str | os.PathLike):
 
     p = Path(path)
     try:
-        data = json.loads(p.read_bytes())
-    except OSError as e:
+        data = load_json(p, PolicyError)
+    except FileNotFoundError as e:
         raise PolicyError(f"cannot read gains file {p}: {e.strerror}") from None
-    except UnicodeDecodeError:
-        raise PolicyError(f"{p}: not UTF-8 text (a gains file is JSON)") from None
-    except json.JSONDecodeError as e:
-        raise PolicyError(f"{p}: not valid JSON ({e})") from None
     if not isinstance(data, dict):
         raise PolicyError(f"{p}: expected a JSON object with 'gains'")
     if "gains" in data and isinstance(data["gains"], dict):
@@ -453,14 +449,13 @@ class ScheduleTable(Policy):
                     raise PolicyError(f"{p}: TOML schedules need Python >= 3.11 or the tomli package "
                                       "(or write the schedule as JSON)") from None
             try:
-                data = tomllib.loads(raw.decode())
-            except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+                data = tomllib.loads(raw.decode("utf-8"))
+            except UnicodeDecodeError:
+                raise PolicyError(f"{p}: not UTF-8 text") from None
+            except tomllib.TOMLDecodeError as e:
                 raise PolicyError(f"{p}: not valid TOML ({e})") from None
         else:
-            try:
-                data = json.loads(raw)
-            except (json.JSONDecodeError, UnicodeDecodeError) as e:
-                raise PolicyError(f"{p}: not valid JSON ({e})") from None
+            data = load_json(p, PolicyError)
         return cls.from_dict(data, source=str(p), spec=spec or f"schedule:{p}")
 
     def save(self, path: str | os.PathLike, **meta) -> None:
