@@ -12,6 +12,7 @@ import pytest
 import rovtune as rt
 from rovtune import harness, stats
 from rovtune.harness import HarnessError, evaluate, read_episodes
+from rovtune.policies import Policy
 
 EPISODES = 10
 
@@ -89,6 +90,59 @@ def test_every_policy_kind_evaluates(suite, tmp_path, spec):
     assert np.isfinite(cols["iae_cross_track"]).all()
     g = np.stack([cols[c] for c in harness.gain_columns()], 1)
     assert np.isfinite(g).all()
+
+
+class _AlternatingGains(Policy):
+    """Online test policy: the paper's gains on even decisions, an uncertified ``lambda = 0.1``
+    on odd ones (so about half of every episode runs with certified gains)."""
+
+    spec = "alternating-gains"
+
+    def start(self, engine, obs):
+        self.k = 0
+
+    def act(self, engine, obs):
+        g = np.tile(rt.paper_gains(), (engine.num_envs, 1))
+        if self.k % 2:
+            g[:, 1] = 0.1
+        self.k += 1
+        return g
+
+
+def test_certified_fraction_is_the_fraction_of_decisions_with_certified_gains(suite, tmp_path):
+    """``episodes.csv``'s ``certified_fraction`` (the engine metric) equals, for an online policy
+    on a suite without speed steps, the share of its decisions after which ``info()["certified"]``
+    was set, counted directly on an engine; the paper's constant gains are certified throughout."""
+    flat = suite.with_overrides({"episodes": 6, "speed.step_probability": 0.0})
+    evaluate(flat, _AlternatingGains(), tmp_path, batch_size=4, threads=1, progress=False, plots=False)
+    got = read_episodes(tmp_path / "episodes.csv")["certified_fraction"]
+    pol = _AlternatingGains()
+    eng = rt.Engine(flat, 6, threads=1, autoreset="disabled")
+    obs = eng.reset(harness.seeds_of(flat, range(6)))
+    pol.start(eng, obs)
+    certified, decisions = np.zeros(6), np.zeros(6)
+    while not eng.done().all():
+        active = ~eng.done()
+        obs = eng.step_gains(pol.act(eng, obs))[0]
+        certified += np.asarray(eng.info()["certified"], dtype=np.float64) * active
+        decisions += active
+    assert np.array_equal(got, certified / decisions)
+    assert 0.4 < got.min() and got.max() < 0.6
+    evaluate(flat, "paper", tmp_path / "paper", batch_size=6, threads=1, progress=False, plots=False)
+    assert (read_episodes(tmp_path / "paper" / "episodes.csv")["certified_fraction"] == 1.0).all()
+
+
+def test_evaluate_cli_prints_the_certified_fraction(suite, tmp_path, capsys):
+    from rovtune import cli
+
+    small = tmp_path / "s.toml"
+    small.write_text(suite.with_overrides({"episodes": 3}).to_toml())
+    assert cli.main(["evaluate", "--suite", str(small), "--policy", "paper", "--out", str(tmp_path / "o"),
+                     "--no-progress", "--no-plots"]) == 0
+    out = capsys.readouterr().out
+    cols = read_episodes(tmp_path / "o" / "episodes.csv")
+    want = 100 * float(np.mean(cols["certified_fraction"]))
+    assert f"certified fraction   {want:.1f} %" in out
 
 
 def test_pid_differs_from_paper(suite, reference, tmp_path):

@@ -68,7 +68,50 @@ def test_compare_rows_table_and_csv_carry_them():
     assert "| policy | IQM [95% CI] | P(better than paper) [95% CI] |" in md
     assert f"| better | {rows['better']['iqm']:.3f} [" in md
     head = to_csv(cmp).splitlines()[0].split(",")
-    assert head[-6:] == list(ROBUST_KEYS) and head[:2] == ["bin", "policy"]
+    assert head[-6:] == list(ROBUST_KEYS) and head[:3] == ["bin", "policy", "group"]
+
+
+def _table_cols(v, n, kinds, cert):
+    return {"seed": np.arange(n), "iae_cross_track": v, "success": np.ones(n), "current_speed": np.linspace(0.0, 0.5, n),
+            "path": np.asarray(kinds, dtype=object), "certified_fraction": cert}
+
+
+def test_main_table_has_iqm_and_certified_fraction_and_path_kind_bins():
+    ref, x = _data(60)
+    kinds = ["line", "circle", "spline"] * 20
+    cert_ref, cert_x = np.linspace(0.0, 1.0, 60), np.r_[np.ones(30), np.zeros(30)]
+    cmp = compare_results({"paper": _table_cols(ref, 60, kinds, cert_ref), "better": _table_cols(x, 60, kinds, cert_x)},
+                          reference="paper")
+    assert cmp["groups"]["path_kind"] == ["circle", "line", "spline"]  # rovtune.PATH_KINDS order, only those present
+    rows = {(r["bin"], r["policy"]): r for r in cmp["rows"]}
+    assert {r["group"] for r in cmp["rows"]} == {"all", "current_speed", "path_kind"}
+    sel = np.asarray(kinds) == "line"
+    line = rows[("line", "better")]
+    assert line["n"] == 20 and line["mean"] == pytest.approx(x[sel].mean())
+    assert line["pct_vs_ref"] == pytest.approx(100 * (x[sel] - ref[sel]).mean() / ref[sel].mean())
+    assert line["iqm"] == pytest.approx(sps.trim_mean(x[sel], 0.25))
+    assert line["certified_fraction"] == pytest.approx(cert_x[sel].mean())
+    assert rows[("all", "paper")]["certified_fraction"] == pytest.approx(0.5)
+    assert rows[("all", "better")]["certified_fraction"] == pytest.approx(0.5)
+    md = markdown(cmp, "s", 60)
+    assert "| policy | n | mean | vs paper | paired diff [95% CI] | median | IQM | success rate | certified |" in md
+    b = rows[("all", "better")]
+    assert f"| {b['median']:.3f} | {b['iqm']:.3f} | 100.0 % | 50.0 % |" in md
+    assert "Per path kind: mean iae_cross_track" in md and "| circle (n=20) | line (n=20) | spline (n=20) |" in md
+    lines = to_csv(cmp).splitlines()
+    head = lines[0].split(",")
+    assert "certified_fraction" in head
+    csv_line = next(ln for ln in lines if ln.startswith("line,better,path_kind,20,"))
+    assert float(csv_line.split(",")[head.index("certified_fraction")]) == pytest.approx(cert_x[sel].mean())
+
+
+def test_columns_without_path_or_certified_fraction_still_compare():
+    ref, x = _data(20)
+    cols = lambda v: {"seed": np.arange(20), "iae_cross_track": v, "success": np.ones(20),  # noqa: E731
+                      "current_speed": np.full(20, 0.05)}
+    cmp = compare_results({"paper": cols(ref), "b": cols(x)}, reference="paper")
+    assert cmp["groups"]["path_kind"] == [] and all(math.isnan(r["certified_fraction"]) for r in cmp["rows"])
+    assert "| n/a |" in markdown(cmp, "s", 20) and "Per path kind" not in markdown(cmp, "s", 20)
 
 
 def test_higher_is_better_metrics_flip_the_probability_of_improvement():

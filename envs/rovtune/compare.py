@@ -4,8 +4,10 @@ Each policy is evaluated with the harness into ``OUT/<label>/`` (resumable, iden
 episodes for every policy), then compared with the reference policy (``paper`` unless
 ``--reference`` says otherwise; it is added if missing) **paired per episode**: the
 mean of the per-episode differences with its 95 % t interval, also as % of the
-reference's mean. The table also gives the median and the success rate (with its Wilson
-interval), and the same comparison per current-speed bin.
+reference's mean. The table also gives the median, the interquartile mean, the success rate
+(with its Wilson interval) and the certified fraction (the share of each episode spent with
+gains the engine's stability certificate accepts, docs/stability.md), and the same comparison
+per current-speed bin and per path kind.
 
 Writes ``comparison.md`` and ``comparison.csv`` (all bins, long format),
 ``comparison.json``, ``comparison.png`` (paired % change with 95 % CIs) and
@@ -63,20 +65,41 @@ ROBUST_KEYS = ("iqm", "iqm_lo", "iqm_hi", "poi", "poi_lo", "poi_hi")
 HIGHER_IS_BETTER = ("success", "duration", "certified_fraction")
 
 
+#: Column of the per-episode fraction of time spent with certified gains (an engine metric).
+CERTIFIED = "certified_fraction"
+
+
+def _bin_groups(ref: dict[str, np.ndarray]) -> tuple[str, list[tuple[str, str, np.ndarray]]]:
+    """The current-speed column and the episode groups of a comparison: ``("all", "all",
+    every episode)``, then ``("current_speed", LABEL, mask)`` per current-speed bin and
+    ``("path_kind", KIND, mask)`` per path kind present (in ``rovtune.PATH_KINDS`` order; only
+    when the columns have ``path``)."""
+    ck = current_key(ref)
+    edges, idx = current_bins(ref[ck])
+    groups = [("all", "all", np.ones(len(idx), dtype=bool))]
+    groups += [("current_speed", bin_label(edges, b), idx == b) for b in range(len(edges) - 1)]
+    if "path" in ref:
+        kinds = np.asarray(ref["path"]).astype(str)
+        groups += [("path_kind", k, kinds == k) for k in rt.PATH_KINDS if (kinds == k).any()]
+    return ck, groups
+
+
 def compare_results(results: dict[str, dict[str, np.ndarray]], *, reference: str,
-                    metric: str = "iae_cross_track") -> dict[str, Any]:
+                    metric: str = "iae_cross_track", by_bin: bool = True) -> dict[str, Any]:
     """Statistics of every policy against ``reference``; ``results`` maps labels to the
-    columns of their ``episodes.csv`` (same episodes in the same order)."""
+    columns of their ``episodes.csv`` (same episodes in the same order). One row per policy
+    and episode group (:func:`_bin_groups`: all episodes, each current-speed bin, each path
+    kind; only all episodes when not ``by_bin``); a row's ``group`` says which kind of group
+    its ``bin`` is."""
     ref = results[reference]
     for lab, cols in results.items():
         if not np.array_equal(cols["seed"], ref["seed"]):
             raise ValueError(f"policy {lab!r} ran other episodes than {reference!r}")
-    ck = current_key(ref)
-    edges, idx = current_bins(ref[ck])
-    bins = [("all", np.ones(len(idx), dtype=bool))]
-    bins += [(bin_label(edges, b), idx == b) for b in range(len(edges) - 1)]
+    ck, groups = _bin_groups(ref)
+    if not by_bin:
+        groups = groups[:1]
     rows = []
-    for bname, sel in bins:
+    for group, bname, sel in groups:
         r = ref[metric][sel]
         for lab, cols in results.items():
             x = cols[metric][sel]
@@ -92,35 +115,44 @@ def compare_results(results: dict[str, dict[str, np.ndarray]], *, reference: str
             rob = stats.robust_paired(r[both], x[both], lower_is_better=metric not in HIGHER_IS_BETTER)
             if lab == reference:
                 rob.update(poi=None, poi_lo=None, poi_hi=None)
+            cert = stats.describe(cols[CERTIFIED][sel])["mean"] if CERTIFIED in cols else None
             rows.append({
-                "bin": bname, "policy": lab, "n": n, "n_pairs": int(both.sum()),
+                "group": group, "bin": bname, "policy": lab, "n": n, "n_pairs": int(both.sum()),
                 "mean": d["mean"], "median": d["median"], "ref_mean": p["ref_mean"],
                 "pct_vs_ref": p["pct"], "diff_mean": p["diff_mean"], "diff_lo": p["diff_lo"],
                 "diff_hi": p["diff_hi"], "pct_lo": p["pct_lo"], "pct_hi": p["pct_hi"],
                 "success_rate": k / n if n else math.nan, "success_lo": slo, "success_hi": shi,
+                CERTIFIED: math.nan if cert is None else cert,
                 **{key: (math.nan if rob[key] is None else rob[key]) for key in ROBUST_KEYS},
             })
-    return {"metric": metric, "reference": reference, "current_column": ck, "bins": [b for b, _ in bins],
+    return {"metric": metric, "reference": reference, "current_column": ck, "bins": [b for _, b, _ in groups],
+            "groups": {g: [b for gg, b, _ in groups if gg == g] for g in ("current_speed", "path_kind")},
             "rows": rows}
 
 
 def markdown(cmp: dict[str, Any], suite_name: str, n: int) -> str:
+    """The tables of ``comparison.md``: every policy over all episodes (mean, paired
+    difference, median, interquartile mean, success rate, certified fraction), the robust
+    aggregates with their intervals, and the per-bin tables (current speed, path kind)."""
     m, ref = cmp["metric"], cmp["reference"]
     allrows = [r for r in cmp["rows"] if r["bin"] == "all"]
     out = [f"### {m} on `{suite_name}` ({n} episodes), paired against `{ref}`", "",
-           f"| policy | n | mean | vs {ref} | paired diff [95% CI] | median | success rate |",
-           "|---|---:|---:|---:|---:|---:|---:|"]
+           f"| policy | n | mean | vs {ref} | paired diff [95% CI] | median | IQM | success rate | certified |",
+           "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in allrows:
         is_ref = r["policy"] == ref
         diff = f"{_pm(r['diff_mean'], '+.3f')} [{_pm(r['diff_lo'], '+.3f')}, {_pm(r['diff_hi'], '+.3f')}]"
         out.append(
             f"| {r['policy']} | {r['n_pairs']} | {_f(r['mean'])} | {'-' if is_ref else _pm(r['pct_vs_ref']) + ' %'} | "
             f"{'-' if is_ref else diff} | "
-            f"{_f(r['median'])} | {_f(100 * r['success_rate'], '.1f')} % |")
+            f"{_f(r['median'])} | {_f(r['iqm'])} | {_f(100 * r['success_rate'], '.1f')} % | {_pct(r.get(CERTIFIED))} |")
+    out += ["", f"IQM: interquartile mean of {m} (the mean of the middle 50 % of the episodes). certified: mean "
+            "over the episodes of the fraction of the episode spent with gains the engine's stability certificate "
+            "accepts (`certified_fraction`, docs/stability.md)."]
     if any(r["n_pairs"] != r["n"] for r in allrows):
-        out += ["", f"`{m}` is missing for some episodes: n, mean, median and the paired columns of each row "
+        out += ["", f"`{m}` is missing for some episodes: n, mean, median, IQM and the paired columns of each row "
                 f"use the episodes where both that policy's and `{ref}`'s value exist (the `{ref}` row: its own); "
-                f"the success rate uses all {n}. `{ref}`'s mean over each row's episodes: "
+                f"the success rate and the certified fraction use all {n}. `{ref}`'s mean over each row's episodes: "
                 + ", ".join(f"{r['policy']} {_f(r['ref_mean'])}" for r in allrows if r["policy"] != ref) + "."]
     out += ["", f"Robust aggregates (rliable's, computed with scipy.stats): interquartile mean of {m} and the "
             f"probability of improvement P({m} {'>' if m in HIGHER_IS_BETTER else '<'} `{ref}`'s) of a random episode "
@@ -131,31 +163,47 @@ def markdown(cmp: dict[str, Any], suite_name: str, n: int) -> str:
         poi = ("-" if r["policy"] == ref else
                f"{_f(r['poi'], '.3f')} [{_f(r['poi_lo'], '.3f')}, {_f(r['poi_hi'], '.3f')}]")
         out.append(f"| {r['policy']} | {_f(r['iqm'])} [{_f(r['iqm_lo'])}, {_f(r['iqm_hi'])}] | {poi} |")
-    binnames = [b for b in cmp["bins"] if b != "all"]
-    if len(binnames) > 1:
-        counts = {r["bin"]: r["n"] for r in cmp["rows"]}
-        out += ["", f"Per current-speed bin (`{cmp['current_column']}`, m/s): mean {m}, paired % vs `{ref}` "
-                "[95% CI], success rate", "",
-                "| policy | " + " | ".join(f"{b} (n={counts[b]})" for b in binnames) + " |",
-                "|---|" + "---:|" * len(binnames)]
-        pols = list(dict.fromkeys(r["policy"] for r in cmp["rows"]))
-        by = {(r["bin"], r["policy"]): r for r in cmp["rows"]}
-        for p in pols:
-            cells = []
-            for b in binnames:
-                r = by[(b, p)]
-                if p == ref:
-                    cells.append(f"{_f(r['mean'], '.2f')}, {_f(100 * r['success_rate'], '.0f')} %")
-                else:
-                    cells.append(f"{_f(r['mean'], '.2f')} ({_pm(r['pct_vs_ref'])} % [{_pm(r['pct_lo'])}, "
-                                 f"{_pm(r['pct_hi'])}]), {_f(100 * r['success_rate'], '.0f')} %")
-            out.append(f"| {p} | " + " | ".join(cells) + " |")
+    groups = cmp.get("groups") or {"current_speed": [b for b in cmp["bins"] if b != "all"]}
+    titles = {"current_speed": f"Per current-speed bin (`{cmp['current_column']}`, m/s)",
+              "path_kind": "Per path kind"}
+    for group, binnames in groups.items():
+        if len(binnames) > 1:
+            out += ["", *bin_table(cmp, binnames, titles[group])]
     return "\n".join(out) + "\n"
 
 
+def _pct(v) -> str:
+    """A fraction as a percentage with one decimal, ``n/a`` when missing."""
+    return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:.1f} %"
+
+
+def bin_table(cmp: dict[str, Any], binnames: Sequence[str], title: str) -> list[str]:
+    """Markdown lines of one per-bin table of a comparison: for every policy and bin the mean,
+    the paired % vs the reference [95% CI] and the success rate."""
+    m, ref = cmp["metric"], cmp["reference"]
+    counts = {r["bin"]: r["n"] for r in cmp["rows"]}
+    out = [f"{title}: mean {m}, paired % vs `{ref}` [95% CI], success rate", "",
+           "| policy | " + " | ".join(f"{b} (n={counts[b]})" for b in binnames) + " |",
+           "|---|" + "---:|" * len(binnames)]
+    pols = list(dict.fromkeys(r["policy"] for r in cmp["rows"]))
+    by = {(r["bin"], r["policy"]): r for r in cmp["rows"]}
+    for p in pols:
+        cells = []
+        for b in binnames:
+            r = by[(b, p)]
+            if p == ref:
+                cells.append(f"{_f(r['mean'], '.2f')}, {_f(100 * r['success_rate'], '.0f')} %")
+            else:
+                cells.append(f"{_f(r['mean'], '.2f')} ({_pm(r['pct_vs_ref'])} % [{_pm(r['pct_lo'])}, "
+                             f"{_pm(r['pct_hi'])}]), {_f(100 * r['success_rate'], '.0f')} %")
+        out.append(f"| {p} | " + " | ".join(cells) + " |")
+    return out
+
+
 def to_csv(cmp: dict[str, Any]) -> str:
-    keys = ["bin", "policy", "n", "n_pairs", "mean", "median", "ref_mean", "pct_vs_ref", "diff_mean", "diff_lo", "diff_hi",
-            "pct_lo", "pct_hi", "success_rate", "success_lo", "success_hi", *ROBUST_KEYS]
+    keys = ["bin", "policy", "group", "n", "n_pairs", "mean", "median", "ref_mean", "pct_vs_ref", "diff_mean",
+            "diff_lo", "diff_hi", "pct_lo", "pct_hi", "success_rate", "success_lo", "success_hi", CERTIFIED,
+            *ROBUST_KEYS]
     lines = [",".join(keys)]
     for r in cmp["rows"]:
         cells = []

@@ -1076,6 +1076,11 @@ def _g(v, spec: str = ".4g") -> str:
     return "n/a" if v is None or not math.isfinite(v) else format(v, spec)
 
 
+def _pct(v) -> str:
+    """A fraction as a percentage with one decimal (``n/a`` when missing)."""
+    return _g(None if v is None else 100 * v, ".1f")
+
+
 def run(args) -> int:
     suite = load_suite(args.suite, args.episodes)
     s = evaluate(suite, args.policy, args.out, batch_size=args.batch_size, threads=args.threads,
@@ -1092,7 +1097,9 @@ def run(args) -> int:
             continue
         print(f"  {k:20s} mean {_g(d['mean'])} [{_g(d['ci95'][0])}, {_g(d['ci95'][1])}]  median {_g(d['median'])}"
               + (f"  ({d['n_missing']} never)" if k == "converge_time" and d["n_missing"] else ""))
-    print(f"  success rate         {_g(100 * sr['mean'], '.1f')} % [{_g(100 * sr['ci95'][0], '.1f')}, "
-          f"{_g(100 * sr['ci95'][1], '.1f')}]")
+    print(f"  success rate         {_pct(sr['mean'])} % [{_pct(sr['ci95'][0])}, {_pct(sr['ci95'][1])}]")
+    c = m["certified_fraction"]
+    print(f"  certified fraction   {_pct(c['mean'])} % [{_pct(c['ci95'][0])}, {_pct(c['ci95'][1])}] of the time "
+          "with gains the engine's stability certificate accepts (docs/stability.md)")
     print(f"wrote {Path(args.out) / 'episodes.csv'} and summary.json")
     return 0
