@@ -63,7 +63,7 @@ def test_tables_have_every_policy_and_column(run, script):
                               "vs oracle [95% CI]", "gap closed", "success", "certified"]
     tuners = zoo.model_names()
     assert tuners, "no shipped tuner"
-    assert set(main) - {"header"} >= {"paper", "optimized", "oracle", *tuners}
+    assert set(main) - {"header"} >= {"paper", "optimized", "optimized-bluerov2", "oracle", *tuners}
     ceiling = _table(md, "| policy | mean | IQM | vs paper [95% CI] | vs oracle-schedule")
     assert "oracle-schedule" in ceiling and set(tuners) <= set(ceiling)
     assert "`bluerov2`, Per current-speed bin" in md or "`bluerov2`, per path kind" in md
@@ -90,11 +90,13 @@ def test_numbers_equal_a_direct_computation(run, script):
     assert main["paper"][-1] == f"{100 * paper['certified_fraction'].mean():.1f} %"
     # a tuner row: paired against paper and against its best constant, with scipy
     rec = json.loads((run / "generalisation.json").read_text())["bluerov2"]
-    t = next(r["policy"] for r in rec["vs"]["optimized"]["rows"] if r["policy"] != "optimized")  # a 4-gain tuner
+    fam = rec["families"]["4"]  # the 4-gain tuners; on bluerov2 their best constant is the vehicle's own
+    t, const = fam["tuners"][0], fam["constant"][0]
+    assert const == "optimized-bluerov2" and (run / "bluerov2" / "tune" / "cma" / "gains.json").is_file()
     base = run / "bluerov2" / "compare"
     x = read_episodes(base / t / "episodes.csv")
     ref = read_episodes(base / "paper" / "episodes.csv")["iae_cross_track"]
-    c = read_episodes(base / "optimized" / "episodes.csv")["iae_cross_track"]
+    c = read_episodes(base / const / "episodes.csv")["iae_cross_track"]
     np.testing.assert_array_equal(ref, iae)
     v = x["iae_cross_track"]
     cells = main[t]

@@ -24,11 +24,14 @@ The best offline constant of a tuner is the constant of the same knobs found off
 ``rovtune tune`` (CMA-ES on ``train``, docs/harness.md "Shipped data"): ``optimized`` (the shipped
 ``K, lambda, Ge, Gu`` constant) for a 4-gain tuner; for an extended tuner (``action_mode =
 extended``, also ``k_N``, ``psi_l``) the constant shipped in its model folder
-(``*constant_gains.json``), if any. Every constant and tuner was made for REMUS-100 on the ``train`` ranges: on
-the BlueROV2 suite they are evaluated as they are, so a tuner that loses there is shown losing.
-``bluerov2`` is the ``test`` suite with the ``bluerov2_heavy`` vehicle, commanded speeds and
-currents scaled to its top speed of 0.73 m/s (written to ``OUT/suites/bluerov2.toml``) and seeds
-of its own.
+(``*constant_gains.json``), if any. Every shipped constant and tuner was made for REMUS-100 on
+the ``train`` ranges. ``bluerov2`` is the ``test`` suite with the ``bluerov2_heavy`` vehicle,
+commanded speeds and currents scaled to its top speed of 0.73 m/s (``OUT/suites/bluerov2.toml``)
+and seeds of its own; there the tuners run as they are (a tuner that loses is shown losing) and
+their best constant is the vehicle's own: ``rovtune tune --method cma`` (``--extended`` for the
+extended family) on ``bluerov2-train`` (the ``train`` ranges with the same overrides, seeds of
+its own, ``OUT/suites/bluerov2-train.toml``), ``--tune-episodes`` episodes and ``--tune-budget``
+simulations (``OUT/bluerov2/tune/``); the shipped constants stay in the table beside them.
 
 Writes ``OUT/generalisation.md`` (the tables), ``OUT/generalisation.json`` (the comparison
 records), ``OUT/vs_paper.png`` (paired % change vs paper per suite, 95 % CIs) and
@@ -63,9 +66,17 @@ BLUEROV2 = {
     "speed.u_cmd": [0.3, 0.7], "speed.u_cmd_after": [0.3, 0.7],
     "current.speed": [0.0, 0.25], "current.max_speed": 0.4,
 }
-#: Defaults sized for about 15 minutes on one core (measured: see docs/agents.md).
-EPISODES, SCHEDULE_EPISODES, ORACLE_BUDGET = 200, 40, 100
-QUICK = {"episodes": 6, "schedule_episodes": 2, "oracle_budget": 9, "schedule_budget": 17}
+#: The BlueROV2 tuning suite of the vehicle's own best constants: ``train`` ranges with the
+#: overrides above and seeds of its own (disjoint from ``bluerov2``'s).
+BLUEROV2_TRAIN = {**BLUEROV2, "name": "bluerov2-train", "base_seed": 31000000,
+                  "description": "train ranges with the BlueROV2 Heavy (tuning seeds)"}
+#: Defaults sized for at most 15 minutes on one core (measured: see docs/harness.md).
+EPISODES, SCHEDULE_EPISODES, ORACLE_BUDGET = 500, 100, 100
+#: ``rovtune tune`` of the BlueROV2 constants: CMA-ES (population 8) on this many tuning episodes,
+#: the paper's settings plus 24 generations.
+TUNE_EPISODES, TUNE_BUDGET = 64, 64 * (1 + 8 * 24)
+QUICK = {"episodes": 6, "schedule_episodes": 2, "oracle_budget": 9, "schedule_budget": 17, "tune_episodes": 2,
+         "tune_budget": 2 * (1 + 8 * 2)}
 METRIC = "iae_cross_track"
 
 
@@ -73,16 +84,35 @@ METRIC = "iae_cross_track"
 
 
 def make_suite(name: str, episodes: int, out: Path):
-    """Suite ``name`` with ``episodes`` episodes; ``bluerov2`` is written to ``OUT/suites``."""
-    if name == "bluerov2":
-        suite = rt.Suite.builtin("test").with_overrides(BLUEROV2)
-        path = out / "suites" / "bluerov2.toml"
+    """Suite ``name`` with ``episodes`` episodes; ``bluerov2`` (``test`` with :data:`BLUEROV2`)
+    and ``bluerov2-train`` (``train`` with :data:`BLUEROV2_TRAIN`) are written to ``OUT/suites``
+    and loaded from there."""
+    if name in ("bluerov2", "bluerov2-train"):
+        base, ov = ("test", BLUEROV2) if name == "bluerov2" else ("train", BLUEROV2_TRAIN)
+        path = out / "suites" / f"{name}.toml"
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(path, suite.to_toml())
+        write_atomic(path, rt.Suite.builtin(base).with_overrides(ov).to_toml())
         suite = rt.Suite.load(str(path))
     else:
         suite = rt.Suite.builtin(name)
     return suite.with_overrides({"episodes": int(episodes)})
+
+
+def vehicle_constants(out: Path, args, fams: dict, log) -> dict[str, tuple[str, str]]:
+    """The best offline constants of the BlueROV2 Heavy, made as the shipped ones were made for
+    REMUS-100 (``rovtune tune --method cma``, on ``bluerov2-train``; ``--extended`` for the
+    extended family): family -> ``(label, spec)``."""
+    from rovtune import tune
+
+    train = make_suite("bluerov2-train", args.tune_episodes, out)
+    made = {}
+    for key in fams:
+        d = out / "bluerov2" / "tune" / ("cma-ext" if key == "ext" else "cma")
+        tune.tune(method="cma", suite=train, budget=args.tune_budget, out=d, episodes=args.tune_episodes, validate=0,
+                  extended=key == "ext", threads=args.threads, quiet=True)
+        made[key] = ("optimized-ext-bluerov2" if key == "ext" else "optimized-bluerov2", f"optimized:{d / 'gains.json'}")
+        log(f"generalisation: BlueROV2 constant {made[key][0]}: {d / 'gains.json'}")
+    return made
 
 
 def families(oracle_budget: int, schedule_phases: int, schedule_budget: int | None) -> dict[str, dict]:
@@ -153,7 +183,9 @@ def suite_tables(name: str, n: int, m: int, fams: dict, main: dict, vs: dict, ce
            f"{n} episodes, mean {METRIC} (m s); every column pairs the same episodes. IQM: interquartile "
            "mean; certified: mean fraction of the episode spent with gains the engine's stability "
            "certificate accepts (docs/stability.md); gap closed: the tuner's paired mean change vs paper "
-           "over the oracle's.", "",
+           "over the oracle's. Best constant of "
+           + ", ".join(f"`{t}`: `{f['constant'][0]}`" for f in fams.values() if f["constant"] for t in f["tuners"])
+           + ".", "",
            "| policy | mean | median | IQM | vs paper [95% CI] | vs best constant [95% CI] | "
            "vs oracle [95% CI] | gap closed | success | certified |",
            "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -252,7 +284,13 @@ def run_suite(name: str, out: Path, args, fams: dict, log) -> dict[str, Any]:
     base = out / name
     kw = dict(threads=args.threads, progress=not args.no_progress, resume=args.resume)
     t0 = time.perf_counter()
-    main = C.compare(suite, main_policies(fams), base / "compare", reference="paper", metric=METRIC,
+    policies = main_policies(fams)
+    if name == "bluerov2":  # the vehicle's own constants beside the shipped REMUS-100 ones, and the tuners' baseline
+        own = vehicle_constants(out, args, fams, log)
+        k = 1 + sum(1 for f in fams.values() if f["constant"])
+        policies[k:k] = list(own.values())
+        fams = {key: dict(f, constant=own[key]) for key, f in fams.items()}
+    main = C.compare(suite, policies, base / "compare", reference="paper", metric=METRIC,
                      plots=not args.no_plots, log=log, **kw)
     results = {lab: harness.read_episodes(base / "compare" / C.slug(lab) / "episodes.csv")
                for lab in main["policies"]}
@@ -274,9 +312,19 @@ def run_suite(name: str, out: Path, args, fams: dict, log) -> dict[str, Any]:
                for ref in ["paper", *(f["schedule"][0] for f in fams.values())]}
     t2 = time.perf_counter()
     log(f"generalisation: {name}: compare {t1 - t0:.1f} s, oracle schedule on {m} episodes {t2 - t1:.1f} s")
-    return {"suite": suite.name, "episodes": suite.episodes, "schedule_episodes": m,
+    return {"suite": suite.name, "episodes": suite.episodes, "schedule_episodes": m, "families": fams,
             "tuners": [t for f in fams.values() for t in f["tuners"]], "main": main, "vs": vs, "ceiling": ceiling,
             "wall_time_s": {"compare": t1 - t0, "oracle_schedule": t2 - t1}}
+
+
+def _record_json(rec: dict[str, Any]) -> dict[str, Any]:
+    """A suite's record for ``generalisation.json``: the comparison records, the families by
+    label and spec (not the loaded policies), no markdown."""
+    out = {k: v for k, v in rec.items() if k not in ("main", "families")}
+    out["main"] = {k: v for k, v in rec["main"].items() if k != "markdown"}
+    out["families"] = {key: {"tuners": list(f["tuners"]), "constant": f["constant"], "oracle": f["oracle"],
+                             "schedule": f["schedule"]} for key, f in rec["families"].items()}
+    return out
 
 
 def parse_args(argv):
@@ -292,6 +340,10 @@ def parse_args(argv):
     p.add_argument("--schedule-phases", type=int, default=10, help="oracle-schedule phases (default 10)")
     p.add_argument("--schedule-budget", type=int, default=None,
                    help="oracle-schedule simulations per episode (default: the policy's own, 801)")
+    p.add_argument("--tune-episodes", type=int, default=TUNE_EPISODES,
+                   help=f"tuning episodes of the BlueROV2 constants (default {TUNE_EPISODES})")
+    p.add_argument("--tune-budget", type=int, default=TUNE_BUDGET,
+                   help=f"simulations of each BlueROV2 constant's tuning (default {TUNE_BUDGET})")
     p.add_argument("--threads", type=int, default=1, help="engine threads (default 1)")
     p.add_argument("--quick", action="store_true",
                    help=f"tiny budgets for a smoke test ({', '.join(f'{k}={v}' for k, v in QUICK.items())})")
@@ -302,7 +354,8 @@ def parse_args(argv):
     if args.quick:
         for k, v in QUICK.items():
             setattr(args, k, v)
-    for k in ("episodes", "schedule_episodes", "oracle_budget", "schedule_phases", "threads"):
+    for k in ("episodes", "schedule_episodes", "oracle_budget", "schedule_phases", "threads", "tune_episodes",
+              "tune_budget"):
         if getattr(args, k) < 1:
             p.error(f"--{k.replace('_', '-')} must be >= 1")
     bad = [s for s in args.suites.split(",") if s not in SUITES]
@@ -325,17 +378,14 @@ def main(argv=None) -> int:
     md = ["# Generalisation of the shipped tuners", "",
           f"Made by `python agents/scripts/generalisation.py {' '.join(sys.argv[1:] if argv is None else argv)}` "
           f"({time.perf_counter() - t0:.0f} s). Tuners: "
-          + "; ".join(f"`{t}` ({'K, lambda, Ge, Gu' if k == '4' else 'also k_N, psi_l'}; best constant "
-                      f"{'`' + f['constant'][0] + '`' if f['constant'] else 'none shipped'}, "
-                      f"oracle `{f['oracle'][1]}`, ceiling `{f['schedule'][1]}`)"
+          + "; ".join(f"`{t}` ({'K, lambda, Ge, Gu' if k == '4' else 'also k_N, psi_l'}; oracle `{f['oracle'][1]}`, "
+                      f"ceiling `{f['schedule'][1]}`)"
                       for k, f in fams.items() for t in f["tuners"]) + ".", ""]
     for s, rec in records.items():
-        md += suite_tables(s, rec["episodes"], rec["schedule_episodes"], fams, rec["main"], rec["vs"], rec["ceiling"])
+        md += suite_tables(s, rec["episodes"], rec["schedule_episodes"], rec["families"], rec["main"], rec["vs"],
+                           rec["ceiling"])
     write_atomic(out / "generalisation.md", "\n".join(md))
-    write_json(out / "generalisation.json", jsonable(
-        {s: {k: v for k, v in rec.items() if k != "main"} | {"main": {k: v for k, v in rec["main"].items()
-                                                                     if k != "markdown"}}
-         for s, rec in records.items()}))
+    write_json(out / "generalisation.json", jsonable({s: _record_json(rec) for s, rec in records.items()}))
     if not args.no_plots:
         figures(out, records)
     print("\n".join(md))
