@@ -54,6 +54,7 @@ import numpy as np
 import rovtune as rt
 from rovtune import compare as C
 from rovtune import harness, zoo
+from rovtune.argtypes import positive_int
 from rovtune.outputs import jsonable, write_atomic, write_json
 from rovtune.policies import make_policy
 
@@ -332,19 +333,17 @@ def parse_args(argv):
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--suites", default=",".join(SUITES), help=f"comma-separated subset of {', '.join(SUITES)}")
-    p.add_argument("--episodes", type=int, default=EPISODES, help=f"episodes per suite (default {EPISODES})")
-    p.add_argument("--schedule-episodes", type=int, default=SCHEDULE_EPISODES,
-                   help=f"episodes of the oracle-schedule ceiling table (default {SCHEDULE_EPISODES})")
-    p.add_argument("--oracle-budget", type=int, default=ORACLE_BUDGET,
-                   help=f"oracle simulations per episode (default {ORACLE_BUDGET})")
-    p.add_argument("--schedule-phases", type=int, default=10, help="oracle-schedule phases (default 10)")
-    p.add_argument("--schedule-budget", type=int, default=None,
+    for flag, default, what in (
+            ("--episodes", EPISODES, "episodes per suite"),
+            ("--schedule-episodes", SCHEDULE_EPISODES, "episodes of the oracle-schedule ceiling table"),
+            ("--oracle-budget", ORACLE_BUDGET, "oracle simulations per episode"),
+            ("--schedule-phases", 10, "oracle-schedule phases"),
+            ("--tune-episodes", TUNE_EPISODES, "tuning episodes of the BlueROV2 constants"),
+            ("--tune-budget", TUNE_BUDGET, "simulations of each BlueROV2 constant's tuning"),
+            ("--threads", 1, "engine threads")):
+        p.add_argument(flag, type=positive_int, default=default, help=f"{what} (default {default})")
+    p.add_argument("--schedule-budget", type=positive_int, default=None,
                    help="oracle-schedule simulations per episode (default: the policy's own, 801)")
-    p.add_argument("--tune-episodes", type=int, default=TUNE_EPISODES,
-                   help=f"tuning episodes of the BlueROV2 constants (default {TUNE_EPISODES})")
-    p.add_argument("--tune-budget", type=int, default=TUNE_BUDGET,
-                   help=f"simulations of each BlueROV2 constant's tuning (default {TUNE_BUDGET})")
-    p.add_argument("--threads", type=int, default=1, help="engine threads (default 1)")
     p.add_argument("--quick", action="store_true",
                    help=f"tiny budgets for a smoke test ({', '.join(f'{k}={v}' for k, v in QUICK.items())})")
     p.add_argument("--resume", action="store_true", help="keep the finished episodes of an earlier run in --out")
@@ -354,10 +353,6 @@ def parse_args(argv):
     if args.quick:
         for k, v in QUICK.items():
             setattr(args, k, v)
-    for k in ("episodes", "schedule_episodes", "oracle_budget", "schedule_phases", "threads", "tune_episodes",
-              "tune_budget"):
-        if getattr(args, k) < 1:
-            p.error(f"--{k.replace('_', '-')} must be >= 1")
     bad = [s for s in args.suites.split(",") if s not in SUITES]
     if bad:
         p.error(f"unknown suite(s) {', '.join(bad)}; choose from {', '.join(SUITES)}")
