@@ -15,7 +15,7 @@ Per suite ``S`` (everything through rovtune's own API; nothing is computed twice
 2. The same episodes paired against each tuner's best constant and against its oracle
    (``rovtune.compare.compare_results`` with another ``reference``).
 3. ``oracle-schedule`` (``oracle-schedule-ext``) evaluated with ``rovtune.harness.evaluate``
-   on the first ``--schedule-episodes`` episodes only (about 0.4 s of CPU per episode);
+   on the first ``--schedule-episodes`` episodes only (by far the costliest policy);
    episode ``i`` has the seed ``base_seed + i`` whatever the episode count, so the other
    policies' rows of those episodes are the first rows of step 1 and the ceiling table pairs
    them exactly: ``OUT/S/schedule/``.
@@ -71,7 +71,7 @@ BLUEROV2 = {
 #: overrides above and seeds of its own (disjoint from ``bluerov2``'s).
 BLUEROV2_TRAIN = {**BLUEROV2, "name": "bluerov2-train", "base_seed": 31000000,
                   "description": "train ranges with the BlueROV2 Heavy (tuning seeds)"}
-#: Defaults sized for at most 15 minutes on one core (measured: see docs/harness.md).
+#: Defaults sized for at most 15 minutes on one core (measured: docs/harness.md, "Generalisation tables").
 EPISODES, SCHEDULE_EPISODES, ORACLE_BUDGET = 500, 100, 100
 #: ``rovtune tune`` of the BlueROV2 constants: CMA-ES (population 8) on this many tuning episodes,
 #: the paper's settings plus 24 generations.
@@ -201,8 +201,8 @@ def suite_tables(name: str, n: int, m: int, fams: dict, main: dict, vs: dict, ce
                    f"{'-' if lab == 'paper' else _ci(r)} | {vs_const} | {vs_orc} | {gap} | "
                    f"{_f(100 * r['success_rate'], '.1f')} % | {_f(100 * r[C.CERTIFIED], '.1f')} % |")
     scheds = [f["schedule"][0] for f in fams.values()]
-    out += ["", f"Ceiling: the first {m} episodes, with the oracle schedule (fewer episodes: it costs about "
-            "0.4 s of CPU per episode); the other policies' rows of those episodes are those of the table above.", "",
+    out += ["", f"Ceiling: the first {m} episodes, with the oracle schedule (fewer episodes: it is by far the "
+            "costliest row); the other policies' rows of those episodes are those of the table above.", "",
             "| policy | mean | IQM | vs paper [95% CI] | " + " | ".join(f"vs {sl} [95% CI]" for sl in scheds)
             + " | success | certified |",
             "|---|---:|---:|---:|" + "---:|" * len(scheds) + "---:|---:|"]
