@@ -66,7 +66,11 @@ def test_tables_have_every_policy_and_column(run, script):
     assert set(main) - {"header"} >= {"paper", "optimized", "optimized-bluerov2", "oracle", *tuners}
     ceiling = _table(md, "| policy | mean | IQM | vs paper [95% CI] | vs oracle-schedule")
     assert "oracle-schedule" in ceiling and set(tuners) <= set(ceiling)
-    assert "`bluerov2`, Per current-speed bin" in md or "`bluerov2`, per path kind" in md
+    kinds = read_episodes(run / "bluerov2" / "compare" / "paper" / "episodes.csv")["path"]
+    present = [k for k in rt.PATH_KINDS if k in set(kinds)]
+    assert len(present) > 1  # the quick run's episodes cover several path kinds
+    per_path = _table(md, "| policy | " + " | ".join(f"{k} (n={int((kinds == k).sum())})" for k in present) + " |")
+    assert set(per_path) - {"header"} == set(main) - {"header"}
     for f in ("generalisation.json", "vs_paper.png", "per_bin.png", "suites/bluerov2.toml"):
         assert (run / f).stat().st_size > 0, f
     suite = rt.Suite.load(str(run / "suites" / "bluerov2.toml"))

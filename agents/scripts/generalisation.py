@@ -42,7 +42,6 @@ Every evaluation folder is resumable (``--resume``).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -211,11 +210,11 @@ def suite_tables(name: str, n: int, m: int, fams: dict, main: dict, vs: dict, ce
         vs_s = " | ".join("-" if lab == sl else _ci(row(ceiling[sl], lab)) for sl in scheds)
         out.append(f"| {lab} | {_f(r['mean'])} | {_f(r['iqm'])} | {'-' if lab == 'paper' else _ci(r)} | {vs_s} | "
                    f"{_f(100 * r['success_rate'], '.1f')} % | {_f(100 * r[C.CERTIFIED], '.1f')} % |")
-    for group, title in (("current_speed", f"Per current-speed bin (`{main['current_column']}`, m/s)"),
-                         ("path_kind", "Per path kind")):
+    for group, title in (("current_speed", f"per current-speed bin (`{main['current_column']}`, m/s)"),
+                         ("path_kind", "per path kind")):
         bins = main["groups"][group]
         if len(bins) > 1:
-            out += ["", *C.bin_table(main, bins, f"`{name}`, {title.lower() if group == 'path_kind' else title}")]
+            out += ["", *C.bin_table(main, bins, f"`{name}`, {title}")]
     return out + [""]
 
 
