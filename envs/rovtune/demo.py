@@ -5,8 +5,10 @@ In order, everything under ``--out`` (default ``results``):
 1. ``reproduce/``: the paper scenario, PID vs hybrid fuzzy P+ID, metrics and figs 2-5;
 2. ``tune/cma``, ``tune/optuna``: fixed fuzzy gains optimised on the ``train`` suite by
    CMA-ES and by Optuna TPE at the same simulation budget (``tune/convergence.png``);
-3. ``train/``: a short PPO run of the online gain tuner (``rovtune train``; skipped with
-   a message when stable-baselines3 is not installed);
+3. ``train/``: a short PPO run of the online gain tuner (``rovtune train`` with the package's
+   ``ppo_demo.yml``, warm-started at step 2's CMA-ES gains, the policy picked on validation
+   episodes of the ``train`` suite; :func:`train_argv`; skipped with a message when
+   stable-baselines3 is not installed);
 4. ``compare/``: ``paper``, ``pid``, ``optimized`` (the CMA-ES gains of step 2),
    ``optimized-tpe``, ``schedule`` (the shipped optimised gain table), ``oracle``
    (per-episode best constant) and the learned tuners (the shipped model(s) under
@@ -32,7 +34,7 @@ from rovtune import tune as T
 from rovtune import zoo
 from rovtune.argtypes import output_dir, positive_int
 from rovtune.harness import load_suite
-from rovtune.outputs import write_atomic, write_json
+from rovtune.outputs import load_json, write_atomic, write_json
 
 # Imported where used, on purpose: rovtune.train (torch and stable-baselines3, the agents
 # extra) only for the training step, rovtune.plots (matplotlib) only for the figures.
@@ -40,7 +42,14 @@ from rovtune.outputs import write_atomic, write_json
 #: Default budgets (measured to fit the 10-minute limit on 2 cores, see docs/harness.md).
 TUNE_BUDGET = 20608  # 128 episodes x (paper + 20 generations of 8)
 TUNE_EPISODES = 128
-TRAIN_TIMESTEPS = 600_000
+TRAIN_TIMESTEPS = 1_843_200  # 72 rollouts of 256 environments x 100 decisions
+#: Hyperparameters of the training step (package data, ``rovtune/data/hyperparams/ppo_demo.yml``).
+TRAIN_HYPERPARAMS = "ppo_demo"
+#: Validation of the training step: every ``TRAIN_VAL_EVERY`` steps on ``TRAIN_VAL_EPISODES``
+#: episodes of the ``train`` suite re-based at ``rovtune train``'s ``--val-seed`` (disjoint from
+#: the training streams and from ``test``).
+TRAIN_VAL_EVERY = 460_800  # every 18 rollouts: four validated policies, the last one included
+TRAIN_VAL_EPISODES = 500
 ORACLE_BUDGET = 100
 
 
@@ -61,8 +70,30 @@ def find_models(root: Path | None = None) -> list[Path]:
     return [found[k] for k in sorted(found)]
 
 
-def _train(out: Path, timesteps: int, threads, progress: bool = True) -> tuple[Path | None, str]:
-    """Run ``rovtune train`` in-process; returns (model folder or None, message)."""
+def train_argv(out: Path, timesteps: int, init_gains: str | os.PathLike | None, *, threads: int | None = None,
+               progress: bool = True, val_episodes: int = TRAIN_VAL_EPISODES) -> list[str]:
+    """The ``rovtune train`` command line of the demo's training step: PPO with
+    :data:`TRAIN_HYPERPARAMS`, seed 0, the policy's initial mean action exactly at
+    ``init_gains`` (a gains JSON such as step 2's, or ``"paper"``), validation every
+    :data:`TRAIN_VAL_EVERY` steps on ``val_episodes`` ``train``-suite episodes (the folder's
+    model is the best validated policy), no evaluation on ``test`` (step 4 does that)."""
+    argv = ["train", "--algo", "ppo", "--seed", "0", "--hyperparams", TRAIN_HYPERPARAMS,
+            "--timesteps", str(timesteps), "--out", str(out), "--suite", "train",
+            "--val-every", str(min(TRAIN_VAL_EVERY, timesteps)), "--val-episodes", str(val_episodes),
+            "--eval-episodes", "0", "--checkpoint-every", "0", "--no-tensorboard"]
+    if init_gains is not None:
+        argv += ["--init-gains", str(init_gains), "--exact-start"]
+    if threads:
+        argv += ["--threads", str(threads)]
+    if not progress:
+        argv.append("--no-progress")
+    return argv
+
+
+def _train(out: Path, timesteps: int, threads, progress: bool = True, *, init_gains=None,
+           val_episodes: int = TRAIN_VAL_EPISODES) -> tuple[Path | None, str]:
+    """Run ``rovtune train`` in-process with :func:`train_argv`; returns (model folder or
+    None, message)."""
     try:
         import rovtune.train as train
     except ImportError as e:
@@ -74,17 +105,16 @@ def _train(out: Path, timesteps: int, threads, progress: bool = True) -> tuple[P
     parser = argparse.ArgumentParser(prog="rovtune")
     sub = parser.add_subparsers(dest="command")
     train.add_parser(sub)
-    argv = ["train", "--algo", "ppo", "--timesteps", str(timesteps), "--out", str(out), "--suite", "train",
-            "--eval-episodes", "0", "--no-tensorboard"]
-    if threads:
-        argv += ["--threads", str(threads)]
-    if not progress:
-        argv.append("--no-progress")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(train_argv(out, timesteps, init_gains, threads=threads, progress=progress,
+                                        val_episodes=val_episodes))
     code = train.run(args)
     if code != 0 or not (out / "model.json").exists():
         return None, f"rovtune train exited with {code}; no model"
-    return out, "trained"
+    log = load_json(out / "train_log.json")
+    val = log.get("validation") or {}
+    return out, (f"trained {log['num_timesteps']} steps in {log['wall_time_s']:.0f} s; the policy of step "
+                 f"{val.get('best_step')} had the best validation mean iae_cross_track, "
+                 f"{val.get('best_iae_cross_track', float('nan')):.3f} on {val_episodes} `train` episodes")
 
 
 def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: int | None = None,
@@ -97,7 +127,7 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
     out.mkdir(parents=True, exist_ok=True)
     tune_budget = tune_budget or (800 if quick else TUNE_BUDGET)
     tune_episodes = tune_episodes or (16 if quick else TUNE_EPISODES)
-    train_timesteps = train_timesteps or (2048 if quick else TRAIN_TIMESTEPS)
+    train_timesteps = train_timesteps or (25_600 if quick else TRAIN_TIMESTEPS)  # quick: one rollout
     oracle_budget = oracle_budget or (9 if quick else ORACLE_BUDGET)
     episodes = episodes or (24 if quick else None)
     validate = 32 if quick else 256
@@ -128,12 +158,13 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
                       title="offline tuning of constant K, lambda, Ge, Gu: equal budget")
     timings["tune"] = time.perf_counter() - t0
 
-    _say(f"\n== 3/4 train: a short PPO run ({train_timesteps} steps)")
+    _say(f"\n== 3/4 train: a short PPO run ({train_timesteps} steps), warm-started at the CMA-ES gains")
     t0 = time.perf_counter()
     if skip_train:
         trained, msg = None, "skipped (--skip-train)"
     else:
-        trained, msg = _train(out / "train", train_timesteps, threads, progress)
+        trained, msg = _train(out / "train", train_timesteps, threads, progress, init_gains=recs["cma"]["file"],
+                              val_episodes=validate if quick else TRAIN_VAL_EPISODES)
     _say(f"train: {msg}")
     timings["train"] = time.perf_counter() - t0
 

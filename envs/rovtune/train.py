@@ -165,6 +165,9 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init-gains", default=None, metavar="paper|JSON",
                         help="PPO only: start the policy's mean action at these gains ('paper' or a "
                         "gains JSON with 'gain_vector', e.g. from rovtune tune)")
+    parser.add_argument("--exact-start", action="store_true",
+                        help="with --init-gains: also zero the action layer's weights, so that the "
+                        "initial policy's mean action is exactly the warm start on every observation")
     parser.add_argument("--threads", type=positive_int, default=None, help="engine worker threads (default: all cores)")
     parser.add_argument("--torch-threads", type=positive_int, default=1, help="torch CPU threads (default: 1)")
     parser.add_argument("--checkpoint-every", type=non_negative_int, default=100000,
@@ -223,6 +226,9 @@ def run(args: argparse.Namespace) -> int:
 
     from rovtune.sb3 import RovtuneVecEnv
 
+    exact_start = bool(getattr(args, "exact_start", False))
+    if exact_start and not (args.init_gains and not args.resume):
+        raise rovtune.ConfigError("exact_start: needs --init-gains (and no --resume)")
     torch.set_num_threads(max(1, int(args.torch_threads)))
     section, source = load_hyperparams(args.algo, args.hyperparams)
     print(f"rovtune train: hyperparameters from {source}")
@@ -271,7 +277,8 @@ def run(args: argparse.Namespace) -> int:
         yaml.safe_dump(config, f, sort_keys=False)
     (out / "command.txt").write_text(config["command"] + "\n")
 
-    env: Any = venv
+    timed = TimedVecEnv(venv)
+    env: Any = timed
     algo_cls = _algo_class(args.algo)
     tb_dir = None
     if not args.no_tensorboard and importlib.util.find_spec("tensorboard") is not None:
@@ -283,7 +290,7 @@ def run(args: argparse.Namespace) -> int:
                 stats = model_io.load_normalization(checkpoint)
                 if stats is None:
                     raise rovtune.ConfigError(f"resume: no {model_io.NORM_FILE} in {str(checkpoint)!r}")
-                env = VecNormalize(venv, **norm_kwargs)
+                env = VecNormalize(timed, **norm_kwargs)
                 model_io.restore_vecnormalize(env, stats)
                 env.training = True
             model = algo_cls(policy, env, seed=args.seed, verbose=args.verbose, device="cpu",
@@ -305,7 +312,7 @@ def run(args: argparse.Namespace) -> int:
 
                 warnings.warn(f"loading pickled statistics {stats} (trusted)", model_io.TrustedModelWarning,
                               stacklevel=2)
-                env = VecNormalize.load(str(stats), venv)
+                env = VecNormalize.load(str(stats), timed)
                 env.training = True
             import warnings
 
@@ -318,15 +325,15 @@ def run(args: argparse.Namespace) -> int:
         model.set_random_seed(args.seed + model.num_timesteps)
     else:
         if norm_kwargs is not None:
-            env = VecNormalize(venv, **norm_kwargs)
+            env = VecNormalize(timed, **norm_kwargs)
         model = algo_cls(policy, env, seed=args.seed, verbose=args.verbose, device="cpu",
                          tensorboard_log=tb_dir, **algo_kwargs)
         if args.init_gains:
             gains = read_gains(args.init_gains)
             action = actions_for_gains(venv.engine, gains)
-            init_policy_mean(model, action)
+            init_policy_mean(model, action, exact=exact_start)
             config["init_gains"] = {"source": args.init_gains, "gains": gains.tolist(),
-                                    "action": action.tolist()}
+                                    "action": action.tolist(), "exact": exact_start}
             with open(out / "config.yaml", "w") as f:
                 yaml.safe_dump(config, f, sort_keys=False)
     # Training episodes: streams suite.base_seed + seed * num_envs + i (disjoint from the
@@ -336,7 +343,8 @@ def run(args: argparse.Namespace) -> int:
 
     start_steps = model.num_timesteps
     metrics_callback = EpisodeMetricsCallback()
-    callbacks: list[Any] = [metrics_callback]
+    phase_timer = PhaseTimerCallback()
+    callbacks: list[Any] = [phase_timer, metrics_callback]
     validation = None
     if args.val_every > 0:
         val_suite = suite.with_overrides({"base_seed": int(args.val_seed), "episodes": int(args.val_episodes)})
@@ -361,6 +369,7 @@ def run(args: argparse.Namespace) -> int:
     )
     train_time = time.perf_counter() - t0
     trained_steps = int(model.num_timesteps)
+    validation_in_learn = validation.time if validation is not None else 0.0
     if validation is not None:
         validation.validate(model)  # the final policy competes too
     norm_env = env if isinstance(env, VecNormalize) else None
@@ -381,6 +390,10 @@ def run(args: argparse.Namespace) -> int:
         "num_envs": num_envs,
         "torch_threads": int(args.torch_threads),
         "engine_threads": venv.engine.threads,
+        "time_shares": time_shares(train_time, engine=venv.engine_time, vecenv=timed.time,
+                                   rollout=phase_timer.rollout_time,
+                                   validation=validation_in_learn,
+                                   steps=trained_steps - int(start_steps)),
         "learning_curve": metrics_callback.history,
     }
     if validation is not None:
@@ -397,8 +410,11 @@ def run(args: argparse.Namespace) -> int:
                                   "time_s": time.perf_counter() - t1})
         _print_eval(log["final_eval"])
     write_json(out / "train_log.json", jsonable(log))
+    shares = log["time_shares"].get("fractions", {})
     print(f"rovtune train: {log['num_timesteps']} steps in {train_time:.1f} s "
-          f"(engine {100 * log['env_time_fraction']:.1f}% of it); output in {out}")
+          f"(engine {100 * log['env_time_fraction']:.1f}% of it, VecEnv {100 * shares.get('vecenv', 0):.1f}%, "
+          f"SB3 rollout {100 * shares.get('rollout_sb3', 0):.1f}%, update {100 * shares.get('update', 0):.1f}%); "
+          f"output in {out}")
     return 0
 
 
@@ -570,8 +586,11 @@ def actions_for_gains(engine: rovtune.Engine, gains: np.ndarray) -> np.ndarray:
     return action.astype(np.float32)
 
 
-def init_policy_mean(model: Any, action: np.ndarray) -> None:
-    """Set the bias of a PPO policy's action layer so that its initial mean is ``action``."""
+def init_policy_mean(model: Any, action: np.ndarray, *, exact: bool = False) -> None:
+    """Set the bias of a PPO policy's action layer so that its initial mean is ``action``
+    (give or take the layer's small initial weights, times the hidden features); with
+    ``exact``, also zero those weights: the initial mean is then ``action`` for every
+    observation."""
     import torch
 
     net = getattr(getattr(model, "policy", None), "action_net", None)
@@ -579,6 +598,79 @@ def init_policy_mean(model: Any, action: np.ndarray) -> None:
         raise rovtune.ConfigError("init_gains: only PPO's Gaussian MlpPolicy supports a warm start")
     with torch.no_grad():
         net.bias.copy_(torch.as_tensor(action, dtype=net.bias.dtype))
+        if exact:
+            net.weight.zero_()
+
+
+def TimedVecEnv(venv: Any) -> Any:  # noqa: N802 - factory named like the class it builds
+    """``venv`` wrapped in an SB3 ``VecEnvWrapper`` that only adds up the wall time spent in
+    its ``reset`` and ``step_wait`` (``.time``, seconds; ``.calls``, steps): the time inside
+    the vectorised environment, Python bookkeeping included, as opposed to SB3's own work."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class _Timed(VecEnvWrapper):
+        def __init__(self) -> None:
+            super().__init__(venv)
+            self.time = 0.0
+            self.calls = 0
+
+        def reset(self) -> Any:
+            t0 = time.perf_counter()
+            obs = self.venv.reset()
+            self.reset_infos = self.venv.reset_infos
+            self.time += time.perf_counter() - t0
+            return obs
+
+        def step_wait(self) -> Any:
+            t0 = time.perf_counter()
+            result = self.venv.step_wait()
+            self.time += time.perf_counter() - t0
+            self.calls += 1
+            return result
+
+    return _Timed()
+
+
+def PhaseTimerCallback() -> Any:  # noqa: N802 - factory named like the class it builds
+    """An SB3 callback adding up the wall time of the rollout phases (``.rollout_time``,
+    from ``on_rollout_start`` to ``on_rollout_end``: environment steps, policy forward
+    passes, buffer and callbacks); the rest of ``learn`` is the update phase."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _PhaseTimer(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.rollout_time = 0.0
+            self.rollouts = 0
+            self._t0 = 0.0
+
+        def _on_rollout_start(self) -> None:
+            self._t0 = time.perf_counter()
+
+        def _on_rollout_end(self) -> None:
+            self.rollout_time += time.perf_counter() - self._t0
+            self.rollouts += 1
+
+        def _on_step(self) -> bool:
+            return True
+
+    return _PhaseTimer()
+
+
+def time_shares(wall: float, *, engine: float, vecenv: float, rollout: float, validation: float,
+                steps: int) -> dict[str, Any]:
+    """Where the training wall time went (seconds and fractions of ``wall``): inside the
+    engine, inside the VecEnv (engine plus its Python bookkeeping), the rest of the rollout
+    phase (SB3's policy forward passes, normalisation, buffer, callbacks; validation taken
+    out), the update phase (gradient steps) and validation; plus decisions per second."""
+    if wall <= 0:
+        return {}
+    collect = rollout - validation
+    shares = {"engine": engine, "vecenv": vecenv, "rollout_sb3": collect - vecenv,
+              "update": wall - rollout, "validation": validation}
+    return {"seconds": shares, "fractions": {k: v / wall for k, v in shares.items()},
+            "decisions_per_s": steps / wall,
+            "decisions_per_s_collecting": steps / collect if collect > 0 else None}
 
 
 def SafeCheckpointCallback(every_calls: int, folder: Path, algo: str) -> Any:  # noqa: N802
