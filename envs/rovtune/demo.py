@@ -76,15 +76,17 @@ def train_argv(out: Path, timesteps: int, init_gains: str | os.PathLike | None, 
     :data:`TRAIN_HYPERPARAMS`, seed 0, the policy's initial mean action exactly at
     ``init_gains`` (a gains JSON such as step 2's, or ``"paper"``), validation every
     :data:`TRAIN_VAL_EVERY` steps on ``val_episodes`` ``train``-suite episodes (the folder's
-    model is the best validated policy), no evaluation on ``test`` (step 4 does that)."""
+    model is the best validated policy), the engine on one thread unless ``threads`` is given,
+    torch on one, no evaluation on ``test`` (step 4 does that)."""
     argv = ["train", "--algo", "ppo", "--seed", "0", "--hyperparams", TRAIN_HYPERPARAMS,
             "--timesteps", str(timesteps), "--out", str(out), "--suite", "train",
             "--val-every", str(min(TRAIN_VAL_EVERY, timesteps)), "--val-episodes", str(val_episodes),
             "--eval-episodes", "0", "--checkpoint-every", "0", "--no-tensorboard"]
     if init_gains is not None:
         argv += ["--init-gains", str(init_gains), "--exact-start"]
-    if threads:
-        argv += ["--threads", str(threads)]
+    # one engine thread unless asked: the rollout waits on SB3 and single-threaded torch anyway,
+    # and on a busy 2-core machine a second engine thread costs more than it saves (docs/agents.md)
+    argv += ["--threads", str(threads or 1), "--torch-threads", "1"]
     if not progress:
         argv.append("--no-progress")
     return argv
@@ -222,7 +224,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--oracle-budget", type=positive_int, default=None,
                    help=f"oracle simulations per episode (default {ORACLE_BUDGET})")
     p.add_argument("--skip-train", action="store_true", help="no training run")
-    p.add_argument("--threads", type=positive_int, default=None, help="engine threads (default: all cores)")
+    p.add_argument("--threads", type=positive_int, default=None, help="engine threads (default: all cores; the training step: 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
     return p
