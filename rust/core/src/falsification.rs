@@ -6,8 +6,8 @@
 //! A case is one gain vector on one scenario: gains log-uniform over the default gain ranges
 //! (`lambda`, `psi_l` uniform), a straight line or a circle of radius 10-40 m (random
 //! direction), `u_cmd` uniform in 1-2 m/s, no current, no random force, the paper's force off
-//! or on, a start at rest 2 m to the side of the path with the path heading, anti-windup on,
-//! 100 s. Outcome: `Diverges` if the episode ends early (corridor of 50 m or a non-finite
+//! or on, a start at rest with the lateral offset and heading error uniform in a start box
+//! (the certificate's, [`crate::loop_certificate::StartRegion`]), anti-windup on, 100 s. Outcome: `Diverges` if the episode ends early (corridor of 50 m or a non-finite
 //! state), `Oscillates` if `|l_n|` exceeds 1 m at any sample of the last 30 s (sampled every
 //! 0.2 s), else `Settles`.
 
@@ -17,6 +17,7 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use crate::control::*;
 use crate::engine::{Autoreset, Input, Outputs, OBS_DIM};
 use crate::kernel::{END_CORRIDOR, END_NON_FINITE};
+use crate::loop_certificate::StartRegion;
 use crate::{Engine, EngineConfig, Real, Result, Suite};
 
 /// Path family of a falsification set.
@@ -54,15 +55,18 @@ pub struct Case {
     pub outcome: Outcome,
 }
 
-/// The suite of a falsification set.
-pub fn suite(family: Family, paper_force: bool) -> Result<Suite> {
+/// The suite of a falsification set: starts uniform in the box `start`.
+pub fn suite(family: Family, paper_force: bool, start: &StartRegion) -> Result<Suite> {
     let (kind, size) = match family {
         Family::Line => ("line", "30.0"),
         Family::Circle => ("circle", "[10.0, 40.0]"),
     };
     let pf = if paper_force { 1.0 } else { 0.0 };
+    let (lat, hdg) = (start.lateral, start.heading.to_degrees());
     let text = format!(
-        "name = \"falsify_{kind}\"\nepisodes = 1\nbase_seed = 0\nvehicle = \"remus100\"\nduration = 100.0\ncontrol_period = 0.1\nsubsteps = 1\npaper_mode = false\ncorridor = 50.0\n\n[path]\nkinds = [\"{kind}\"]\nsize = {size}\ndirection = \"random\"\n\n[speed]\nu_cmd = [1.0, 2.0]\nk_u = 5.0\nstep_probability = 0.0\nstep_time = [50.0, 50.0]\nu_cmd_after = 1.5\n\n[current]\nspeed = 0.0\ndirection_deg = 0.0\nmu = 0.0\nsigma_speed = 0.0\nsigma_direction = 0.0\nmax_speed = 0.0\n\n[start]\nalong_offset = 0.0\nlateral_offset = 2.0\nheading_error_deg = 0.0\n\n[disturbance]\npaper_force = {pf}\nrandom_force = 0.0\n"
+        "name = \"falsify_{kind}\"\nepisodes = 1\nbase_seed = 0\nvehicle = \"remus100\"\nduration = 100.0\ncontrol_period = 0.1\nsubsteps = 1\npaper_mode = false\ncorridor = 50.0\n\n[path]\nkinds = [\"{kind}\"]\nsize = {size}\ndirection = \"random\"\n\n[speed]\nu_cmd = [1.0, 2.0]\nk_u = 5.0\nstep_probability = 0.0\nstep_time = [50.0, 50.0]\nu_cmd_after = 1.5\n\n[current]\nspeed = 0.0\ndirection_deg = 0.0\nmu = 0.0\nsigma_speed = 0.0\nsigma_direction = 0.0\nmax_speed = 0.0\n\n[start]\nalong_offset = 0.0\nlateral_offset = [{:?}, {lat:?}]\nheading_error_deg = [{:?}, {hdg:?}]\n\n[disturbance]\npaper_force = {pf}\nrandom_force = 0.0\n",
+        -lat,
+        -hdg
     );
     Suite::from_toml(&text, "<falsification>", None)
 }
@@ -82,12 +86,12 @@ pub fn random_gains(n: usize, seed: u64) -> Vec<[Real; NUM_GAINS]> {
         .collect()
 }
 
-/// Simulate `n` cases of stream `seed` (gains and scenarios both from `seed`; env `i` uses
-/// scenario seed `seed * 1_000_003 + i`).
-pub fn run(family: Family, paper_force: bool, n: usize, seed: u64, threads: Option<usize>) -> Result<Vec<Case>> {
+/// Simulate `n` cases of stream `seed` from the start box `start` (gains and scenarios both
+/// from `seed`; env `i` uses scenario seed `seed * 1_000_003 + i`).
+pub fn run(family: Family, paper_force: bool, start: &StartRegion, n: usize, seed: u64, threads: Option<usize>) -> Result<Vec<Case>> {
     let gains = random_gains(n, seed);
     let cfg = EngineConfig { threads, decision_periods: 2, action_mode: ActionMode::Extended, autoreset: Autoreset::Disabled, ..Default::default() };
-    let mut e = Engine::new(suite(family, paper_force)?, n, cfg)?;
+    let mut e = Engine::new(suite(family, paper_force, start)?, n, cfg)?;
     let seeds: Vec<u64> = (0..n as u64).map(|i| seed.wrapping_mul(1_000_003).wrapping_add(i)).collect();
     let mut obs = vec![0f32; n * OBS_DIM];
     e.reset(Some(&seeds), None, &mut obs)?;
@@ -146,6 +150,14 @@ impl Confusion {
             c.counts[certified(k) as usize][o] += 1;
         }
         c
+    }
+    /// Add the counts of `other`.
+    pub fn add(&mut self, other: &Confusion) {
+        for k in 0..2 {
+            for o in 0..3 {
+                self.counts[k][o] += other.counts[k][o];
+            }
+        }
     }
     /// Certified cases.
     pub fn certified(&self) -> usize {

@@ -1,0 +1,182 @@
+//! A certificate for the whole sampled path-following loop (docs/stability.md, "The loop
+//! certificate"): approach-angle guidance, Serret-Frenet cross-track kinematics, virtual
+//! target, vehicle sway-yaw dynamics linearised about the path at speed `u0` and curvature
+//! `kappa` and sampled with a zero-order hold, the discrete heading controller as the engine
+//! runs it, and three nonlinear channels: the guidance sigmoid, the fuzzy P term and the rudder
+//! saturation ([`plant`]).
+//!
+//! The claim is ultimate boundedness, not convergence: every channel is written
+//! `phi(y) = c y + p`, `|p| <= r |y| + omega` on a region `|y| <= Y` ([`sector`]); the loop
+//! closed at the centre slopes `c` is Schur, and its peak-to-peak gains ([`peak`]) give, by the
+//! l-infinity small-gain theorem, componentwise bounds of the channel inputs. If those bounds,
+//! for every start in the start box and every disturbance within the force bound, stay inside
+//! `Y`, the trajectory never leaves the region where the descriptions hold (an invariant-set
+//! argument); the same bounds, applied from a sequence of later times on, bound the cross-track
+//! error after the settling time.
+
+// NaN must fail every check: negated comparisons are deliberate.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+pub mod peak;
+pub mod plant;
+pub mod search;
+pub mod sector;
+
+use crate::control::*;
+use crate::vehicle::Vehicle;
+use crate::Real;
+
+pub use plant::{loop_model, spectral_radius, steady_turn, transform, LoopModel};
+
+/// The box of start errors the certificate covers: the vehicle starts on the linearised
+/// loop's state with `|l_n| <= lateral`, `|theta| <= heading`, sway, yaw rate, along-track
+/// error and integral at 0 and the engine's first-sample rule `e_dot = 0`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StartRegion {
+    /// Largest start cross-track error (m).
+    pub lateral: Real,
+    /// Largest start heading error relative to the path tangent (rad).
+    pub heading: Real,
+}
+
+/// The default start box (docs/stability.md).
+pub const DEFAULT_START: StartRegion = StartRegion { lateral: 0.2, heading: 0.02 };
+/// Default settling time (s) after which the cross-track bound must hold.
+pub const DEFAULT_SETTLE_TIME: Real = 70.0;
+/// Default cross-track bound after the settling time (m).
+pub const DEFAULT_SETTLE_BOUND: Real = 0.5;
+
+/// What the certificate covers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Envelope {
+    /// Control period `T` (s).
+    pub control_period: Real,
+    /// Forward speed range `[lo, hi]` (m/s): checked at `lo`, the midpoint and `hi`.
+    pub speed: [Real; 2],
+    /// Path curvature magnitude range `[lo, hi]` (1/m): checked at `lo`, the midpoint and `hi`
+    /// (the model is mirror-symmetric, so the sign of the curvature does not matter).
+    pub curvature: [Real; 2],
+    /// The box of start errors.
+    pub start: StartRegion,
+    /// Scale of the paper's disturbance (docs/model.md section 3: sway force
+    /// `3 sin(0.1 t + 1)` N, yaw moment `sin(0.15 t)` N m, surge force not modelled), 0 for
+    /// none; the certificate holds for exactly that disturbance.
+    pub paper_force: Real,
+    /// Time (s) from which the cross-track bound must hold.
+    pub settle_time: Real,
+    /// Bound of `|l_n|` from `settle_time` on (m).
+    pub settle_bound: Real,
+}
+
+impl Envelope {
+    /// A single operating point: period `t`, speed `u0`, curvature `kappa`, the default start
+    /// box, the paper's disturbance at scale 1, the default settling time and bound.
+    pub fn point(t: Real, u0: Real, kappa: Real) -> Envelope {
+        Envelope { control_period: t, speed: [u0, u0], curvature: [kappa.abs(), kappa.abs()], start: DEFAULT_START, paper_force: 1.0, settle_time: DEFAULT_SETTLE_TIME, settle_bound: DEFAULT_SETTLE_BOUND }
+    }
+}
+
+/// Why a loop is not certified (or that it is).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    /// Certified at every checked operating point.
+    Certified,
+    /// Invalid input (non-finite or out-of-domain gains, envelope or vehicle values).
+    InvalidInput(&'static str),
+    /// No steady turn at this speed and curvature within the rudder limit.
+    NoEquilibrium {
+        /// Speed (m/s).
+        u0: Real,
+        /// Curvature (1/m).
+        kappa: Real,
+    },
+    /// No centre slopes found for which the start box's trajectories provably stay in a
+    /// region where the channel descriptions hold.
+    Unbounded {
+        /// Speed (m/s).
+        u0: Real,
+        /// Curvature (1/m).
+        kappa: Real,
+    },
+    /// Bounded, but the best cross-track bound after the settling time exceeds the bound.
+    NotSettled {
+        /// Speed (m/s).
+        u0: Real,
+        /// Curvature (1/m).
+        kappa: Real,
+        /// The best bound found (m).
+        bound: Real,
+    },
+}
+
+impl Verdict {
+    /// Whether this verdict is [`Verdict::Certified`].
+    pub fn is_certified(&self) -> bool {
+        matches!(self, Verdict::Certified)
+    }
+}
+
+/// Whether the loop with `gains` (fuzzy or PID controller) is certified on `env` for
+/// `vehicle`. The result depends on the vehicle, the nine gains, the controller and every
+/// field of `env` (for the engine: control period, speed, curvature range, paper-force scale).
+pub fn loop_certified(vehicle: &Vehicle, gains: &[Real; NUM_GAINS], controller: Controller, env: &Envelope) -> bool {
+    loop_verdict(vehicle, gains, controller, env).is_certified()
+}
+
+/// [`loop_certified`] with the reason of a refusal.
+pub fn loop_verdict(vehicle: &Vehicle, gains: &[Real; NUM_GAINS], controller: Controller, env: &Envelope) -> Verdict {
+    if let Some(why) = check_inputs(gains, controller, env) {
+        return Verdict::InvalidInput(why);
+    }
+    let pts = |r: [Real; 2]| if r[1] > r[0] { vec![r[0], 0.5 * (r[0] + r[1]), r[1]] } else { vec![r[0]] };
+    for &u0 in &pts(env.speed) {
+        for &kappa in &pts(env.curvature) {
+            let v = search::point_verdict(vehicle, gains, controller, env, u0, kappa);
+            if !v.is_certified() {
+                return v;
+            }
+        }
+    }
+    Verdict::Certified
+}
+
+fn check_inputs(g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope) -> Option<&'static str> {
+    if g.iter().any(|x| !x.is_finite()) {
+        return Some("gains must be finite");
+    }
+    if controller == Controller::Fuzzy && !(g[G_K] > 0.0 && g[G_GE] > 0.0 && g[G_GU] > 0.0 && (0.0..=1.0).contains(&g[G_LAM])) {
+        return Some("fuzzy gains need K, Ge, Gu > 0 and lambda in [0, 1]");
+    }
+    if [G_KP, G_KI, G_KD, G_KN, G_PSIL].iter().any(|&i| g[i] < 0.0) {
+        return Some("Kp, KI, KD, k_N, psi_l must be >= 0");
+    }
+    let t = env.control_period;
+    if !(t.is_finite() && t > 0.0 && t <= 10.0) {
+        return Some("control_period must be in (0, 10] s");
+    }
+    let [u0, u1] = env.speed;
+    if !(u0.is_finite() && u1.is_finite() && u0 > 0.0 && u0 <= u1) {
+        return Some("speed range must be finite with 0 < lo <= hi");
+    }
+    let [k0, k1] = env.curvature;
+    if !(k0.is_finite() && k1.is_finite() && k0 >= 0.0 && k0 <= k1) {
+        return Some("curvature range must be finite with 0 <= lo <= hi");
+    }
+    let s = env.start;
+    if !(s.lateral.is_finite() && s.heading.is_finite() && s.lateral >= 0.0 && s.heading >= 0.0) {
+        return Some("start region bounds must be finite and >= 0");
+    }
+    if !(env.paper_force.is_finite() && env.paper_force >= 0.0) {
+        return Some("paper_force must be finite and >= 0");
+    }
+    if !(env.settle_time.is_finite() && env.settle_time >= 0.0 && env.settle_time <= 1e4) {
+        return Some("settle_time must be in [0, 1e4] s");
+    }
+    if !(env.settle_bound > 0.0) {
+        return Some("settle_bound must be > 0");
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests;
