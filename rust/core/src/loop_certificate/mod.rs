@@ -28,9 +28,10 @@ use crate::Real;
 
 pub use plant::{loop_model, spectral_radius, steady_turn, transform, LoopModel};
 
-/// The box of start errors the certificate covers: the vehicle starts on the linearised
-/// loop's state with `|l_n| <= lateral`, `|theta| <= heading`, sway, yaw rate, along-track
-/// error and integral at 0 and the engine's first-sample rule `e_dot = 0`.
+/// The box of start errors the certificate covers: `|l_n| <= lateral`, `|theta| <= heading`,
+/// sway, yaw rate, along-track error and integral at 0 (absolute values: on a circle the
+/// offset from the steady turn is part of the start) and the engine's first-sample rule
+/// `e_dot = 0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StartRegion {
     /// Largest start cross-track error (m).

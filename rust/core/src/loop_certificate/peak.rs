@@ -18,7 +18,7 @@ use crate::Real;
 /// Columns propagated together: channel remainders, start directions.
 const NCOL: usize = NW + NS;
 /// Start directions: unit lateral error, unit heading error, unit guidance remainder, the
-/// transient of the paper's disturbance at unit scale.
+/// transient of the paper's disturbance plus the start's offset from the steady turn.
 pub const NS: usize = 4;
 /// The paper's disturbance (docs/model.md section 3) in the loop's disturbance inputs:
 /// `(input, amplitude, angular frequency, phase)`: sway force `3 sin(0.1 t + 1)` N, yaw moment
@@ -40,8 +40,8 @@ pub struct Response {
     pub forced: [Real; NW],
     /// `start[l][i]`: peak from step `l * lag` on of channel input `i` over the box of start
     /// errors `|l_n| <= lateral`, `|theta| <= heading` (`[i][0]`), of the response to a
-    /// unit start remainder of the guidance channel (`[i][1]`) and of the transient of the
-    /// paper's disturbance (`[i][2]`).
+    /// unit start remainder of the guidance channel (`[i][1]`) and of the fourth start
+    /// direction (`[i][2]`: the disturbance transient plus the offset from the steady turn).
     pub start: Vec<[[Real; 3]; NW]>,
     /// The lag of `n_tail` and the spacing of the levels of `start` (steps).
     pub lag: usize,

@@ -49,6 +49,9 @@ pub struct LoopModel {
     pub e: Ex,
     /// Steady rudder of the turn (yaw input units).
     pub d0: Real,
+    /// The loop state of a start at rest on the path with zero integral, relative to the
+    /// steady turn: `[-v0, -r0, 0, 0, 0, -z0, 0]`.
+    pub rest: SVector<Real, NX>,
 }
 
 /// Sway-yaw forces `[Y, N]` (without the mass matrix) at surge speed `u`.
@@ -133,7 +136,7 @@ pub(crate) fn continuous_plant(veh: &Vehicle, u0: Real, kappa: Real) -> Option<(
 /// The discrete open loop at `(u0, kappa)` with control period `t`, or `None` without a
 /// steady turn inside the rudder limit.
 pub fn loop_model(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, t: Real, u0: Real, kappa: Real) -> Option<LoopModel> {
-    let (_, _, d0) = steady_turn(veh, u0, kappa)?;
+    let (v0, r0, d0) = steady_turn(veh, u0, kappa)?;
     if d0.abs() >= veh.yaw_input_limit {
         return None;
     }
@@ -190,7 +193,14 @@ pub fn loop_model(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, 
     }
     d[(2, 0)] = -s * ki * t;
     d[(2, 1)] = -s;
-    Some(LoopModel { a, b, c, d, e, d0 })
+    // the steady turn's integral: o0 = KI z0 - KD r0 = sign d0
+    let mut rest = SVector::<Real, NX>::zeros();
+    rest[0] = -v0;
+    rest[1] = -r0;
+    if ki > 0.0 {
+        rest[5] = -(s * d0 + kd * r0) / ki;
+    }
+    Some(LoopModel { a, b, c, d, e, d0, rest })
 }
 
 /// The loop closed with the channel slopes `k` (`w = -k y - p`): `(A1, B1, C1, D1)` with

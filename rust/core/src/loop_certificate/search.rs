@@ -7,7 +7,8 @@
 //! trajectory has stayed in the region (D strictly lower triangular, so the channels at one
 //! sample are resolved in order),
 //! `|y_i| <= g_i = S_i + F_i + sum_j N_ij (omega_j + r_j Y_j)`, `S` the peak of the start
-//! response, `F` that of the exact response to the paper's disturbance. `g < Y` componentwise therefore proves that the trajectory never leaves
+//! response (with the start at rest relative to the steady turn), `F` that of the exact
+//! response to the paper's disturbance. `g < Y` componentwise therefore proves that the trajectory never leaves
 //! the region. From step `l L` on, lags below `L` see only samples from `(l - 1) L` on, so
 //! `Z_l = S^(l) + F^(l) + N omega + N_tail(L) R Y + (N - N_tail(L)) R Z_(l-1)`, `Z_0 = Y`, bounds the channel
 //! inputs from step `l L` on; `Z` of the lateral channel at the settling time must be below the
@@ -114,7 +115,7 @@ fn centre_verdict(m: &super::LoopModel, sh: &[Shape; NW], c: &[Real; NW], env: &
     x0[(X_EPREV, 1)] = -1.0;
     x0[(X_EPREV, 2)] = -1.0;
     let Some((forced, x_ss)) = paper_force_response(&a1, &c1, &m.e, env.control_period) else { return Try::NotSchur };
-    x0.set_column(3, &x_ss);
+    x0.set_column(3, &(x_ss * env.paper_force + m.rest));
     let Some(resp) = response(&a1, &b1, &c1, &d1, forced, &x0, [env.start.lateral, env.start.heading], lag, LEVELS) else { return Try::NotSchur };
     region_and_settle(&resp, sh, c, env)
 }
@@ -127,7 +128,7 @@ fn peak_bound(resp: &Response, d: &Desc, y: &[Real; NW], env: &Envelope, level: 
     let xp = d[0].0 * env.start.lateral + d[0].1; // start remainder of the guidance channel
     let s = &resp.start[level];
     std::array::from_fn(|i| {
-        let mut v = s[i][0] + s[i][1] * xp + env.paper_force * (resp.forced[i] + s[i][2]);
+        let mut v = s[i][0] + s[i][1] * xp + env.paper_force * resp.forced[i] + s[i][2];
         for j in 0..NW {
             let (r, om) = d[j];
             // lags below `lag` see `z`, the others `y` (at level 0, z = y)

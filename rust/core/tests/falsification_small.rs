@@ -1,0 +1,27 @@
+//! A small falsification sample of the loop certificate (docs/stability.md, "Falsification
+//! benchmark"): 512 random gain vectors per family on seed 7 (neither a design seed nor a
+//! held-out one), starts uniform in the certified start box. No certified case may oscillate
+//! or diverge, the certificate must not be vacuous, and the heading-loop certificate fails the
+//! same check.
+use rovtune_core::certify;
+use rovtune_core::control::Controller;
+use rovtune_core::falsification::{run, Confusion, Family};
+use rovtune_core::loop_certificate::{loop_certified, Envelope, DEFAULT_START};
+use rovtune_core::Vehicle;
+
+#[test]
+fn small_falsification_sample() {
+    let v = Vehicle::builtin("remus100").unwrap();
+    let (mut new, mut old) = (Confusion::default(), Confusion::default());
+    for family in [Family::Line, Family::Circle] {
+        for force in [false, true] {
+            let cases = run(family, force, &DEFAULT_START, 512, 7, None).unwrap();
+            let env = |u0: f64, kappa: f64| Envelope { paper_force: if force { 1.0 } else { 0.0 }, ..Envelope::point(0.1, u0, kappa) };
+            new.add(&Confusion::of(&cases, |c| loop_certified(&v, &c.gains, Controller::Fuzzy, &env(c.u0, c.kappa))));
+            old.add(&Confusion::of(&cases, |c| certify::certified(&v, c.u0, &c.gains, Controller::Fuzzy)));
+        }
+    }
+    assert_eq!(new.false_safe(), 0, "{new}");
+    assert!(new.certified() >= 20 && new.coverage() >= 0.01, "{new}");
+    assert!(old.false_safe_rate() > 0.05, "{old}");
+}
