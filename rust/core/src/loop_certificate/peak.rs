@@ -51,6 +51,31 @@ fn inf_norm<const R: usize, const C: usize>(m: &SMatrix<Real, R, C>) -> Real {
     (0..R).map(|i| (0..C).map(|j| m[(i, j)].abs()).sum::<Real>()).fold(0.0, Real::max)
 }
 
+/// The number of exactly summed steps `K` (a power of two, at least 512 and `need`) and
+/// `q = ||A1^K||_inf < 0.9`, or `None` if no `K` up to [`MAX_STEPS`] has that.
+fn summed_steps(a1: &Mx, need: usize) -> Option<(usize, Real)> {
+    let mut steps = 512;
+    while steps < need {
+        steps *= 2;
+    }
+    let mut q_mat = *a1;
+    let mut k = 1;
+    while k < steps {
+        q_mat *= q_mat;
+        k *= 2;
+    }
+    let mut q = inf_norm(&q_mat);
+    while !(q < 0.9) {
+        if steps >= MAX_STEPS || !q.is_finite() {
+            return None;
+        }
+        q_mat *= q_mat;
+        steps *= 2;
+        q = inf_norm(&q_mat);
+    }
+    Some((steps, q))
+}
+
 /// The sampled steady state of `x+ = A1 x + E f` under the paper's disturbance (held over
 /// each period `t`): the amplitudes of `C1 x` and the state at `t = 0`, whose difference from
 /// the true start (0) is the transient.
@@ -81,26 +106,7 @@ pub fn paper_force_response(a1: &Mx, c1: &Cx, e: &Ex, t: Real) -> Option<([Real;
 /// up to [`MAX_STEPS`]).
 #[allow(clippy::too_many_arguments)]
 pub fn response(a1: &Mx, b1: &Bx, c1: &Cx, d1: &Dx, forced: [Real; NW], x0: &SMatrix<Real, NX, NS>, w: [Real; 2], lag: usize, levels: usize) -> Option<Response> {
-    let need = lag * levels + 1;
-    let mut steps = 512;
-    while steps < need {
-        steps *= 2;
-    }
-    let mut q_mat = *a1;
-    let mut k = 1;
-    while k < steps {
-        q_mat *= q_mat;
-        k *= 2;
-    }
-    let mut q = inf_norm(&q_mat);
-    while !(q < 0.9) {
-        if steps >= MAX_STEPS || !q.is_finite() {
-            return None;
-        }
-        q_mat *= q_mat;
-        steps *= 2;
-        q = inf_norm(&q_mat);
-    }
+    let (steps, q) = summed_steps(a1, lag * levels + 1)?;
     let mut x = SMatrix::<Real, NX, NCOL>::zeros();
     x.fixed_view_mut::<NX, NW>(0, 0).copy_from(b1);
     x.fixed_view_mut::<NX, NS>(0, NW).copy_from(x0);
