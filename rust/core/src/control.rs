@@ -45,6 +45,28 @@ pub enum Controller {
     Pid,
 }
 
+impl Controller {
+    /// The controller's name in configuration (`"fuzzy"`, `"pid"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Controller::Fuzzy => "fuzzy",
+            Controller::Pid => "pid",
+        }
+    }
+}
+
+impl std::str::FromStr for Controller {
+    type Err = Error;
+    /// `"fuzzy"` or `"pid"`; anything else is a [`Error::Config`] of field `controller`.
+    fn from_str(s: &str) -> Result<Controller> {
+        match s {
+            "fuzzy" => Ok(Controller::Fuzzy),
+            "pid" => Ok(Controller::Pid),
+            o => Err(Error::config("<engine>", "controller", format!("must be fuzzy or pid, got `{o}`"))),
+        }
+    }
+}
+
 /// How actions map to gains.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ActionMode {
@@ -56,7 +78,29 @@ pub enum ActionMode {
     Extended,
 }
 
+impl std::str::FromStr for ActionMode {
+    type Err = Error;
+    /// `"absolute"`, `"residual"` or `"extended"`; anything else is a [`Error::Config`] of
+    /// field `action_mode`.
+    fn from_str(s: &str) -> Result<ActionMode> {
+        match s {
+            "absolute" => Ok(ActionMode::Absolute),
+            "residual" => Ok(ActionMode::Residual),
+            "extended" => Ok(ActionMode::Extended),
+            o => Err(Error::config("<engine>", "action_mode", format!("must be absolute, residual or extended, got `{o}`"))),
+        }
+    }
+}
+
 impl ActionMode {
+    /// The mode's name in configuration (`"absolute"`, `"residual"`, `"extended"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ActionMode::Absolute => "absolute",
+            ActionMode::Residual => "residual",
+            ActionMode::Extended => "extended",
+        }
+    }
     /// Number of actions.
     pub fn dim(self) -> usize {
         match self {
@@ -278,6 +322,21 @@ mod tests {
         // log scale: the midpoint is the geometric mean
         m.map(&[0.0; NUM_GAINS], &mut g);
         assert!((g[G_K] - 12f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn config_names_parse_and_round_trip() {
+        for c in [Controller::Fuzzy, Controller::Pid] {
+            assert_eq!(c.name().parse::<Controller>().unwrap(), c);
+        }
+        for m in [ActionMode::Absolute, ActionMode::Residual, ActionMode::Extended] {
+            assert_eq!(m.name().parse::<ActionMode>().unwrap(), m);
+        }
+        assert_eq!("lqr".parse::<Controller>().unwrap_err().to_string(), "<engine>: field `controller`: must be fuzzy or pid, got `lqr`");
+        assert_eq!(
+            "sideways".parse::<ActionMode>().unwrap_err().to_string(),
+            "<engine>: field `action_mode`: must be absolute, residual or extended, got `sideways`"
+        );
     }
 
     #[test]

@@ -20,7 +20,8 @@ use crate::error::{Error, Result};
 use crate::kernel::{self, Block, Coeffs, Ctx, Sample, W};
 use crate::math;
 use crate::simd::Mk;
-use crate::suite::{Scenario, Suite};
+use crate::kernel::EnvRecord;
+use crate::suite::Suite;
 use crate::vehicle::Vehicle;
 use crate::Real;
 
@@ -63,7 +64,7 @@ pub const TRACE_DIM: usize = TRACE_NAMES.len();
 pub fn bytes_needed(suite: &Suite, n: usize) -> u64 {
     let nb = n.div_ceil(W) as u128;
     let block = std::mem::size_of::<Block>() as u128;
-    let record = std::mem::size_of::<Scenario>() as u128 + suite.max_pieces() as u128 * std::mem::size_of::<crate::path::Piece>() as u128;
+    let record = std::mem::size_of::<EnvRecord>() as u128 + suite.max_pieces() as u128 * std::mem::size_of::<crate::path::Piece>() as u128;
     let io = (2 * OBS_DIM * std::mem::size_of::<f32>() + std::mem::size_of::<f32>() + 2 + NUM_GAINS * std::mem::size_of::<Real>()) as u128;
     let total = nb * block + nb * W as u128 * record + n as u128 * io;
     total.min(u64::MAX as u128) as u64
@@ -354,7 +355,7 @@ pub struct Engine {
     suite_vehicle: u16,
     n: usize,
     blocks: Vec<Block>,
-    scen: Vec<Scenario>,
+    scen: Vec<EnvRecord>,
     pool: Option<rayon::ThreadPool>,
     pool_pid: u32,
     threads: usize,
@@ -410,7 +411,7 @@ impl Engine {
         let ctx = Ctx::new(suite.control_period, suite.substeps, cfg.controller);
         let vehicles = vec![suite.vehicle.clone()];
         let blocks = try_vec(nb, Block::default(), "<engine>: state")?;
-        let fresh = Scenario { last_metrics: [Real::NAN; kernel::NUM_METRICS], gains: PAPER_GAINS, ..Scenario::default() };
+        let fresh = EnvRecord::default();
         let scen = try_vec(nb * W, fresh, "<engine>: scenario records")?;
         Ok(Engine {
             cfg,
@@ -477,15 +478,15 @@ impl Engine {
     }
     /// Bytes of simulation state per environment that the kernel updates every control
     /// period (the [`Block`] share of one env). The per-episode constants, the last episode's
-    /// metrics and the path live beside it in the env's [`Scenario`]
+    /// metrics and the path live beside it in the env's [`EnvRecord`]
     /// ([`Engine::scenario_bytes_per_env`] plus the path's pieces).
     pub fn state_bytes_per_env() -> usize {
         std::mem::size_of::<Block>() / W
     }
-    /// Fixed bytes of an env's [`Scenario`] record (read once per block call, not every
+    /// Fixed bytes of an env's [`EnvRecord`] record (read once per block call, not every
     /// period), without the path's heap-allocated pieces (40 bytes each).
     pub fn scenario_bytes_per_env() -> usize {
-        std::mem::size_of::<Scenario>()
+        std::mem::size_of::<EnvRecord>()
     }
     /// Metrics of each env's last ended episode ([`kernel::METRIC_NAMES`] order; NaN before
     /// any episode ended).
@@ -543,7 +544,7 @@ impl Engine {
     }
 
     /// The shared read-only context, the pool and the mutable state, borrowed apart.
-    fn parts(&mut self) -> (Shared<'_>, Option<&rayon::ThreadPool>, &mut [Block], &mut [Scenario]) {
+    fn parts(&mut self) -> (Shared<'_>, Option<&rayon::ThreadPool>, &mut [Block], &mut [EnvRecord]) {
         let pool = if forked(self.pool_pid) { None } else { self.pool.as_ref() };
         let sh = Shared {
             suite: &self.suite,
@@ -813,12 +814,12 @@ impl Engine {
     }
 
     /// Per-env view of the blocks: `f(env, block, lane, scenario)`.
-    pub fn visit<T>(&self, mut f: impl FnMut(usize, &Block, usize, &Scenario) -> T) -> Vec<T> {
+    pub fn visit<T>(&self, mut f: impl FnMut(usize, &Block, usize, &EnvRecord) -> T) -> Vec<T> {
         (0..self.n).map(|i| f(i, &self.blocks[i / W], i % W, &self.scen[i])).collect()
     }
 
     /// Mutable access to one env's lane (tests and traces).
-    pub fn lane_mut(&mut self, env: usize) -> (&mut Block, usize, &Scenario) {
+    pub fn lane_mut(&mut self, env: usize) -> (&mut Block, usize, &EnvRecord) {
         (&mut self.blocks[env / W], env % W, &self.scen[env])
     }
 
@@ -870,7 +871,7 @@ impl Engine {
         if !(2..=1_000_000).contains(&n) {
             return Err(Error::action("n", format!("must be in [2, 1e6], got {n}")));
         }
-        Ok(self.scen[env].path.points(n))
+        Ok(self.scen[env].scenario.path.points(n))
     }
 
     /// The control period T (s).
@@ -970,9 +971,9 @@ impl Engine {
 
 /// Run `f(chunk index, blocks, scenarios)` on every chunk, on the pool when there is one,
 /// serially otherwise: one code path for both.
-fn for_chunks<F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [Scenario], f: F)
+fn for_chunks<F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [EnvRecord], f: F)
 where
-    F: Fn(usize, &mut [Block], &mut [Scenario]) + Sync + Send,
+    F: Fn(usize, &mut [Block], &mut [EnvRecord]) + Sync + Send,
 {
     match pool {
         Some(p) => p.install(|| {
@@ -985,9 +986,9 @@ where
 /// [`for_chunks`] in groups of `group` chunks with `poll()` asked between groups (never with
 /// a single group); `false` when `poll` stopped it. Chunk indices are global, so the work of
 /// each chunk does not depend on the grouping.
-fn for_chunks_polled<F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [Scenario], group: usize, poll: &mut dyn FnMut() -> bool, f: F) -> bool
+fn for_chunks_polled<F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [EnvRecord], group: usize, poll: &mut dyn FnMut() -> bool, f: F) -> bool
 where
-    F: Fn(usize, &mut [Block], &mut [Scenario]) + Sync + Send,
+    F: Fn(usize, &mut [Block], &mut [EnvRecord]) + Sync + Send,
 {
     let nchunks = blocks.len().div_ceil(CHUNK_BLOCKS);
     if group >= nchunks {
@@ -1016,7 +1017,7 @@ struct Snapshot {
     suite_vehicle: u16,
     n: usize,
     blocks: Vec<Block>,
-    scen: Vec<Scenario>,
+    scen: Vec<EnvRecord>,
     seeded: bool,
 }
 
@@ -1052,10 +1053,10 @@ impl Engine {
         for (bi, b) in snap.blocks.iter().enumerate() {
             for l in 0..W {
                 let sc = &snap.scen[bi * W + l];
-                if b.vehicle[l] as usize >= snap.vehicles.len() || sc.path.pieces.is_empty() || b.piece[l] as usize >= sc.path.pieces.len() {
+                if b.vehicle[l] as usize >= snap.vehicles.len() || sc.scenario.path.pieces.is_empty() || b.piece[l] as usize >= sc.scenario.path.pieces.len() {
                     return Err(corrupt("lane references"));
                 }
-                if sc.path.length.is_nan() || sc.path.length <= 0.0 || sc.consts.n_total.is_nan() || sc.consts.n_total < 1.0 {
+                if sc.scenario.path.length.is_nan() || sc.scenario.path.length <= 0.0 || sc.consts.n_total.is_nan() || sc.consts.n_total < 1.0 {
                     return Err(corrupt("path or clock"));
                 }
             }
@@ -1064,7 +1065,7 @@ impl Engine {
         // the cached pieces follow from the piece indices (never trusted from the bytes)
         for (bi, b) in snap.blocks.iter_mut().enumerate() {
             for l in 0..W {
-                let path = &snap.scen[bi * W + l].path;
+                let path = &snap.scen[bi * W + l].scenario.path;
                 kernel::set_piece(b, l, path, b.piece[l] as usize);
             }
         }
@@ -1109,7 +1110,7 @@ fn periods_since(b: &Block, k0: &kernel::Lane) -> u64 {
 }
 
 /// Set lane `l`'s gains (episode `sc`) and certify them unless nothing changed.
-fn set_gains(b: &mut Block, l: usize, sc: &mut Scenario, g: &[Real], sh: &Shared) {
+fn set_gains(b: &mut Block, l: usize, sc: &mut EnvRecord, g: &[Real], sh: &Shared) {
     let mut gv = [0.0; NUM_GAINS];
     gv.copy_from_slice(&g[..NUM_GAINS]);
     sc.gains = gv;
@@ -1154,10 +1155,10 @@ fn project(g: &mut [Real; NUM_GAINS], veh: &Vehicle, u: Real, sh: &Shared) {
     *g = if lo == 0.0 { PAPER_GAINS } else { at(lo) };
 }
 
-fn reset_one(b: &mut Block, l: usize, sc: &mut Scenario, sh: &Shared, seed: u64, episode: u64) {
+fn reset_one(b: &mut Block, l: usize, sc: &mut EnvRecord, sh: &Shared, seed: u64, episode: u64) {
     sc.last_metrics = kernel::last_metrics(b, l, sc, sh.ctx.t);
     let mut rng = crate::suite::episode_rng(seed, episode);
-    sh.suite.sample_into(&mut rng, sc);
+    sh.suite.sample_into(&mut rng, &mut sc.scenario);
     kernel::reset_lane(b, l, sc, sh.suite, sh.suite_vehicle, rng);
     sc.seed = seed;
     sc.episode = episode;
@@ -1256,16 +1257,16 @@ macro_rules! dispatch {
 
 dispatch!(
     /// One decision step of a block.
-    fn step_block / step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize, input: Input, act_dim: usize) -> BlockResult
+    fn step_block / step_block_impl(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize, input: Input, act_dim: usize) -> BlockResult
 );
 
 dispatch!(
     /// Run the running lanes of a block to the end of their episodes.
-    fn run_block / run_block_impl(b: &mut Block, sc: &[Scenario], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W], max_periods: u64) -> ()
+    fn run_block / run_block_impl(b: &mut Block, sc: &[EnvRecord], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W], max_periods: u64) -> ()
 );
 
 #[inline(always)]
-fn run_block_impl(b: &mut Block, sc: &[Scenario], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W], max_periods: u64) {
+fn run_block_impl(b: &mut Block, sc: &[EnvRecord], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W], max_periods: u64) {
     let mut smp = Sample::default();
     let mut left = max_periods;
     while left > 0 && running.iter().any(|r| *r) {
@@ -1278,7 +1279,7 @@ fn run_block_impl(b: &mut Block, sc: &[Scenario], c: &Coeffs, ctx: &Ctx, running
 }
 
 #[inline(always)]
-fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize, input: Input, act_dim: usize) -> BlockResult {
+fn step_block_impl(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize, input: Input, act_dim: usize) -> BlockResult {
     let mut res = BlockResult {
         obs: [[0.0; OBS_DIM]; W],
         final_obs: [[0.0; OBS_DIM]; W],
@@ -1393,7 +1394,7 @@ fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize,
 
 /// Observations of the lanes of a block at their current state (see [`OBS_NAMES`]).
 #[inline(always)]
-fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared, gathered: Option<&Coeffs>) -> [[f32; OBS_DIM]; W] {
+fn observe_block(b: &mut Block, sc: &[EnvRecord], sh: &Shared, gathered: Option<&Coeffs>) -> [[f32; OBS_DIM]; W] {
     let own;
     let c = match gathered {
         Some(c) => c,
@@ -1408,7 +1409,7 @@ fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared, gathered: Option<&
     let t = sh.ctx.t;
     let mut rows = [[0.0f32; OBS_DIM]; W];
     for l in 0..W {
-        let path = &sc[l].path;
+        let path = &sc[l].scenario.path;
         let (ss, cs) = (smp.sin_sf[l], smp.cos_sf[l]);
         let n_i = b.i_n[l];
         let vals: [Real; OBS_DIM] = [

@@ -109,7 +109,7 @@ pub fn run(family: Family, paper_force: bool, n: usize, seed: u64, threads: Opti
             break;
         }
     }
-    let info = e.visit(|_, b, l, sc| (b.end_reason[l], sc.u_cmd, if sc.path_kind == 0 { 1.0 / sc.path_size } else { 0.0 }));
+    let info = e.visit(|_, b, l, sc| (b.end_reason[l], sc.scenario.u_cmd, if sc.scenario.path_kind == 0 { 1.0 / sc.scenario.path_size } else { 0.0 }));
     Ok((0..n)
         .map(|i| {
             let (end, u0, kappa) = info[i];

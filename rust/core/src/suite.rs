@@ -258,7 +258,8 @@ pub struct Suite {
     pub(crate) max_pieces: std::sync::OnceLock<usize>,
 }
 
-/// One episode's scenario.
+/// One episode's scenario: what the suite draws for it (the engine keeps it in each env's
+/// record beside the kernel's runtime fields).
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct Scenario {
     /// Path kind code.
@@ -291,22 +292,6 @@ pub struct Scenario {
     pub rf: [[Real; 3]; 6],
     /// The path.
     pub path: Path,
-    /// What the kernel reads of this episode, set when a lane starts it (the cold half of
-    /// the environment's state; see [`crate::kernel::EpisodeConsts`]).
-    pub consts: crate::kernel::EpisodeConsts,
-    /// Metrics of the environment's last ended episode, saved when a new episode replaced it
-    /// (see [`crate::kernel::last_metrics`]).
-    pub last_metrics: [Real; crate::kernel::NUM_METRICS],
-    /// Stream ids of the episode: `(seed, episode)` chose its draws (docs/model.md section 9).
-    pub seed: u64,
-    /// Episode number within the environment's stream.
-    pub episode: u64,
-    /// The gains in use (set between decision steps, read once per block call; see
-    /// [`crate::control::PAPER_GAINS`] for the order).
-    pub gains: [Real; crate::control::NUM_GAINS],
-    /// Hash of the gains, speeds and vehicle the certificate was computed for (unchanged
-    /// inputs are not certified again; 0 for none yet).
-    pub cert_key: u64,
 }
 
 /// Names of the scenario parameters reported per episode (same order as [`Scenario::values`]).

@@ -501,7 +501,7 @@ impl Inner {
     fn scenarios<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let n = self.inner.num_envs();
-        let rows = self.inner.visit(|_, _, _, sc| sc.values());
+        let rows = self.inner.visit(|_, _, _, sc| sc.scenario.values());
         for (j, name) in SCENARIO_NAMES.iter().enumerate() {
             dict_f64(&d, name, rows.iter().map(|r| r[j]).collect(), n, 1)?;
         }
