@@ -137,32 +137,46 @@ pub const DEFAULT_RANGES: [GainRange; NUM_GAINS] = [
 ];
 
 impl GainRange {
-    /// `ln(hi / lo)` of a log-scaled range.
+    /// `ln(hi / lo)` of a log-scaled range, 0 for a linear one (what [`GainRange::gain_at`] and
+    /// [`GainRange::unit_at`] take as `span`).
     #[inline]
-    fn log_span(&self) -> Real {
-        math::ln(self.hi / self.lo)
+    pub fn span(&self) -> Real {
+        if self.log {
+            math::ln(self.hi / self.lo)
+        } else {
+            0.0
+        }
     }
     /// Gain for a normalised coordinate `z` in [-1, 1].
     #[inline]
     pub fn from_unit(&self, z: Real) -> Real {
-        let f = 0.5 * (z.clamp(-1.0, 1.0) + 1.0);
-        if self.log {
-            self.lo * math::exp(f * self.log_span())
-        } else {
-            self.lo + (self.hi - self.lo) * f
-        }
+        self.gain_at(z, self.span())
     }
     /// Normalised coordinate of a gain (clipped to [-1, 1]).
     #[inline]
     pub fn to_unit(&self, g: Real) -> Real {
-        let f = if self.log {
-            if self.hi > self.lo {
-                math::ln(g.max(Real::MIN_POSITIVE) / self.lo) / self.log_span()
+        self.unit_at(g, self.span())
+    }
+    /// [`GainRange::from_unit`] with the range's [`GainRange::span`] given.
+    #[inline]
+    pub fn gain_at(&self, z: Real, span: Real) -> Real {
+        let f = 0.5 * (z.clamp(-1.0, 1.0) + 1.0);
+        if self.log {
+            self.lo * math::exp(f * span)
+        } else {
+            self.lo + (self.hi - self.lo) * f
+        }
+    }
+    /// [`GainRange::to_unit`] with the range's [`GainRange::span`] given (0.5 of the way for an
+    /// empty range).
+    #[inline]
+    pub fn unit_at(&self, g: Real, span: Real) -> Real {
+        let f = if self.hi > self.lo {
+            if self.log {
+                math::ln(g.max(Real::MIN_POSITIVE) / self.lo) / span
             } else {
-                0.5
+                (g - self.lo) / (self.hi - self.lo)
             }
-        } else if self.hi > self.lo {
-            (g - self.lo) / (self.hi - self.lo)
         } else {
             0.5
         };
@@ -224,7 +238,7 @@ pub struct ActionMap {
     pub residual_scale: Real,
     /// Normalised coordinates of the paper gains.
     pub paper_unit: [Real; NUM_GAINS],
-    /// `ln(hi / lo)` of each log-scaled range (0 for linear ones), precomputed.
+    /// [`GainRange::span`] of each range, precomputed.
     spans: [Real; NUM_GAINS],
 }
 
@@ -237,39 +251,21 @@ impl ActionMap {
         if !(residual_scale > 0.0 && residual_scale <= 2.0) {
             return Err(Error::config("<engine>", "residual_scale", format!("must be in (0, 2], got {residual_scale}")));
         }
-        let mut paper_unit = [0.0; NUM_GAINS];
-        let mut spans = [0.0; NUM_GAINS];
-        for i in 0..NUM_GAINS {
-            paper_unit[i] = ranges[i].to_unit(PAPER_GAINS[i]);
-            spans[i] = if ranges[i].log { ranges[i].log_span() } else { 0.0 };
-        }
+        let spans: [Real; NUM_GAINS] = std::array::from_fn(|i| ranges[i].span());
+        let paper_unit = std::array::from_fn(|i| ranges[i].unit_at(PAPER_GAINS[i], spans[i]));
         Ok(ActionMap { mode, ranges, residual_scale, paper_unit, spans })
     }
 
     /// Gain `i` for normalised coordinate `z` (as [`GainRange::from_unit`], span precomputed).
     #[inline]
     pub fn from_unit(&self, i: usize, z: Real) -> Real {
-        let r = &self.ranges[i];
-        let f = 0.5 * (z.clamp(-1.0, 1.0) + 1.0);
-        if r.log {
-            r.lo * math::exp(f * self.spans[i])
-        } else {
-            r.lo + (r.hi - r.lo) * f
-        }
+        self.ranges[i].gain_at(z, self.spans[i])
     }
 
     /// Normalised coordinate of gain `i` (as [`GainRange::to_unit`], span precomputed).
     #[inline]
     pub fn to_unit(&self, i: usize, g: Real) -> Real {
-        let r = &self.ranges[i];
-        let f = if r.hi <= r.lo {
-            0.5
-        } else if r.log {
-            math::ln(g.max(Real::MIN_POSITIVE) / r.lo) / self.spans[i]
-        } else {
-            (g - r.lo) / (r.hi - r.lo)
-        };
-        (2.0 * f - 1.0).clamp(-1.0, 1.0)
+        self.ranges[i].unit_at(g, self.spans[i])
     }
 
     /// Map one env's (already validated, finite) actions to gains.
@@ -284,11 +280,7 @@ impl ActionMap {
     pub fn map_unit(&self, a: &[Real], out: &mut [Real; NUM_GAINS], z: &mut [Real; NUM_GAINS]) {
         *out = PAPER_GAINS;
         *z = self.paper_unit;
-        let n = match self.mode {
-            ActionMode::Absolute | ActionMode::Residual => 4,
-            ActionMode::Extended => NUM_GAINS,
-        };
-        for i in 0..n {
+        for i in 0..self.mode.dim() {
             z[i] = match self.mode {
                 ActionMode::Residual => (self.paper_unit[i] + self.residual_scale * a[i].clamp(-1.0, 1.0)).clamp(-1.0, 1.0),
                 _ => a[i].clamp(-1.0, 1.0),

@@ -171,15 +171,6 @@ impl Mk {
         }
         Mk(m)
     }
-    /// To booleans.
-    #[inline(always)]
-    pub fn to_bools(self) -> [bool; W] {
-        let mut b = [false; W];
-        for l in 0..W {
-            b[l] = self.0[l] != 0;
-        }
-        b
-    }
     /// Any lane set.
     #[inline(always)]
     pub fn any(self) -> bool {
@@ -416,13 +407,14 @@ impl Xoshiro8 {
     }
 }
 
-/// Uniform in (0, 1] from the top 53 bits (never 0, so its logarithm is finite).
+/// Uniform in (0, 1] from the top 52 bits, in steps of 2^-52 (never 0, so its logarithm is
+/// finite).
 #[inline(always)]
 pub fn unit_open0(bits: [u64; W]) -> V {
     let mut r = [0.0; W];
     for l in 0..W {
-        // (bits >> 11) + 1 in [1, 2^53], as a float exactly, times 2^-53
-        let x = f64::from_bits((bits[l] >> 12) | (1023u64 << 52)) - 1.0; // [0, 1) from 52 bits
+        // the top 52 bits as the mantissa of a float in [1, 2), minus 1: x in [0, 1), exactly
+        let x = f64::from_bits((bits[l] >> 12) | (1023u64 << 52)) - 1.0;
         r[l] = 1.0 - x;
     }
     V(r)

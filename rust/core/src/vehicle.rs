@@ -321,20 +321,30 @@ impl Vehicle {
         if m11 <= 0.0 {
             return Err(Error::config(source, "added_mass.X_udot", format!("m - X_udot = {m11} must be positive")));
         }
-        let (a, b, c, d) = (self.m - self.Y_vdot, -self.Y_rdot, -self.N_vdot, self.Izz - self.N_rdot);
+        let m2 = self.mass_sway_yaw();
+        let (a, d) = (m2[(0, 0)], m2[(1, 1)]);
         if a <= 0.0 || d <= 0.0 {
             return Err(Error::config(source, "added_mass", "the diagonal of the mass matrix (m - Y_vdot, Izz - N_rdot) must be positive"));
         }
-        let det = a * d - b * c;
-        if det.abs() <= 1e-9 * (a * d).abs() || det.is_nan() {
+        let det = m2.determinant();
+        let inv = m2.try_inverse().filter(|_| det.abs() > 1e-9 * (a * d).abs());
+        let Some(inv) = inv else {
             return Err(Error::config(source, "added_mass", format!("the mass matrix is singular (sway-yaw determinant {det:e})")));
-        }
+        };
         if self.Y_uudr == 0.0 && self.N_uudr == 0.0 && self.Y_d == 0.0 && self.N_d == 0.0 {
             return Err(Error::config(source, "yaw.N_uudr", "the vehicle has no yaw actuation (N_uudr, N_d, Y_uudr and Y_d are all 0)"));
         }
         self.inv_m11 = 1.0 / m11;
-        self.inv_m2 = [d / det, -b / det, -c / det, a / det];
+        self.inv_m2 = [inv[(0, 0)], inv[(0, 1)], inv[(1, 0)], inv[(1, 1)]];
         Ok(self)
+    }
+
+    /// The sway-yaw block of the mass matrix `M = M_RB + M_A` (rigid body plus added mass,
+    /// docs/model.md section 2): `[[m - Y_vdot, -Y_rdot], [-N_vdot, Izz - N_rdot]]` (the surge
+    /// row is decoupled: `m - X_udot`). Its inverse ([`Vehicle::inv_m2`]) is nalgebra's 2x2
+    /// closed form, the cofactors over the determinant.
+    pub fn mass_sway_yaw(&self) -> nalgebra::Matrix2<Real> {
+        nalgebra::Matrix2::new(self.m - self.Y_vdot, -self.Y_rdot, -self.N_vdot, self.Izz - self.N_rdot)
     }
 
     /// All coefficients by name (the names of docs/model.md section 2, `rudder_limit` in rad).

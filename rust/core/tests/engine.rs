@@ -4,7 +4,7 @@
 
 use rovtune_core::control::*;
 use rovtune_core::engine::{Autoreset, Input, Outputs, OBS_DIM};
-use rovtune_core::kernel::{self, p_term, END_NON_FINITE, METRIC_NAMES};
+use rovtune_core::kernel::{self, FuzzyGains, END_NON_FINITE, METRIC_NAMES};
 use rovtune_core::{Engine, EngineConfig, Suite};
 
 fn outputs(n: usize) -> (Vec<f32>, Vec<f32>, Vec<bool>, Vec<bool>, Vec<f32>) {
@@ -185,19 +185,21 @@ fn invalid_input_changes_nothing() {
 #[test]
 fn fuzzy_p_term_limits_and_slope() {
     let (k, lam, ge, gu, kp) = (5.0, 0.9, 10f64.to_radians(), 0.35, 2.0);
-    assert_eq!(p_term(true, 0.0, 0.0, k, lam, ge, gu, kp), 0.0);
-    assert!((p_term(true, 50.0, 0.0, k, lam, ge, gu, kp) - kp * gu).abs() < 1e-12);
-    assert!((p_term(true, -50.0, 0.0, k, lam, ge, gu, kp) + kp * gu).abs() < 1e-12);
+    let fg = FuzzyGains::new(k, lam, ge, gu, kp);
+    let p_term = |e: f64, e_dot: f64| fg.p_term(e, e_dot);
+    assert_eq!(p_term(0.0, 0.0), 0.0);
+    assert!((p_term(50.0, 0.0) - kp * gu).abs() < 1e-12);
+    assert!((p_term(-50.0, 0.0) + kp * gu).abs() < 1e-12);
     let h = 1e-7;
-    let slope_e = (p_term(true, h, 0.0, k, lam, ge, gu, kp) - p_term(true, -h, 0.0, k, lam, ge, gu, kp)) / (2.0 * h);
+    let slope_e = (p_term(h, 0.0) - p_term(-h, 0.0)) / (2.0 * h);
     assert!((slope_e - kp * gu * k * lam / (2.0 * ge)).abs() < 1e-6, "{slope_e}");
-    let slope_d = (p_term(true, 0.0, h, k, lam, ge, gu, kp) - p_term(true, 0.0, -h, k, lam, ge, gu, kp)) / (2.0 * h);
+    let slope_d = (p_term(0.0, h) - p_term(0.0, -h)) / (2.0 * h);
     assert!((slope_d - kp * gu * k * (1.0 - lam) / (2.0 * ge)).abs() < 1e-6);
     // odd and monotone
     for i in 0..100 {
         let e = i as f64 * 0.01;
-        assert!((p_term(true, e, 0.0, k, lam, ge, gu, kp) + p_term(true, -e, 0.0, k, lam, ge, gu, kp)).abs() < 1e-15);
-        assert!(p_term(true, e + 0.01, 0.0, k, lam, ge, gu, kp) > p_term(true, e, 0.0, k, lam, ge, gu, kp));
+        assert!((p_term(e, 0.0) + p_term(-e, 0.0)).abs() < 1e-15);
+        assert!(p_term(e + 0.01, 0.0) > p_term(e, 0.0));
     }
 }
 
