@@ -1,0 +1,307 @@
+//! The calls over the whole batch (reset, decision step, fixed-gain run), split into chunks of
+//! [`CHUNK_BLOCKS`] blocks that run on the engine's pool or serially through one code path.
+
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use super::observe::observe_block;
+use super::step::{periods_since, reset_one, run_block, set_gains, step_block};
+use super::*;
+use crate::kernel::Coeffs;
+
+impl Engine {
+    /// Start new episodes in the envs selected by `mask` (all if `None`). With `seeds`, env i
+    /// restarts its stream at episode 0 with `seeds[i]`; without, it goes on to its next episode.
+    pub fn reset(&mut self, seeds: Option<&[u64]>, mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()> {
+        self.reset_polled(seeds, None, mask, obs, &mut || false, usize::MAX).map(|_| ())
+    }
+
+    /// [`Engine::reset`] that starts env i at episode `episodes[i]` of stream `seeds[i]` (the
+    /// episode is drawn directly from `(seed, episode)`: any index costs the same).
+    pub fn reset_episodes(&mut self, seeds: &[u64], episodes: &[u64], mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()> {
+        self.reset_polled(Some(seeds), Some(episodes), mask, obs, &mut || false, usize::MAX).map(|_| ())
+    }
+
+    /// Chunks per poll when each env of the call runs `periods` control periods.
+    pub fn chunks_per_poll(&self, periods: u64) -> usize {
+        let per_chunk = (CHUNK_BLOCKS * W) as u64 * periods.max(1);
+        ((POLL_PERIODS * self.threads() as u64) / per_chunk).max(1) as usize
+    }
+
+    /// [`Engine::reset`] / [`Engine::reset_episodes`] in groups of `group` chunks, asking
+    /// `poll()` between groups whether to stop. Returns `Ok(false)` when `poll` stopped it:
+    /// the envs of the groups done are reset, the others are not, and [`Engine::step`]
+    /// refuses until a reset completes.
+    pub fn reset_polled(
+        &mut self,
+        seeds: Option<&[u64]>,
+        episodes: Option<&[u64]>,
+        mask: Option<&[bool]>,
+        obs: &mut [f32],
+        poll: &mut dyn FnMut() -> bool,
+        group: usize,
+    ) -> Result<bool> {
+        self.check_open()?;
+        let n = self.n;
+        if let Some(s) = seeds {
+            if s.len() != n {
+                return Err(Error::action("seeds", format!("expected {n} seeds, got {}", s.len())));
+            }
+        }
+        if let Some(e) = episodes {
+            if e.len() != n || seeds.is_none() {
+                return Err(Error::action("episodes", format!("expected {n} episode indices (with seeds), got {}", e.len())));
+            }
+        }
+        if let Some(m) = mask {
+            if m.len() != n {
+                return Err(Error::action("mask", format!("expected {n} entries, got {}", m.len())));
+            }
+        }
+        if obs.len() != n * OBS_DIM {
+            return Err(Error::action("obs", "buffer size does not match num_envs"));
+        }
+        let first = !self.seeded;
+        self.seeded = true;
+        let obs_ptr = SyncPtr(obs.as_mut_ptr());
+        let (sh, pool, blocks, scen) = self.parts();
+        let complete = for_chunks_polled(pool, blocks, scen, group, poll, |ci, blocks, scen| {
+            let obs = obs_ptr;
+            for (bi, b) in blocks.iter_mut().enumerate() {
+                let base = (ci * CHUNK_BLOCKS + bi) * W;
+                for l in 0..W {
+                    let i = base + l;
+                    if i >= sh.n || !mask.is_none_or(|m| m[i]) {
+                        continue;
+                    }
+                    let (seed, episode) = match seeds {
+                        Some(s) => (s[i], episodes.map_or(0, |e| e[i])),
+                        None if first => (i as u64, 0),
+                        None => (scen[bi * W + l].seed, scen[bi * W + l].episode + 1),
+                    };
+                    reset_one(b, l, &mut scen[bi * W + l], &sh, seed, episode);
+                }
+                let rows = observe_block(b, &scen[bi * W..bi * W + W], &sh, None);
+                for l in 0..W {
+                    let i = base + l;
+                    if i < sh.n && mask.is_none_or(|m| m[i]) {
+                        // Safety: each env index i is written by exactly one chunk.
+                        unsafe { std::ptr::copy_nonoverlapping(rows[l].as_ptr(), obs.0.add(i * OBS_DIM), OBS_DIM) };
+                    }
+                }
+            }
+        });
+        self.interrupted = !complete;
+        Ok(complete)
+    }
+
+    fn validate_input(&self, input: Input) -> Result<()> {
+        let n = self.n;
+        match input {
+            Input::Actions(a) => {
+                let d = self.act_dim();
+                if a.len() != n * d {
+                    return Err(Error::action("actions", format!("expected shape ({n}, {d}), got {} values", a.len())));
+                }
+                if let Some(i) = a.iter().position(|v| !v.is_finite()) {
+                    return Err(Error::action("actions", format!("env {} action {} is {} (actions must be finite)", i / d, i % d, a[i])));
+                }
+            }
+            Input::Gains(g) => {
+                if g.len() != n * NUM_GAINS {
+                    return Err(Error::action("gains", format!("expected shape ({n}, {NUM_GAINS}), got {} values", g.len())));
+                }
+                for (i, row) in g.chunks(NUM_GAINS).enumerate() {
+                    check_gains(row, i)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// One decision step: apply `input`, simulate `decision_periods` control periods, write
+    /// observations, rewards and end flags. Invalid input changes nothing.
+    pub fn step(&mut self, input: Input, out: Outputs) -> Result<()> {
+        self.step_polled(input, out, &mut || false, usize::MAX).map(|_| ())
+    }
+
+    /// [`Engine::step`] in groups of `group` chunks ([`Engine::chunks_per_poll`]), asking
+    /// `poll()` between groups whether to stop (the binding checks for Ctrl-C there). Returns
+    /// `Ok(false)` when stopped: the envs of the groups done have advanced by the decision and
+    /// the others have not, their outputs are only partly written, and `step` refuses with
+    /// [`Error::State`] until a [`Engine::reset`] completes. The results of a complete call do
+    /// not depend on `group`.
+    pub fn step_polled(&mut self, input: Input, out: Outputs, poll: &mut dyn FnMut() -> bool, group: usize) -> Result<bool> {
+        self.check_open()?;
+        if !self.seeded {
+            return Err(Error::State("step() before reset()".into()));
+        }
+        if self.interrupted {
+            return Err(Error::State("an earlier step() or reset() was interrupted part way through the batch: call reset() (with seeds to restart the streams) before stepping again".into()));
+        }
+        self.check_out(&out)?;
+        self.validate_input(input)?;
+        let ptrs = OutPtrs {
+            obs: SyncPtr(out.obs.as_mut_ptr()),
+            reward: SyncPtr(out.reward.as_mut_ptr()),
+            term: SyncPtr(out.terminated.as_mut_ptr()),
+            trunc: SyncPtr(out.truncated.as_mut_ptr()),
+            final_obs: SyncPtr(out.final_obs.as_mut_ptr()),
+        };
+        let act_dim = self.act_dim();
+        let periods = AtomicU64::new(0);
+        let (sh, pool, blocks, scen) = self.parts();
+        let complete = for_chunks_polled(pool, blocks, scen, group, poll, |ci, blocks, scen| {
+            let p = &ptrs;
+            let mut done = 0;
+            for (bi, b) in blocks.iter_mut().enumerate() {
+                let base = (ci * CHUNK_BLOCKS + bi) * W;
+                let sc = &mut scen[bi * W..bi * W + W];
+                let res = step_block(b, sc, &sh, base, input, act_dim);
+                done += res.periods;
+                for l in 0..W {
+                    let i = base + l;
+                    if i >= sh.n {
+                        continue;
+                    }
+                    // Safety: env i belongs to this chunk only.
+                    unsafe {
+                        std::ptr::copy_nonoverlapping(res.obs[l].as_ptr(), p.obs.0.add(i * OBS_DIM), OBS_DIM);
+                        *p.reward.0.add(i) = res.reward[l];
+                        *p.term.0.add(i) = res.term[l];
+                        *p.trunc.0.add(i) = res.trunc[l];
+                        if res.reset_now[l] {
+                            std::ptr::copy_nonoverlapping(res.final_obs[l].as_ptr(), p.final_obs.0.add(i * OBS_DIM), OBS_DIM);
+                        }
+                    }
+                }
+            }
+            periods.fetch_add(done, Ordering::Relaxed);
+        });
+        self.control_steps += periods.into_inner();
+        self.interrupted = !complete;
+        Ok(complete)
+    }
+
+    /// Hold `gains` (`num_envs * NUM_GAINS`) fixed and run every running env to the end of its
+    /// episode (no autoreset). Invalid gains change nothing.
+    pub fn run_gains(&mut self, gains: &[Real]) -> Result<()> {
+        self.run_gains_polled(gains, u64::MAX, &mut || false, usize::MAX).map(|_| ())
+    }
+
+    /// [`Engine::run_gains`] in passes: each pass advances every running env by at most
+    /// `slice` control periods, in groups of `group` chunks, and `poll()` is asked between
+    /// groups whether to stop. Returns `Ok(false)` when stopped: every env is at the boundary
+    /// of a control period (no half-done period), and calling `run_gains` again with the same
+    /// gains finishes the episodes with the same results as an uninterrupted call (which do
+    /// not depend on `slice` or `group` either).
+    pub fn run_gains_polled(&mut self, gains: &[Real], slice: u64, poll: &mut dyn FnMut() -> bool, group: usize) -> Result<bool> {
+        self.check_open()?;
+        if !self.seeded {
+            return Err(Error::State("run_gains() before reset()".into()));
+        }
+        self.validate_input(Input::Gains(gains))?;
+        if slice == 0 {
+            return Err(Error::action("slice", "must be >= 1"));
+        }
+        loop {
+            let (done, complete) = self.run_gains_pass(gains, slice, poll, group);
+            if !complete {
+                return Ok(false);
+            }
+            if done {
+                return Ok(true);
+            }
+            if poll() {
+                return Ok(false);
+            }
+        }
+    }
+
+    /// One pass of [`Engine::run_gains_polled`]: (every env done, pass complete).
+    fn run_gains_pass(&mut self, gains: &[Real], slice: u64, poll: &mut dyn FnMut() -> bool, group: usize) -> (bool, bool) {
+        let periods = AtomicU64::new(0);
+        let left = std::sync::atomic::AtomicBool::new(false);
+        let (sh, pool, blocks, scen) = self.parts();
+        let complete = for_chunks_polled(pool, blocks, scen, group, poll, |ci, blocks, scen| {
+            let mut done = 0;
+            for (bi, b) in blocks.iter_mut().enumerate() {
+                let base = (ci * CHUNK_BLOCKS + bi) * W;
+                let sc = &mut scen[bi * W..bi * W + W];
+                let mut running = [false; W];
+                for l in 0..W {
+                    let i = base + l;
+                    if i < sh.n && !b.done[l] {
+                        set_gains(b, l, &mut sc[l], &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], &sh);
+                        running[l] = true;
+                    }
+                }
+                if !running.iter().any(|r| *r) {
+                    continue;
+                }
+                let k0 = b.k;
+                let c = Coeffs::gather(sh.vehicles, b, sc);
+                run_block(b, sc, &c, &sh.ctx, &mut running, slice);
+                done += periods_since(b, &k0);
+                if running.iter().any(|r| *r) {
+                    left.store(true, Ordering::Relaxed);
+                }
+            }
+            periods.fetch_add(done, Ordering::Relaxed);
+        });
+        self.control_steps += periods.into_inner();
+        (!left.into_inner() && complete, complete)
+    }
+}
+
+/// Run `f(chunk index, blocks, scenarios)` on every chunk, on the pool when there is one,
+/// serially otherwise: one code path for both.
+pub(super) fn for_chunks<F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [Scenario], f: F)
+where
+    F: Fn(usize, &mut [Block], &mut [Scenario]) + Sync + Send,
+{
+    match pool {
+        Some(p) => p.install(|| {
+            blocks.par_chunks_mut(CHUNK_BLOCKS).zip(scen.par_chunks_mut(CHUNK_BLOCKS * W)).enumerate().for_each(|(i, (b, s))| f(i, b, s))
+        }),
+        None => blocks.chunks_mut(CHUNK_BLOCKS).zip(scen.chunks_mut(CHUNK_BLOCKS * W)).enumerate().for_each(|(i, (b, s))| f(i, b, s)),
+    }
+}
+
+/// [`for_chunks`] in groups of `group` chunks with `poll()` asked between groups (never with
+/// a single group); `false` when `poll` stopped it. Chunk indices are global, so the work of
+/// each chunk does not depend on the grouping.
+pub(super) fn for_chunks_polled<F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [Scenario], group: usize, poll: &mut dyn FnMut() -> bool, f: F) -> bool
+where
+    F: Fn(usize, &mut [Block], &mut [Scenario]) + Sync + Send,
+{
+    let nchunks = blocks.len().div_ceil(CHUNK_BLOCKS);
+    if group >= nchunks {
+        for_chunks(pool, blocks, scen, f);
+        return true;
+    }
+    let f = &f;
+    let mut first = 0;
+    for (bg, sg) in blocks.chunks_mut(group * CHUNK_BLOCKS).zip(scen.chunks_mut(group * CHUNK_BLOCKS * W)) {
+        if first > 0 && poll() {
+            return false;
+        }
+        let off = first;
+        for_chunks(pool, bg, sg, move |ci, b, s| f(off + ci, b, s));
+        first += group;
+    }
+    true
+}
+
+#[derive(Clone, Copy)]
+pub(super) struct SyncPtr<T>(*mut T);
+unsafe impl<T> Send for SyncPtr<T> {}
+unsafe impl<T> Sync for SyncPtr<T> {}
+
+pub(super) struct OutPtrs {
+    obs: SyncPtr<f32>,
+    reward: SyncPtr<f32>,
+    term: SyncPtr<bool>,
+    trunc: SyncPtr<bool>,
+    final_obs: SyncPtr<f32>,
+}

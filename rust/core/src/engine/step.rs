@@ -1,0 +1,218 @@
+//! One decision step of one block: the gains applied (mapped, projected, certified), the
+//! control periods run, the rewards, end flags and autoreset.
+
+use super::dispatch::dispatch;
+use super::observe::observe_block;
+use super::*;
+use crate::certify;
+use crate::kernel::{Coeffs, Sample};
+
+pub(super) struct BlockResult {
+    pub(super) obs: [[f32; OBS_DIM]; W],
+    pub(super) final_obs: [[f32; OBS_DIM]; W],
+    pub(super) reward: [f32; W],
+    pub(super) term: [bool; W],
+    pub(super) trunc: [bool; W],
+    pub(super) reset_now: [bool; W],
+    /// Control periods the block's running lanes simulated.
+    pub(super) periods: u64,
+}
+
+/// Periods simulated by the lanes of `b` since their sample indices were `k0` (a period
+/// advances the index of every lane it runs, and only those).
+pub(super) fn periods_since(b: &Block, k0: &kernel::Lane) -> u64 {
+    (0..W).map(|l| (b.k[l] - k0[l]).max(0.0) as u64).sum()
+}
+
+/// Set lane `l`'s gains (episode `sc`) and certify them unless nothing changed.
+pub(super) fn set_gains(b: &mut Block, l: usize, sc: &mut Scenario, g: &[Real], sh: &Shared) {
+    let mut gv = [0.0; NUM_GAINS];
+    gv.copy_from_slice(&g[..NUM_GAINS]);
+    sc.gains = gv;
+    let (u_cmd, u_after) = (sc.consts.u_cmd, sc.consts.u_cmd_after);
+    let veh = &sh.vehicles[b.vehicle[l] as usize];
+    let c = sh.cfg.controller;
+    // FNV-1a over the bits of everything the certificate depends on
+    let mut key: u64 = 0xcbf2_9ce4_8422_2325;
+    for x in gv.iter().chain([u_cmd, u_after, b.vehicle[l] as Real].iter()) {
+        key = (key ^ x.to_bits()).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    let key = key | 1; // 0 means "none yet"
+    if sc.cert_key == key {
+        return; // same gains, speeds and vehicle as last time: same certificate
+    }
+    sc.cert_key = key;
+    let cert = |u: Real| if certify::certified(veh, u, &gv, c) { 1.0 } else { 0.0 };
+    b.certified[l] = cert(u_cmd);
+    b.certified_after[l] = if u_after == u_cmd { b.certified[l] } else { cert(u_after) };
+}
+
+/// Move `g` towards the paper gains (in normalised coordinates) until it is certified at
+/// speed `u` (bisection, 10 steps); unchanged if already certified or if the paper gains are
+/// not certified either.
+pub(super) fn project(g: &mut [Real; NUM_GAINS], veh: &Vehicle, u: Real, sh: &Shared) {
+    let c = sh.cfg.controller;
+    if certify::certified(veh, u, g, c) || !certify::certified(veh, u, &PAPER_GAINS, c) {
+        return;
+    }
+    let z: [Real; NUM_GAINS] = std::array::from_fn(|i| sh.map.to_unit(i, g[i]));
+    let zp = sh.map.paper_unit;
+    let (mut lo, mut hi) = (0.0, 1.0); // fraction of the way from the paper gains to g
+    let at = |t: Real| -> [Real; NUM_GAINS] { std::array::from_fn(|i| sh.map.from_unit(i, zp[i] + t * (z[i] - zp[i]))) };
+    for _ in 0..10 {
+        let mid = 0.5 * (lo + hi);
+        if certify::certified(veh, u, &at(mid), c) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    *g = if lo == 0.0 { PAPER_GAINS } else { at(lo) };
+}
+
+pub(super) fn reset_one(b: &mut Block, l: usize, sc: &mut Scenario, sh: &Shared, seed: u64, episode: u64) {
+    sc.last_metrics = kernel::last_metrics(b, l, sc, sh.ctx.t);
+    let mut rng = crate::suite::episode_rng(seed, episode);
+    sh.suite.sample_into(&mut rng, sc);
+    kernel::reset_lane(b, l, sc, sh.suite, sh.suite_vehicle, rng);
+    sc.seed = seed;
+    sc.episode = episode;
+    set_gains(b, l, sc, &PAPER_GAINS, sh);
+}
+
+dispatch!(
+    /// One decision step of a block.
+    pub(super) fn step_block / step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize, input: Input, act_dim: usize) -> BlockResult
+);
+
+dispatch!(
+    /// Run the running lanes of a block to the end of their episodes.
+    pub(super) fn run_block / run_block_impl(b: &mut Block, sc: &[Scenario], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W], max_periods: u64) -> ()
+);
+
+#[inline(always)]
+pub(super) fn run_block_impl(b: &mut Block, sc: &[Scenario], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W], max_periods: u64) {
+    let mut smp = Sample::default();
+    let mut left = max_periods;
+    while left > 0 && running.iter().any(|r| *r) {
+        left -= 1;
+        kernel::period(b, sc, c, ctx, running, &mut smp);
+        for l in 0..W {
+            running[l] = running[l] && !b.done[l];
+        }
+    }
+}
+
+#[inline(always)]
+pub(super) fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize, input: Input, act_dim: usize) -> BlockResult {
+    let mut res = BlockResult {
+        obs: [[0.0; OBS_DIM]; W],
+        final_obs: [[0.0; OBS_DIM]; W],
+        reward: [0.0; W],
+        term: [false; W],
+        trunc: [false; W],
+        reset_now: [false; W],
+        periods: 0,
+    };
+    let mut running = [false; W];
+    for l in 0..W {
+        let i = base + l;
+        if i >= sh.n {
+            continue;
+        }
+        if b.done[l] {
+            match sh.cfg.autoreset {
+                Autoreset::NextStep => {
+                    let (seed, episode) = (sc[l].seed, sc[l].episode + 1);
+                    reset_one(b, l, &mut sc[l], sh, seed, episode);
+                }
+                _ => {
+                    res.term[l] = matches!(b.end_reason[l], kernel::END_CORRIDOR | kernel::END_NON_FINITE);
+                    res.trunc[l] = b.end_reason[l] == kernel::END_TIME;
+                }
+            }
+            continue;
+        }
+        let mut g = [0.0; NUM_GAINS];
+        match input {
+            Input::Actions(a) => {
+                sh.map.map(&a[i * act_dim..(i + 1) * act_dim], &mut g);
+                if sh.cfg.project_certified {
+                    let t_now = b.k[l] * sh.ctx.t;
+                    let k = &sc[l].consts;
+                    let u = if t_now >= k.step_time { k.u_cmd_after } else { k.u_cmd };
+                    project(&mut g, &sh.vehicles[b.vehicle[l] as usize], u, sh);
+                }
+            }
+            Input::Gains(gs) => g.copy_from_slice(&gs[i * NUM_GAINS..(i + 1) * NUM_GAINS]),
+        }
+        set_gains(b, l, &mut sc[l], &g, sh);
+        b.i_ct[l] = 0.0;
+        b.i_e2[l] = 0.0;
+        b.i_d2[l] = 0.0;
+        b.i_sat[l] = 0.0;
+        b.i_n[l] = 0.0;
+        running[l] = true;
+    }
+    let stepped = running;
+    let k0 = b.k;
+    let mut coeffs = None;
+    if running.iter().any(|r| *r) {
+        let c = coeffs.insert(Coeffs::gather(sh.vehicles, b, sc));
+        let mut smp = Sample::default();
+        for _ in 0..sh.cfg.decision_periods {
+            kernel::period(b, sc, c, &sh.ctx, &running, &mut smp);
+            for l in 0..W {
+                running[l] = running[l] && !b.done[l];
+            }
+            if !running.iter().any(|r| *r) {
+                break;
+            }
+        }
+    }
+    let t = sh.ctx.t;
+    let denom = sh.cfg.decision_periods as Real * t;
+    let w = sh.cfg.reward;
+    for l in 0..W {
+        if !stepped[l] {
+            continue;
+        }
+        b.decision[l] += 1;
+        let mut r = -(w.cross_track * b.i_ct[l] + w.heading * b.i_e2[l] + w.rudder * b.i_d2[l]) / denom;
+        if b.done[l] {
+            let diverged = matches!(b.end_reason[l], kernel::END_CORRIDOR | kernel::END_NON_FINITE);
+            if diverged {
+                let remaining = (sc[l].consts.n_total - b.k[l]).max(0.0) * t;
+                r -= w.divergence * sc[l].consts.corridor * remaining / denom;
+            }
+            res.term[l] = diverged;
+            res.trunc[l] = !diverged;
+        }
+        // finite whatever the state: clamp into the f32 range (a NaN cannot occur: every
+        // recorded sample is finite)
+        res.reward[l] = if r.is_nan() { -1e30 } else { r.clamp(-1e30, 1e30) } as f32;
+    }
+    res.periods = periods_since(b, &k0);
+    res.obs = observe_block(b, sc, sh, coeffs.as_ref());
+    if sh.cfg.autoreset == Autoreset::SameStep {
+        let mut any = false;
+        for l in 0..W {
+            if stepped[l] && b.done[l] {
+                res.final_obs[l] = res.obs[l];
+                res.reset_now[l] = true;
+                let (seed, episode) = (sc[l].seed, sc[l].episode + 1);
+                reset_one(b, l, &mut sc[l], sh, seed, episode);
+                any = true;
+            }
+        }
+        if any {
+            let fresh = observe_block(b, sc, sh, None);
+            for l in 0..W {
+                if res.reset_now[l] {
+                    res.obs[l] = fresh[l];
+                }
+            }
+        }
+    }
+    res
+}
