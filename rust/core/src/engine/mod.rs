@@ -327,6 +327,11 @@ impl Engine {
         (0..self.n).map(|i| f(i, &self.blocks[i / W], i % W, &self.scen[i])).collect()
     }
 
+    /// Mutable access to one env's lane (tests and traces).
+    pub fn lane_mut(&mut self, env: usize) -> (&mut Block, usize, &EnvRecord) {
+        (&mut self.blocks[env / W], env % W, &self.scen[env])
+    }
+
     /// Path of env `env` sampled at `n` points.
     pub fn path_points(&self, env: usize, n: usize) -> Result<Vec<[Real; 2]>> {
         if env >= self.n {
