@@ -5,11 +5,16 @@
 //! - [`vehicle`]: vehicle parameter files (TOML), validated; the 3-DOF model of
 //!   docs/model.md section 2.
 //! - [`path`]: paths as constant-curvature pieces (circle, line, lawnmower, sinusoid, spline).
-//! - [`suite`]: scenario suites (ranges, seeds) and the per-episode scenario sampler.
-//! - [`kernel`]: one control period of a block of [`kernel::W`] vehicles: guidance, controller,
-//!   disturbances, RK4, virtual target, metrics (docs/model.md sections 3-6, 8).
-//! - [`control`]: gains, gain ranges and the action mapping of the tuning problem
-//!   (docs/model.md section 9).
+//! - [`suite`]: scenario suites (ranges, seeds) and the per-episode scenario sampler (it does
+//!   not depend on the kernel).
+//! - [`kernel`]: one control period of a block of [`kernel::W`] vehicles, one module per part
+//!   of the model, fused by [`kernel::period`]: [`kernel::guidance`], [`kernel::controller`]
+//!   (fuzzy P+ID and PID), [`kernel::dynamics`], [`kernel::integrator`] (RK4),
+//!   [`kernel::disturbance`], [`kernel::metrics`], [`kernel::ends`], [`kernel::reset`]; the
+//!   block state ([`kernel::Block`]) and each env's record ([`kernel::EnvRecord`]: its
+//!   scenario and runtime fields) (docs/model.md sections 2-6, 8).
+//! - [`control`]: gains, gain ranges, the action mapping of the tuning problem and the
+//!   controller and action-mode names (docs/model.md section 9).
 //! - [`certify`]: the stability-region check of retuned gains (circle criterion).
 //! - [`loop_certificate`]: the certificate of the whole sampled path-following loop;
 //!   [`falsification`] scores certificates against simulated random gains.
