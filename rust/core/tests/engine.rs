@@ -3,7 +3,7 @@
 #![allow(clippy::type_complexity, clippy::needless_range_loop)]
 
 use rovtune_core::control::*;
-use rovtune_core::engine::{Autoreset, Input, Outputs, OBS_DIM};
+use rovtune_core::engine::{Autoreset, Input, Outputs, OBS_DIM, TRACE_NAMES};
 use rovtune_core::kernel::{self, p_term, END_NON_FINITE, METRIC_NAMES};
 use rovtune_core::{Engine, EngineConfig, Suite};
 
@@ -115,36 +115,6 @@ fn identical_for_every_instruction_set() {
 }
 
 #[test]
-fn non_finite_vehicle_is_isolated() {
-    let suite = Suite::builtin("train").unwrap();
-    let cfg = EngineConfig { threads: Some(2), autoreset: Autoreset::Disabled, ..Default::default() };
-    let seeds: Vec<u64> = (0..20).collect();
-    let mut a = Run::new(suite.clone(), 20, cfg.clone(), &seeds);
-    let mut b = Run::new(suite, 20, cfg, &seeds);
-    let gains: Vec<f64> = (0..20).flat_map(|_| PAPER_GAINS).collect();
-    b.step(Input::Gains(&gains));
-    a.step(Input::Gains(&gains));
-    {
-        let (blk, l, _) = b.engine.lane_mut(9);
-        blk.u[l] = f64::INFINITY;
-    }
-    for _ in 0..5 {
-        a.step(Input::Gains(&gains));
-        b.step(Input::Gains(&gains));
-        assert!(b.obs.iter().all(|v| v.is_finite()) && b.rew.iter().all(|v| v.is_finite()));
-    }
-    assert!(b.term[9]);
-    let reasons = b.engine.visit(|_, blk, l, _| blk.end_reason[l]);
-    assert_eq!(reasons[9], END_NON_FINITE);
-    let diverged: Vec<f64> = b.engine.last_metrics().iter().map(|m| m[10]).collect();
-    assert_eq!(diverged[9], 1.0);
-    for i in (0..20).filter(|i| *i != 9) {
-        assert_eq!(a.obs[i * OBS_DIM..(i + 1) * OBS_DIM], b.obs[i * OBS_DIM..(i + 1) * OBS_DIM], "env {i} affected");
-        assert!(!b.term[i]);
-    }
-}
-
-#[test]
 fn snapshot_round_trip_continues_identically() {
     let suite = Suite::builtin("train").unwrap();
     let cfg = EngineConfig { threads: Some(1), autoreset: Autoreset::SameStep, ..Default::default() };
@@ -212,7 +182,9 @@ fn pid_is_fuzzy_with_linear_p_term() {
     let run = |c: Controller| {
         let cfg = EngineConfig { threads: Some(1), controller: c, autoreset: Autoreset::Disabled, ..Default::default() };
         let mut r = Run::new(Suite::builtin("paper").unwrap(), 1, cfg, &[0]);
-        r.engine.trace(0, &g).unwrap().iter().map(|(b, s, _)| (b.x[0], s.d[0])).collect::<Vec<_>>()
+        let col = |name: &str| TRACE_NAMES.iter().position(|n| *n == name).unwrap();
+        let (x, rudder) = (col("x"), col("rudder"));
+        r.engine.trace_rows(0, &g, &mut || false).unwrap().unwrap().iter().map(|row| (row[x], row[rudder])).collect::<Vec<_>>()
     };
     let a = run(Controller::Pid);
     let b = run(Controller::Fuzzy);

@@ -152,28 +152,6 @@ fn trace_rows_stop_when_polled() {
 }
 
 #[test]
-fn an_exploding_state_ends_as_non_finite_not_as_a_corridor_exit() {
-    use rovtune_core::kernel::{END_CORRIDOR, END_NON_FINITE};
-    // a huge corridor: only the state check can end these episodes early
-    let s = Suite::builtin("train").unwrap().with_overrides(&[("corridor".into(), toml::Value::Float(1e6))]).unwrap();
-    let n = 3;
-    let mut e = Engine::new(s, n, EngineConfig { threads: Some(1), autoreset: Autoreset::Disabled, ..Default::default() }).unwrap();
-    let mut obs = vec![0f32; n * OBS_DIM];
-    e.reset(Some(&[1, 2, 3]), None, &mut obs).unwrap();
-    {
-        let (b, l, _) = e.lane_mut(1);
-        b.v[l] = 150.0; // sway speed no vehicle reaches
-    }
-    e.run_gains(&gains(n)).unwrap();
-    let reasons = e.visit(|_, b, l, _| b.end_reason[l]);
-    assert_eq!(reasons[1], END_NON_FINITE);
-    assert_ne!(reasons[0], END_CORRIDOR);
-    assert_ne!(reasons[0], END_NON_FINITE);
-    let m = e.last_metrics();
-    assert!(m[1].iter().all(|x| !x.is_infinite()));
-}
-
-#[test]
 fn memory_does_not_depend_on_the_episode_count() {
     let s = Suite::builtin("train").unwrap();
     let big = s.with_overrides(&[("episodes".into(), toml::Value::Integer(1_000_000_000))]).unwrap();

@@ -25,6 +25,8 @@ mod memory;
 mod observe;
 mod snapshot;
 mod step;
+#[cfg(test)]
+mod tests;
 mod trace;
 
 pub use config::{Autoreset, EngineConfig, RewardWeights};

@@ -70,38 +70,49 @@ pub const OBS_UNITS: [&str; OBS_DIM] = [
     "-",
     "-",
 ];
-/// Scale of each observation entry: entry = value / scale, then clamped to [-10, 10]
-/// (as `observe_block` computes them).
-pub const OBS_SCALES: [Real; OBS_DIM] = [
-    10.0,
-    10.0,
-    math::PI,
-    math::PI,
-    0.5,
-    1.0,
-    2.0,
-    0.5,
-    2.0,
-    0.1,
-    0.1,
-    0.1,
-    0.5,
-    0.5,
-    10.0,
-    1.0,
-    1.0,
-    1.0,
-    1.0,
-    1.0,
-    1.0,
-    1.0,
-    1.0,
-    1.0,
-    1.0,
-    1.0,
-    1.0,
-    1.0,
-];
+/// How an observation entry is scaled from its value: divided by a scale, or multiplied by
+/// its inverse (written as the product the engine computes, so results stay bit for bit).
+#[derive(Clone, Copy)]
+enum Scale {
+    Div(Real),
+    Mul(Real),
+}
+
+/// The scaling of each observation entry, the one table [`OBS_SCALES`] and the computation
+/// of [`observe_block`] both read.
+const SCALING: [Scale; OBS_DIM] = {
+    use Scale::{Div, Mul};
+    let pi = math::PI;
+    [
+        Div(10.0), Div(10.0), Div(pi), Div(pi), Div(0.5), Div(1.0), Div(2.0), Div(0.5), Div(2.0),
+        Mul(10.0), Mul(10.0), Mul(10.0), Div(0.5), Div(0.5), Div(10.0),
+        Div(1.0), Div(1.0), Div(1.0), Div(1.0), Div(1.0), Div(1.0), Div(1.0), Div(1.0), Div(1.0), Div(1.0), Div(1.0), Div(1.0), Div(1.0),
+    ]
+};
+
+/// Scale of each observation entry: entry = value / scale, then clamped to [-10, 10].
+pub const OBS_SCALES: [Real; OBS_DIM] = {
+    let mut s = [0.0; OBS_DIM];
+    let mut j = 0;
+    while j < OBS_DIM {
+        s[j] = match SCALING[j] {
+            Scale::Div(d) => d,
+            Scale::Mul(m) => 1.0 / m,
+        };
+        j += 1;
+    }
+    s
+};
+
+/// Observation entry `j` of value `v`: scaled, finite and of order one whatever the state.
+#[inline(always)]
+fn entry(j: usize, v: Real) -> f32 {
+    let v = match SCALING[j] {
+        Scale::Div(d) => v / d,
+        Scale::Mul(m) => m * v,
+    };
+    (if v.is_finite() { v.clamp(-10.0, 10.0) } else { 0.0 }) as f32
+}
 /// What each observation entry is.
 pub const OBS_DESCRIPTIONS: [&str; OBS_DIM] = [
     "l_n, Serret-Frenet cross-track error (> 0: starboard of the path)",
@@ -135,6 +146,16 @@ pub const OBS_DESCRIPTIONS: [&str; OBS_DIM] = [
 ];
 
 
+/// Guidance values of the lanes of a block at their current state (path pass and guidance
+/// pass of a period, without advancing anything but the cached path piece).
+#[inline(always)]
+pub(super) fn guidance_now(b: &mut Block, sc: &[Scenario], c: &Coeffs, ctx: &Ctx) -> Sample {
+    let mut smp = Sample::default();
+    kernel::path_pass(b, sc, Mk([!0; W]), &mut smp);
+    let _ = kernel::guidance_pass(b, c, ctx, &mut smp);
+    smp
+}
+
 /// Observations of the lanes of a block at their current state (see [`OBS_NAMES`]).
 #[inline(always)]
 pub(super) fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared, gathered: Option<&Coeffs>) -> [[f32; OBS_DIM]; W] {
@@ -146,52 +167,73 @@ pub(super) fn observe_block(b: &mut Block, sc: &[Scenario], sh: &Shared, gathere
             &own
         }
     };
-    let mut smp = Sample::default();
-    kernel::path_pass(b, sc, Mk([!0; W]), &mut smp);
-    let _ = kernel::guidance_pass(b, c, &sh.ctx, &mut smp);
-    let t = sh.ctx.t;
+    let smp = guidance_now(b, sc, c, &sh.ctx);
     let mut rows = [[0.0f32; OBS_DIM]; W];
     for l in 0..W {
-        let path = &sc[l].path;
-        let (ss, cs) = (smp.sin_sf[l], smp.cos_sf[l]);
-        let n_i = b.i_n[l];
-        let vals: [Real; OBS_DIM] = [
-            smp.l_n[l] / 10.0,
-            smp.l_t[l] / 10.0,
-            smp.e[l] / math::PI,
-            smp.psi_ws[l] / math::PI,
-            b.r[l] / 0.5,
-            smp.u_cmd[l] - b.u[l],
-            smp.u_cmd[l] / 2.0,
-            b.v[l] / 0.5,
-            smp.vt[l] / 2.0,
-            10.0 * smp.kappa[l],
-            10.0 * path.kappa_near(b.s[l] + 10.0, b.piece[l] as usize),
-            10.0 * path.kappa_near(b.s[l] + 25.0, b.piece[l] as usize),
-            (smp.vcx[l] * cs + smp.vcy[l] * ss) / 0.5,
-            (-smp.vcx[l] * ss + smp.vcy[l] * cs) / 0.5,
-            if n_i > 0.0 { b.i_ct[l] / (n_i * t) / 10.0 } else { 0.0 },
-            if n_i > 0.0 { b.i_sat[l] / n_i } else { 0.0 },
-            sc[l].gains[G_KI] * b.integ[l] / c.dmax[l],
-            b.k[l] / sc[l].consts.n_total.max(1.0),
-            sh.map.to_unit(0, sc[l].gains[0]),
-            sh.map.to_unit(1, sc[l].gains[1]),
-            sh.map.to_unit(2, sc[l].gains[2]),
-            sh.map.to_unit(3, sc[l].gains[3]),
-            sh.map.to_unit(4, sc[l].gains[4]),
-            sh.map.to_unit(5, sc[l].gains[5]),
-            sh.map.to_unit(6, sc[l].gains[6]),
-            sh.map.to_unit(7, sc[l].gains[7]),
-            sh.map.to_unit(8, sc[l].gains[8]),
-            if b.k[l] * t >= sc[l].consts.step_time { b.certified_after[l] } else { b.certified[l] },
-        ];
+        let vals = values(b, l, &sc[l], sh, c, &smp);
         for (j, v) in vals.iter().enumerate() {
-            // observations are finite and of order one whatever the state
-            let v = if v.is_finite() { v.clamp(-10.0, 10.0) } else { 0.0 };
-            rows[l][j] = v as f32;
+            rows[l][j] = entry(j, *v);
         }
     }
     rows
+}
+
+/// The unscaled observation values of lane `l` (see [`OBS_NAMES`], [`OBS_UNITS`]).
+#[inline(always)]
+fn values(b: &Block, l: usize, sc: &Scenario, sh: &Shared, c: &Coeffs, smp: &Sample) -> [Real; OBS_DIM] {
+    let t = sh.ctx.t;
+    let path = &sc.path;
+    let (ss, cs) = (smp.sin_sf[l], smp.cos_sf[l]);
+    let n_i = b.i_n[l];
+    let g = &sc.gains;
+    let unit = |i: usize| sh.map.to_unit(i, g[i]);
+    [
+        smp.l_n[l],
+        smp.l_t[l],
+        smp.e[l],
+        smp.psi_ws[l],
+        b.r[l],
+        smp.u_cmd[l] - b.u[l],
+        smp.u_cmd[l],
+        b.v[l],
+        smp.vt[l],
+        smp.kappa[l],
+        path.kappa_near(b.s[l] + 10.0, b.piece[l] as usize),
+        path.kappa_near(b.s[l] + 25.0, b.piece[l] as usize),
+        smp.vcx[l] * cs + smp.vcy[l] * ss,
+        -smp.vcx[l] * ss + smp.vcy[l] * cs,
+        if n_i > 0.0 { b.i_ct[l] / (n_i * t) } else { 0.0 },
+        if n_i > 0.0 { b.i_sat[l] / n_i } else { 0.0 },
+        g[G_KI] * b.integ[l] / c.dmax[l],
+        b.k[l] / sc.consts.n_total.max(1.0),
+        unit(0),
+        unit(1),
+        unit(2),
+        unit(3),
+        unit(4),
+        unit(5),
+        unit(6),
+        unit(7),
+        unit(8),
+        certified_now(b, l, sc, t),
+    ]
+}
+
+/// Whether lane `l` (episode `sc`) is past its episode's speed step at its current time
+/// (control period `t`): the speed, and so the certificate, in force then.
+#[inline(always)]
+pub(crate) fn after_speed_step(b: &Block, l: usize, sc: &Scenario, t: Real) -> bool {
+    b.k[l] * t >= sc.consts.step_time
+}
+
+/// 1.0 when the gains lane `l` uses are certified at the speed in force now, else 0.0.
+#[inline(always)]
+pub(crate) fn certified_now(b: &Block, l: usize, sc: &Scenario, t: Real) -> Real {
+    if after_speed_step(b, l, sc, t) {
+        b.certified_after[l]
+    } else {
+        b.certified[l]
+    }
 }
 
 impl Engine {
@@ -223,9 +265,7 @@ impl Engine {
             let mut bb = b.clone();
             let sc = &self.scen[bi * W..bi * W + W];
             let c = Coeffs::gather(sh.vehicles, &bb, sc);
-            let mut smp = Sample::default();
-            kernel::path_pass(&mut bb, sc, Mk([!0; W]), &mut smp);
-            let _ = kernel::guidance_pass(&bb, &c, &sh.ctx, &mut smp);
+            let smp = guidance_now(&mut bb, sc, &c, &sh.ctx);
             for l in 0..W {
                 if bi * W + l < self.n {
                     out.push([smp.l_t[l], smp.l_n[l], smp.e[l], smp.u_cmd[l], smp.vcx[l], smp.vcy[l]]);

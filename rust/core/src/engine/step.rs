@@ -2,7 +2,7 @@
 //! control periods run, the rewards, end flags and autoreset.
 
 use super::dispatch::dispatch;
-use super::observe::observe_block;
+use super::observe::{after_speed_step, observe_block};
 use super::*;
 use crate::certify;
 use crate::kernel::{Coeffs, Sample};
@@ -114,6 +114,22 @@ pub(super) fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, b
         reset_now: [false; W],
         periods: 0,
     };
+    let stepped = start_decision(b, sc, sh, base, input, act_dim, &mut res);
+    let k0 = b.k;
+    let coeffs = if stepped.iter().any(|r| *r) { Some(run_decision(b, sc, sh, stepped)) } else { None };
+    rewards(b, sc, sh, &stepped, &mut res);
+    res.periods = periods_since(b, &k0);
+    res.obs = observe_block(b, sc, sh, coeffs.as_ref());
+    if sh.cfg.autoreset == Autoreset::SameStep {
+        reset_ended(b, sc, sh, &stepped, &mut res);
+    }
+    res
+}
+
+/// The start of a decision: lanes that ended are reset (next-step autoreset) or report their
+/// end again; the others get their gains and fresh decision sums. Returns the lanes to run.
+#[inline(always)]
+fn start_decision(b: &mut Block, sc: &mut [Scenario], sh: &Shared, base: usize, input: Input, act_dim: usize, res: &mut BlockResult) -> [bool; W] {
     let mut running = [false; W];
     for l in 0..W {
         let i = base + l;
@@ -138,9 +154,8 @@ pub(super) fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, b
             Input::Actions(a) => {
                 sh.map.map(&a[i * act_dim..(i + 1) * act_dim], &mut g);
                 if sh.cfg.project_certified {
-                    let t_now = b.k[l] * sh.ctx.t;
                     let k = &sc[l].consts;
-                    let u = if t_now >= k.step_time { k.u_cmd_after } else { k.u_cmd };
+                    let u = if after_speed_step(b, l, &sc[l], sh.ctx.t) { k.u_cmd_after } else { k.u_cmd };
                     project(&mut g, &sh.vehicles[b.vehicle[l] as usize], u, sh);
                 }
             }
@@ -154,22 +169,30 @@ pub(super) fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, b
         b.i_n[l] = 0.0;
         running[l] = true;
     }
-    let stepped = running;
-    let k0 = b.k;
-    let mut coeffs = None;
-    if running.iter().any(|r| *r) {
-        let c = coeffs.insert(Coeffs::gather(sh.vehicles, b, sc));
-        let mut smp = Sample::default();
-        for _ in 0..sh.cfg.decision_periods {
-            kernel::period(b, sc, c, &sh.ctx, &running, &mut smp);
-            for l in 0..W {
-                running[l] = running[l] && !b.done[l];
-            }
-            if !running.iter().any(|r| *r) {
-                break;
-            }
+    running
+}
+
+/// Run the `running` lanes for up to `decision_periods` control periods (fewer when they all
+/// end); returns the block's coefficients, which the observations reuse.
+#[inline(always)]
+fn run_decision(b: &mut Block, sc: &[Scenario], sh: &Shared, mut running: [bool; W]) -> Coeffs {
+    let c = Coeffs::gather(sh.vehicles, b, sc);
+    let mut smp = Sample::default();
+    for _ in 0..sh.cfg.decision_periods {
+        kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
+        for l in 0..W {
+            running[l] = running[l] && !b.done[l];
+        }
+        if !running.iter().any(|r| *r) {
+            break;
         }
     }
+    c
+}
+
+/// Rewards and end flags of the lanes that ran this decision (see [`RewardWeights`]).
+#[inline(always)]
+fn rewards(b: &mut Block, sc: &[Scenario], sh: &Shared, stepped: &[bool; W], res: &mut BlockResult) {
     let t = sh.ctx.t;
     let denom = sh.cfg.decision_periods as Real * t;
     let w = sh.cfg.reward;
@@ -192,27 +215,28 @@ pub(super) fn step_block_impl(b: &mut Block, sc: &mut [Scenario], sh: &Shared, b
         // recorded sample is finite)
         res.reward[l] = if r.is_nan() { -1e30 } else { r.clamp(-1e30, 1e30) } as f32;
     }
-    res.periods = periods_since(b, &k0);
-    res.obs = observe_block(b, sc, sh, coeffs.as_ref());
-    if sh.cfg.autoreset == Autoreset::SameStep {
-        let mut any = false;
-        for l in 0..W {
-            if stepped[l] && b.done[l] {
-                res.final_obs[l] = res.obs[l];
-                res.reset_now[l] = true;
-                let (seed, episode) = (sc[l].seed, sc[l].episode + 1);
-                reset_one(b, l, &mut sc[l], sh, seed, episode);
-                any = true;
-            }
+}
+
+/// Same-step autoreset: the lanes that ended in this decision keep their last observation in
+/// `final_obs`, start their next episode and report its first observation.
+#[inline(always)]
+fn reset_ended(b: &mut Block, sc: &mut [Scenario], sh: &Shared, stepped: &[bool; W], res: &mut BlockResult) {
+    let mut any = false;
+    for l in 0..W {
+        if stepped[l] && b.done[l] {
+            res.final_obs[l] = res.obs[l];
+            res.reset_now[l] = true;
+            let (seed, episode) = (sc[l].seed, sc[l].episode + 1);
+            reset_one(b, l, &mut sc[l], sh, seed, episode);
+            any = true;
         }
-        if any {
-            let fresh = observe_block(b, sc, sh, None);
-            for l in 0..W {
-                if res.reset_now[l] {
-                    res.obs[l] = fresh[l];
-                }
+    }
+    if any {
+        let fresh = observe_block(b, sc, sh, None);
+        for l in 0..W {
+            if res.reset_now[l] {
+                res.obs[l] = fresh[l];
             }
         }
     }
-    res
 }

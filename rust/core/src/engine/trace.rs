@@ -14,30 +14,6 @@ pub const TRACE_NAMES: [&str; 25] = [
 pub const TRACE_DIM: usize = TRACE_NAMES.len();
 
 impl Engine {
-
-    /// One sample of env 0's episode recorded per control period until it ends, with fixed
-    /// gains: `(block state before the period, sample values)` for each period.
-    pub fn trace(&mut self, env: usize, gains: &[Real]) -> Result<Vec<(Block, Sample, Real)>> {
-        check_gains(gains, env)?;
-        let (bi, l) = (env / W, env % W);
-        let (sh, _, blocks, scen) = self.parts();
-        let b = &mut blocks[bi];
-        set_gains(b, l, &mut scen[bi * W + l], gains, &sh);
-        let sc = &scen[bi * W..bi * W + W];
-        let c = Coeffs::gather(sh.vehicles, b, sc);
-        let mut running = [false; W];
-        running[l] = !b.done[l];
-        let mut smp = Sample::default();
-        let mut rows = Vec::with_capacity(sc[l].consts.n_total.min(1e7) as usize);
-        while running[l] {
-            let before = b.clone();
-            kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
-            // the integrator sum the controller used for this sample
-            rows.push((before, smp, b.integ[l]));
-            running[l] = !b.done[l];
-        }
-        Ok(rows)
-    }
     /// One row of [`TRACE_NAMES`] values per control period of env `env`'s episode until it
     /// ends, with fixed `gains`; `poll()` is asked every [`POLL_SLICE`] periods whether to
     /// stop (`Ok(None)`: the env is left at a period boundary). The rows' memory is checked
@@ -66,38 +42,39 @@ impl Engine {
             if rows.len() as u64 % POLL_SLICE == POLL_SLICE - 1 && poll() {
                 return Ok(None);
             }
-            let (k, x, y, psi, u, v, r, s) = (b.k[l], b.x[l], b.y[l], b.psi[l], b.u[l], b.v[l], b.r[l], b.s[l]);
+            let before = [b.k[l] * t, b.x[l], b.y[l], b.psi[l], b.u[l], b.v[l], b.r[l], b.s[l]];
             kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
-            let m = &smp;
-            rows.push([
-                k * t,
-                x,
-                y,
-                psi,
-                u,
-                v,
-                r,
-                s,
-                m.l_t[l],
-                m.l_n[l],
-                m.psi_sf[l],
-                m.kappa[l],
-                math::wrap(m.psi_ws[l] + m.psi_sf[l] - psi),
-                m.psi_ws[l],
-                m.psi_a[l],
-                m.e[l],
-                m.e_dot[l],
-                b.integ[l],
-                m.o[l],
-                m.d[l],
-                m.tau_x[l],
-                m.vt[l],
-                m.vcx[l],
-                m.vcy[l],
-                m.u_cmd[l],
-            ]);
+            rows.push(trace_row(before, &smp, l, b.integ[l]));
             running[l] = !b.done[l];
         }
         Ok(Some(rows))
     }
+}
+
+/// One trace row: the state `before` the period (`t, x, y, psi, u, v, r, s`), the period's
+/// sample values of lane `l`, and the integrator sum `integ` the controller used.
+fn trace_row(before: [Real; 8], m: &Sample, l: usize, integ: Real) -> [Real; TRACE_DIM] {
+    let psi = before[3];
+    let mut row = [0.0; TRACE_DIM];
+    row[..8].copy_from_slice(&before);
+    row[8..].copy_from_slice(&[
+        m.l_t[l],
+        m.l_n[l],
+        m.psi_sf[l],
+        m.kappa[l],
+        math::wrap(m.psi_ws[l] + m.psi_sf[l] - psi),
+        m.psi_ws[l],
+        m.psi_a[l],
+        m.e[l],
+        m.e_dot[l],
+        integ,
+        m.o[l],
+        m.d[l],
+        m.tau_x[l],
+        m.vt[l],
+        m.vcx[l],
+        m.vcy[l],
+        m.u_cmd[l],
+    ]);
+    row
 }

@@ -1,0 +1,80 @@
+//! Tests that corrupt one env's state directly (the public API has no way to): a non-finite or
+//! exploding vehicle ends its own episode as `non_finite` and leaves the others untouched.
+
+use super::*;
+use crate::kernel::{END_CORRIDOR, END_NON_FINITE};
+
+struct Run {
+    engine: Engine,
+    obs: Vec<f32>,
+    rew: Vec<f32>,
+    term: Vec<bool>,
+    trunc: Vec<bool>,
+    fin: Vec<f32>,
+}
+
+impl Run {
+    fn new(suite: Suite, n: usize, cfg: EngineConfig, seeds: &[u64]) -> Run {
+        let mut engine = Engine::new(suite, n, cfg).unwrap();
+        let mut obs = vec![0.0; n * OBS_DIM];
+        engine.reset(Some(seeds), None, &mut obs).unwrap();
+        Run { engine, obs, rew: vec![0.0; n], term: vec![false; n], trunc: vec![false; n], fin: vec![0.0; n * OBS_DIM] }
+    }
+    fn step(&mut self, gains: &[Real]) {
+        let out = Outputs { obs: &mut self.obs, reward: &mut self.rew, terminated: &mut self.term, truncated: &mut self.trunc, final_obs: &mut self.fin };
+        self.engine.step(Input::Gains(gains), out).unwrap();
+    }
+    /// Env `env`'s block and lane.
+    fn lane(&mut self, env: usize) -> (&mut Block, usize) {
+        (&mut self.engine.blocks[env / W], env % W)
+    }
+}
+
+fn paper(n: usize) -> Vec<Real> {
+    (0..n).flat_map(|_| PAPER_GAINS).collect()
+}
+
+#[test]
+fn non_finite_vehicle_is_isolated() {
+    let suite = Suite::builtin("train").unwrap();
+    let cfg = EngineConfig { threads: Some(2), autoreset: Autoreset::Disabled, ..Default::default() };
+    let seeds: Vec<u64> = (0..20).collect();
+    let mut a = Run::new(suite.clone(), 20, cfg.clone(), &seeds);
+    let mut b = Run::new(suite, 20, cfg, &seeds);
+    let gains = paper(20);
+    b.step(&gains);
+    a.step(&gains);
+    let (blk, l) = b.lane(9);
+    blk.u[l] = Real::INFINITY;
+    for _ in 0..5 {
+        a.step(&gains);
+        b.step(&gains);
+        assert!(b.obs.iter().all(|v| v.is_finite()) && b.rew.iter().all(|v| v.is_finite()));
+    }
+    assert!(b.term[9]);
+    let reasons = b.engine.visit(|_, blk, l, _| blk.end_reason[l]);
+    assert_eq!(reasons[9], END_NON_FINITE);
+    let diverged: Vec<Real> = b.engine.last_metrics().iter().map(|m| m[10]).collect();
+    assert_eq!(diverged[9], 1.0);
+    for i in (0..20).filter(|i| *i != 9) {
+        assert_eq!(a.obs[i * OBS_DIM..(i + 1) * OBS_DIM], b.obs[i * OBS_DIM..(i + 1) * OBS_DIM], "env {i} affected");
+        assert!(!b.term[i]);
+    }
+}
+
+#[test]
+fn an_exploding_state_ends_as_non_finite_not_as_a_corridor_exit() {
+    // a huge corridor: only the state check can end these episodes early
+    let s = Suite::builtin("train").unwrap().with_overrides(&[("corridor".into(), toml::Value::Float(1e6))]).unwrap();
+    let cfg = EngineConfig { threads: Some(1), autoreset: Autoreset::Disabled, ..Default::default() };
+    let mut r = Run::new(s, 3, cfg, &[1, 2, 3]);
+    let (b, l) = r.lane(1);
+    b.v[l] = 150.0; // sway speed no vehicle reaches
+    r.engine.run_gains(&paper(3)).unwrap();
+    let reasons = r.engine.visit(|_, b, l, _| b.end_reason[l]);
+    assert_eq!(reasons[1], END_NON_FINITE);
+    assert_ne!(reasons[0], END_CORRIDOR);
+    assert_ne!(reasons[0], END_NON_FINITE);
+    let m = r.engine.last_metrics();
+    assert!(m[1].iter().all(|x| !x.is_infinite()));
+}
