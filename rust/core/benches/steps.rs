@@ -11,6 +11,11 @@
 //! an episode leaves the corridor and idles for the rest of its decision; printed, 1.0000 of
 //! it on `train` at N = 4096), and criterion's element count is that. Also prints the bytes of state per environment.
 //!
+//! Before the criterion groups, `step_over_batch` times, in 3 alternating rounds of one run,
+//! batch evaluation (`reset` + `run_gains`) and `step` with random actions at 10-period
+//! decisions (next-step autoreset, the vector environment's mode) on `train`, N = 4096, 2
+//! threads, and prints both throughputs and their ratio per round and the medians.
+//!
 //! `cargo bench -p rovtune-core` (criterion); `ROVTUNE_BENCH_QUICK=1` for a short run.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
@@ -20,6 +25,67 @@ use rovtune_core::{Engine, EngineConfig, Suite};
 
 const PERIODS: u32 = 50;
 
+/// Control steps per second of `f` (which returns the control steps it simulated).
+fn rate(mut f: impl FnMut() -> u64) -> f64 {
+    let t0 = std::time::Instant::now();
+    let steps = f();
+    steps as f64 / t0.elapsed().as_secs_f64()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Batch evaluation against 10-period decision steps with random actions, alternated in one
+/// run (the machine's speed drifts between runs; the ratio within a round is what counts).
+fn step_over_batch(quick: bool) {
+    let (n, threads) = (4096usize, 2usize);
+    let suite = Suite::builtin("train").unwrap();
+    let seeds: Vec<u64> = (0..n as u64).collect();
+    let gains: Vec<f64> = (0..n).flat_map(|_| PAPER_GAINS).collect();
+    let mut obs = vec![0f32; n * OBS_DIM];
+    let cfg = EngineConfig { threads: Some(threads), autoreset: Autoreset::Disabled, ..Default::default() };
+    let mut batch = Engine::new(suite.clone(), n, cfg).unwrap();
+    let cfg = EngineConfig { threads: Some(threads), decision_periods: 10, autoreset: Autoreset::NextStep, ..Default::default() };
+    let mut step = Engine::new(suite, n, cfg).unwrap();
+    step.reset(Some(&seeds), None, &mut obs).unwrap();
+    let d = step.act_dim();
+    let pool: Vec<Vec<f64>> = (0..8u64)
+        .map(|p| (0..(n * d) as u64).map(|j| (rovtune_core::suite::stream_seed(p, j) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0).collect())
+        .collect();
+    let (mut fin, mut rew) = (vec![0f32; n * OBS_DIM], vec![0f32; n]);
+    let (mut term, mut trunc) = (vec![false; n], vec![false; n]);
+    let calls = if quick { 20 } else { 200 };
+    let (mut rb, mut rs, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
+    for round in 0..3 {
+        let b = rate(|| {
+            let s0 = batch.control_steps();
+            batch.reset(Some(&seeds), None, &mut obs).unwrap();
+            batch.run_gains(&gains).unwrap();
+            batch.control_steps() - s0
+        });
+        let s = rate(|| {
+            let s0 = step.control_steps();
+            for k in 0..calls {
+                let out = Outputs { obs: &mut obs, reward: &mut rew, terminated: &mut term, truncated: &mut trunc, final_obs: &mut fin };
+                step.step(Input::Actions(&pool[k % pool.len()]), out).unwrap();
+            }
+            step.control_steps() - s0
+        });
+        println!("step_over_batch round {round}: batch {:.2} M/s, step {:.2} M/s, step/batch {:.3}", b / 1e6, s / 1e6, s / b);
+        rb.push(b);
+        rs.push(s);
+        ratio.push(s / b);
+    }
+    println!(
+        "step_over_batch (train, N {n}, {threads} threads, 10-period decisions) medians: batch {:.2} M/s, step {:.2} M/s, step/batch {:.3}",
+        median(rb) / 1e6,
+        median(rs) / 1e6,
+        median(ratio)
+    );
+}
+
 fn bench(c: &mut Criterion) {
     println!(
         "state bytes per environment: {} (updated every period; plus a {} B scenario record read once per call, and the path)",
@@ -27,6 +93,7 @@ fn bench(c: &mut Criterion) {
         Engine::scenario_bytes_per_env()
     );
     let quick = std::env::var("ROVTUNE_BENCH_QUICK").is_ok();
+    step_over_batch(quick);
     let mut g = c.benchmark_group("control_steps");
     if quick {
         g.sample_size(10).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));

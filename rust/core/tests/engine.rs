@@ -4,7 +4,7 @@
 
 use rovtune_core::control::*;
 use rovtune_core::engine::{Autoreset, Input, Outputs, OBS_DIM, TRACE_NAMES};
-use rovtune_core::kernel::{self, p_term, END_NON_FINITE, METRIC_NAMES};
+use rovtune_core::kernel::{self, p_term, METRIC_NAMES};
 use rovtune_core::{Engine, EngineConfig, Suite};
 
 fn outputs(n: usize) -> (Vec<f32>, Vec<f32>, Vec<bool>, Vec<bool>, Vec<f32>) {

@@ -299,28 +299,13 @@ impl Engine {
     /// The shared read-only context, the pool and the mutable state, borrowed apart.
     fn parts(&mut self) -> (Shared<'_>, Option<&rayon::ThreadPool>, &mut [Block], &mut [Scenario]) {
         let pool = if forked(self.pool_pid) { None } else { self.pool.as_ref() };
-        let sh = Shared {
-            suite: &self.suite,
-            vehicles: &self.vehicles,
-            suite_vehicle: self.suite_vehicle,
-            map: &self.map,
-            cfg: &self.cfg,
-            ctx: self.ctx,
-            n: self.n,
-        };
-        (sh, pool, &mut self.blocks, &mut self.scen)
+        let Engine { cfg, map, suite, vehicles, suite_vehicle, n, ctx, blocks, scen, .. } = self;
+        (Shared { suite, vehicles, suite_vehicle: *suite_vehicle, map, cfg, ctx: *ctx, n: *n }, pool, blocks, scen)
     }
 
     fn shared(&self) -> Shared<'_> {
-        Shared {
-            suite: &self.suite,
-            vehicles: &self.vehicles,
-            suite_vehicle: self.suite_vehicle,
-            map: &self.map,
-            cfg: &self.cfg,
-            ctx: self.ctx,
-            n: self.n,
-        }
+        let Engine { cfg, map, suite, vehicles, suite_vehicle, n, ctx, .. } = self;
+        Shared { suite, vehicles, suite_vehicle: *suite_vehicle, map, cfg, ctx: *ctx, n: *n }
     }
 
     /// Per-env view of the blocks: `f(env, block, lane, scenario)`.

@@ -4,29 +4,22 @@
 use super::*;
 use crate::kernel::{END_CORRIDOR, END_NON_FINITE};
 
-struct Run {
-    engine: Engine,
-    obs: Vec<f32>,
-    rew: Vec<f32>,
-    term: Vec<bool>,
-    trunc: Vec<bool>,
-    fin: Vec<f32>,
-}
+/// An engine of `n` envs reset with `seeds`, and its output buffers.
+struct Run(Engine, Vec<f32>, Vec<f32>, Vec<bool>, Vec<bool>, Vec<f32>);
 
 impl Run {
     fn new(suite: Suite, n: usize, cfg: EngineConfig, seeds: &[u64]) -> Run {
-        let mut engine = Engine::new(suite, n, cfg).unwrap();
-        let mut obs = vec![0.0; n * OBS_DIM];
-        engine.reset(Some(seeds), None, &mut obs).unwrap();
-        Run { engine, obs, rew: vec![0.0; n], term: vec![false; n], trunc: vec![false; n], fin: vec![0.0; n * OBS_DIM] }
+        let mut r = Run(Engine::new(suite, n, cfg).unwrap(), vec![0.0; n * OBS_DIM], vec![0.0; n], vec![false; n], vec![false; n], vec![0.0; n * OBS_DIM]);
+        r.0.reset(Some(seeds), None, &mut r.1).unwrap();
+        r
     }
     fn step(&mut self, gains: &[Real]) {
-        let out = Outputs { obs: &mut self.obs, reward: &mut self.rew, terminated: &mut self.term, truncated: &mut self.trunc, final_obs: &mut self.fin };
-        self.engine.step(Input::Gains(gains), out).unwrap();
+        let Run(e, obs, reward, terminated, truncated, final_obs) = self;
+        e.step(Input::Gains(gains), Outputs { obs, reward, terminated, truncated, final_obs }).unwrap();
     }
     /// Env `env`'s block and lane.
     fn lane(&mut self, env: usize) -> (&mut Block, usize) {
-        (&mut self.engine.blocks[env / W], env % W)
+        (&mut self.0.blocks[env / W], env % W)
     }
 }
 
@@ -49,16 +42,16 @@ fn non_finite_vehicle_is_isolated() {
     for _ in 0..5 {
         a.step(&gains);
         b.step(&gains);
-        assert!(b.obs.iter().all(|v| v.is_finite()) && b.rew.iter().all(|v| v.is_finite()));
+        assert!(b.1.iter().all(|v| v.is_finite()) && b.2.iter().all(|v| v.is_finite()));
     }
-    assert!(b.term[9]);
-    let reasons = b.engine.visit(|_, blk, l, _| blk.end_reason[l]);
+    assert!(b.3[9]);
+    let reasons = b.0.visit(|_, blk, l, _| blk.end_reason[l]);
     assert_eq!(reasons[9], END_NON_FINITE);
-    let diverged: Vec<Real> = b.engine.last_metrics().iter().map(|m| m[10]).collect();
+    let diverged: Vec<Real> = b.0.last_metrics().iter().map(|m| m[10]).collect();
     assert_eq!(diverged[9], 1.0);
     for i in (0..20).filter(|i| *i != 9) {
-        assert_eq!(a.obs[i * OBS_DIM..(i + 1) * OBS_DIM], b.obs[i * OBS_DIM..(i + 1) * OBS_DIM], "env {i} affected");
-        assert!(!b.term[i]);
+        assert_eq!(a.1[i * OBS_DIM..(i + 1) * OBS_DIM], b.1[i * OBS_DIM..(i + 1) * OBS_DIM], "env {i} affected");
+        assert!(!b.3[i]);
     }
 }
 
@@ -70,11 +63,11 @@ fn an_exploding_state_ends_as_non_finite_not_as_a_corridor_exit() {
     let mut r = Run::new(s, 3, cfg, &[1, 2, 3]);
     let (b, l) = r.lane(1);
     b.v[l] = 150.0; // sway speed no vehicle reaches
-    r.engine.run_gains(&paper(3)).unwrap();
-    let reasons = r.engine.visit(|_, b, l, _| b.end_reason[l]);
+    r.0.run_gains(&paper(3)).unwrap();
+    let reasons = r.0.visit(|_, b, l, _| b.end_reason[l]);
     assert_eq!(reasons[1], END_NON_FINITE);
     assert_ne!(reasons[0], END_CORRIDOR);
     assert_ne!(reasons[0], END_NON_FINITE);
-    let m = r.engine.last_metrics();
+    let m = r.0.last_metrics();
     assert!(m[1].iter().all(|x| !x.is_infinite()));
 }
