@@ -25,6 +25,8 @@ mod memory;
 mod observe;
 mod snapshot;
 mod step;
+#[cfg(test)]
+mod tests;
 mod trace;
 
 pub use config::{Autoreset, EngineConfig, RewardWeights};
@@ -298,38 +300,18 @@ impl Engine {
     /// The shared read-only context, the pool and the mutable state, borrowed apart.
     fn parts(&mut self) -> (Shared<'_>, Option<&rayon::ThreadPool>, &mut [Block], &mut [EnvRecord]) {
         let pool = if forked(self.pool_pid) { None } else { self.pool.as_ref() };
-        let sh = Shared {
-            suite: &self.suite,
-            vehicles: &self.vehicles,
-            suite_vehicle: self.suite_vehicle,
-            map: &self.map,
-            cfg: &self.cfg,
-            ctx: self.ctx,
-            n: self.n,
-        };
-        (sh, pool, &mut self.blocks, &mut self.scen)
+        let Engine { cfg, map, suite, vehicles, suite_vehicle, n, ctx, blocks, scen, .. } = self;
+        (Shared { suite, vehicles, suite_vehicle: *suite_vehicle, map, cfg, ctx: *ctx, n: *n }, pool, blocks, scen)
     }
 
     fn shared(&self) -> Shared<'_> {
-        Shared {
-            suite: &self.suite,
-            vehicles: &self.vehicles,
-            suite_vehicle: self.suite_vehicle,
-            map: &self.map,
-            cfg: &self.cfg,
-            ctx: self.ctx,
-            n: self.n,
-        }
+        let Engine { cfg, map, suite, vehicles, suite_vehicle, n, ctx, .. } = self;
+        Shared { suite, vehicles, suite_vehicle: *suite_vehicle, map, cfg, ctx: *ctx, n: *n }
     }
 
     /// Per-env view of the blocks: `f(env, block, lane, scenario)`.
     pub fn visit<T>(&self, mut f: impl FnMut(usize, &Block, usize, &EnvRecord) -> T) -> Vec<T> {
         (0..self.n).map(|i| f(i, &self.blocks[i / W], i % W, &self.scen[i])).collect()
-    }
-
-    /// Mutable access to one env's lane (tests and traces).
-    pub fn lane_mut(&mut self, env: usize) -> (&mut Block, usize, &EnvRecord) {
-        (&mut self.blocks[env / W], env % W, &self.scen[env])
     }
 
     /// Path of env `env` sampled at `n` points.
