@@ -7,8 +7,8 @@
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyTuple};
-use rovtune_core::control::{ActionMode, Controller, GAIN_NAMES, NUM_GAINS};
-use rovtune_core::engine::{Autoreset, Input, Outputs, RewardWeights, OBS_DIM, POLL_SLICE};
+use rovtune_core::control::{GAIN_NAMES, NUM_GAINS};
+use rovtune_core::engine::{Input, Outputs, RewardWeights, OBS_DIM, POLL_SLICE};
 use rovtune_core::kernel::{metrics_of, METRIC_NAMES};
 use rovtune_core::suite::SCENARIO_NAMES;
 use rovtune_core::{Engine, EngineConfig};
@@ -96,15 +96,6 @@ pub struct Inner {
     trunc: Py<PyArray1<bool>>,
     input: Vec<f64>,
     warned_fork: bool,
-}
-
-fn parse_mode(s: &str) -> PyResult<ActionMode> {
-    Ok(match s {
-        "absolute" => ActionMode::Absolute,
-        "residual" => ActionMode::Residual,
-        "extended" => ActionMode::Extended,
-        o => return Err(config_err(format!("<engine>: field `action_mode`: must be absolute, residual or extended, got `{o}`"))),
-    })
 }
 
 /// Copy a float32/float64 C-contiguous array of `rows x cols` into `out`; `name` is the
@@ -197,24 +188,11 @@ impl Inner {
             match key.as_str() {
                 "threads" => cfg.threads = Some(v.extract::<usize>().map_err(|_| bad("must be a positive integer or None"))?),
                 "decision_periods" => cfg.decision_periods = v.extract::<u32>().map_err(|_| bad("must be a positive integer"))?,
-                "action_mode" => cfg.action_mode = parse_mode(&v.extract::<String>().map_err(|_| bad("must be a string"))?)?,
+                "action_mode" => cfg.action_mode = v.extract::<String>().map_err(|_| bad("must be a string"))?.parse().py_err()?,
                 "residual_scale" => cfg.residual_scale = v.extract::<f64>().map_err(|_| bad("must be a number"))?,
                 "project_certified" => cfg.project_certified = v.extract::<bool>().map_err(|_| bad("must be a bool"))?,
-                "controller" => {
-                    cfg.controller = match v.extract::<String>().map_err(|_| bad("must be a string"))?.as_str() {
-                        "fuzzy" => Controller::Fuzzy,
-                        "pid" => Controller::Pid,
-                        o => return Err(bad(&format!("must be fuzzy or pid, got `{o}`"))),
-                    }
-                }
-                "autoreset" => {
-                    cfg.autoreset = match v.extract::<String>().map_err(|_| bad("must be a string"))?.as_str() {
-                        "next_step" => Autoreset::NextStep,
-                        "same_step" => Autoreset::SameStep,
-                        "disabled" => Autoreset::Disabled,
-                        o => return Err(bad(&format!("must be next_step, same_step or disabled, got `{o}`"))),
-                    }
-                }
+                "controller" => cfg.controller = v.extract::<String>().map_err(|_| bad("must be a string"))?.parse().py_err()?,
+                "autoreset" => cfg.autoreset = v.extract::<String>().map_err(|_| bad("must be a string"))?.parse().py_err()?,
                 "gain_ranges" => {
                     let d = v.cast::<PyDict>().map_err(|_| bad("must be a dict {gain: (low, high)}"))?;
                     for (gk, gv) in d.iter() {

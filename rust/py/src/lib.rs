@@ -63,11 +63,8 @@ fn trace_episode<'py>(
     if g.len() != NUM_GAINS {
         return Err(action_err(format!("argument `gains`: expected {NUM_GAINS} values, got {}", g.len())));
     }
-    let ctrl = match controller {
-        "fuzzy" => rovtune_core::control::Controller::Fuzzy,
-        "pid" => rovtune_core::control::Controller::Pid,
-        o => return Err(config_err(format!("argument `controller`: must be fuzzy or pid, got `{o}`"))),
-    };
+    let ctrl: rovtune_core::control::Controller =
+        controller.parse().map_err(|_| config_err(format!("argument `controller`: must be fuzzy or pid, got `{controller}`")))?;
     let cfg = EngineConfig { threads: Some(1), controller: ctrl, autoreset: rovtune_core::engine::Autoreset::Disabled, ..Default::default() };
     let mut eng = Engine::new(suite.get().inner.clone(), 1, cfg).py_err()?;
     let mut obs = vec![0f32; rovtune_core::engine::OBS_DIM];

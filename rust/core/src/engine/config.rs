@@ -13,6 +13,20 @@ pub enum Autoreset {
     Disabled,
 }
 
+impl std::str::FromStr for Autoreset {
+    type Err = crate::error::Error;
+    /// `"next_step"`, `"same_step"` or `"disabled"`; anything else is a config error of field
+    /// `autoreset`.
+    fn from_str(s: &str) -> crate::error::Result<Autoreset> {
+        match s {
+            "next_step" => Ok(Autoreset::NextStep),
+            "same_step" => Ok(Autoreset::SameStep),
+            "disabled" => Ok(Autoreset::Disabled),
+            o => Err(crate::error::Error::config("<engine>", "autoreset", format!("must be next_step, same_step or disabled, got `{o}`"))),
+        }
+    }
+}
+
 /// Reward weights: `reward = -(w_ct sum|l_n| T + w_h sum e^2 T + w_d sum d^2 T) / (P T)` over
 /// the `P` control periods of a decision step, minus `w_div corridor (remaining time) / (P T)`
 /// when the episode ends by divergence.
@@ -70,5 +84,23 @@ impl Default for EngineConfig {
             reward: RewardWeights::default(),
             project_certified: false,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_names_parse_and_name_the_field() {
+        use std::str::FromStr;
+        for (s, a) in [("next_step", Autoreset::NextStep), ("same_step", Autoreset::SameStep), ("disabled", Autoreset::Disabled)] {
+            assert_eq!(Autoreset::from_str(s).unwrap(), a);
+        }
+        let e = Autoreset::from_str("sometimes").unwrap_err().to_string();
+        assert_eq!(e, "<engine>: field `autoreset`: must be next_step, same_step or disabled, got `sometimes`");
+        assert_eq!("pid".parse::<Controller>().unwrap(), Controller::Pid);
+        assert!("lqr".parse::<Controller>().unwrap_err().to_string().contains("field `controller`"));
+        assert_eq!("extended".parse::<ActionMode>().unwrap(), ActionMode::Extended);
     }
 }
