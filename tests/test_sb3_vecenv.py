@@ -7,7 +7,7 @@
 * ``get_attr``/``set_attr``/``env_method``/``env_is_wrapped``, ``seed``/``set_options``;
 * a short PPO run through ``rovtune train`` that trains, saves, reloads with identical
   deterministic actions, and resumes with the step counter continuing;
-* the ``python -m rl_zoo3.train`` smoke run of issue 4 with the package's ``ppo.yml``.
+* the ``python -m rl_zoo3.train`` smoke run with the package's ``ppo.yml``.
 """
 
 from __future__ import annotations

@@ -60,7 +60,7 @@ Ratios and targets (``ratios`` / ``targets`` in ``bench.json``, one table):
   vectorising NumPy would win back, and ``numpy_per_vehicle_loop_over_n1@8`` (about 1) checks
   that the straightforward loop's per-vehicle cost is flat.
 * ``harness_fixed_episodes_per_s``, target >= 5000, and ``harness_fixed_control_steps_per_s``,
-  target >= 5 M (issue 5: 5,000 episodes of 100 s per second on 2 cores); the targets are meant
+  target >= 5 M (5,000 episodes of 100 s per second on 2 cores); the targets are meant
   for ``--threads 2`` (or the default, all cores, on a 2-core machine).
   ``harness_learned_episodes_per_s``: the learned policy's throughput, no target.
 * ``engine_per_core_over_sync_vector_env``, ``engine_parallel_speedup@4096``: for information.
@@ -150,7 +150,7 @@ BASELINE_RECORDS = {"numpy_sim": ("numpy", "numpy.per_vehicle"), "pure_env": ("s
 PER_VEHICLE_N = (8, 2)
 
 INTERPRETATION = (
-    "1000x target (issue 3): engine_per_core_over_numpy and vector_env_per_core_over_numpy compare "
+    "1000x target: engine_per_core_over_numpy and vector_env_per_core_over_numpy compare "
     "the engine (1 thread) and the VectorEnv (control steps/s / threads) at N={big} with the "
     "straightforward NumPy loop that steps one vehicle at a time (faster of numpy N=1 and "
     "numpy.per_vehicle N={k}); a loop vectorised over the batch is reported without a target as "
@@ -677,7 +677,7 @@ def run(args: argparse.Namespace) -> int:
     }
     notes[:0] = [
         INTERPRETATION.format(big=big, k=loop_n),
-        "harness_fixed_* targets (issue 5: 5,000 episodes of 100 s per second) are meant for 2 threads "
+        "harness_fixed_* targets (5,000 episodes of 100 s per second) are meant for 2 threads "
         f"(this run: {_field(h_fixed, 'threads')}).",
     ]
     if not quick:

@@ -180,7 +180,7 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
     for m in shipped[:3]:
         pols.append((f"learned:{m.name}", f"sb3:{m}"))
     if not shipped:
-        _say(f"compare: no shipped model in {zoo.MODELS_DIR} (the learned tuner of issue 4)")
+        _say(f"compare: no shipped model in {zoo.MODELS_DIR} (the shipped learned tuners)")
     if trained is not None:
         pols.append(("learned-demo", f"sb3:{trained}"))
     _say(f"\n== 4/4 compare on `test` ({suite.episodes} episodes): " + ", ".join(lab for lab, _ in pols))
