@@ -289,9 +289,12 @@ def restore_vecnormalize(vecnormalize, norm: ObsNormalizer) -> None:
 # ---------------------------------------------------------------------------- save / load
 
 
-def save_safe(model, vecnormalize, folder: str | os.PathLike, *, algo: str, optimizer: bool = True) -> Path:
+def save_safe(model, vecnormalize, folder: str | os.PathLike, *, algo: str, optimizer: bool = True,
+              features: dict[str, Any] | None = None) -> Path:
     """Write ``model`` (an SB3 algorithm) and its ``VecNormalize`` (or ``None``) to
-    ``folder`` in the safe format; returns the folder."""
+    ``folder`` in the safe format; returns the folder. ``features`` (a
+    :class:`rovtune.features.FeatureSpec` as JSON) records inputs other than the plain
+    observation (a window of past observations, the privileged block)."""
     import io
 
     import stable_baselines3
@@ -317,6 +320,12 @@ def save_safe(model, vecnormalize, folder: str | os.PathLike, *, algo: str, opti
         "stable_baselines3": stable_baselines3.__version__,
         "torch": torch.__version__,
     }
+    if features is not None:
+        from rovtune.features import FeatureSpec
+
+        spec = FeatureSpec.from_json(features)
+        if not spec.plain:
+            meta["features"] = spec.to_json()
     buf = io.BytesIO()
     torch.save({k: v.detach().cpu() for k, v in policy.state_dict().items()}, buf)
     write_atomic(folder / POLICY_FILE, buf.getvalue())
@@ -349,6 +358,17 @@ def read_model_json(folder: str | os.PathLike) -> dict[str, Any]:
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ModelFormatError(f"{path}: not a rovtune model description (format must be {FORMAT!r})")
     return meta
+
+
+def feature_spec(meta: dict[str, Any], folder: str | os.PathLike):
+    """The :class:`rovtune.features.FeatureSpec` of a ``model.json`` (plain if absent);
+    :class:`ModelFormatError` naming the file for a bad entry."""
+    from rovtune.features import FeatureSpec, FeatureSpecError
+
+    try:
+        return FeatureSpec.from_json(meta.get("features"))
+    except FeatureSpecError as e:
+        raise ModelFormatError(f"{Path(folder) / MODEL_FILE}: {e}") from None
 
 
 def load_normalization(folder: str | os.PathLike) -> ObsNormalizer | None:

@@ -808,7 +808,12 @@ class SB3Policy(Policy):
     arguments (``action_mode``, ``decision_periods``, ... under ``env``). Actions are
     ``predict(obs, deterministic=True)`` of the normalised observations, fed to
     :meth:`Engine.step`; the network runs on fixed-size padded chunks so that an episode's
-    actions never depend on the batch it runs in."""
+    actions never depend on the batch it runs in.
+
+    A model whose ``model.json`` has a ``features`` entry (:mod:`rovtune.features`: a window of
+    the last ``k`` observations, and/or the privileged block of a teacher) gets its inputs from
+    a :class:`~rovtune.features.FeatureBuilder`, whose per-env state :meth:`start` resets for
+    every batch: an episode's actions still depend only on that episode."""
 
     output = "actions"
     #: Rows per ``predict`` call (the last chunk is padded).
@@ -820,6 +825,8 @@ class SB3Policy(Policy):
         self.path = _resolve_model_path(path, self.spec)
         self._model = None
         self._norm = None
+        self._features = None
+        self._builder = None
         self._config = self._read_config()
         self._load()  # fail early, in the caller's process
 
@@ -830,6 +837,7 @@ class SB3Policy(Policy):
         self.path, self.spec = Path(state["path"]), state["spec"]
         self.trust = bool(state.get("trust", False))
         self._model = self._norm = None
+        self._features = self._builder = None
         self._config = self._read_config()
 
     def _folder(self) -> Path:
@@ -905,6 +913,9 @@ class SB3Policy(Policy):
         d["engine_kwargs"] = self.engine_kwargs()
         d["algo"] = self._config.get("algo")
         d["format"] = "safe" if self._safe() else "pickle (trusted)"
+        self._load()
+        if not self._features.plain:
+            d["features"] = self._features.to_json()
         return d
 
     def _load(self):
@@ -922,7 +933,8 @@ class SB3Policy(Policy):
                               "(pip install \"rovtune[agents]\")") from None
         try:
             if self._safe():
-                self._model, self._norm, _meta = model_io.load_safe(self.path)
+                self._model, self._norm, meta = model_io.load_safe(self.path)
+                self._features = model_io.feature_spec(meta, self.path)
                 return
             zip_path = self.path if self.path.is_file() else self.path / "model.zip"
             if not zip_path.is_file():
@@ -934,6 +946,9 @@ class SB3Policy(Policy):
             algo = self._config.get("algo")
             model, norm = model_io.load_trusted(zip_path, stats if stats.is_file() else None, algo)
             self._model, self._norm = model.policy, norm
+            from rovtune.features import FeatureSpec
+
+            self._features = FeatureSpec()
         except model_io.ModelFormatError as e:
             raise PolicyError(f"{self.spec}: {e}") from None
 
@@ -969,9 +984,27 @@ class SB3Policy(Policy):
             out.append(np.asarray(a, dtype=np.float32).reshape(self.CHUNK, -1)[:k])
         return np.concatenate(out) if out else np.zeros((0, 0), dtype=np.float32)
 
+    def start(self, engine, obs) -> None:
+        """Reset the per-env input state (window, privileged block) for a new batch."""
+        from rovtune.features import FeatureBuilder
+
+        self._load()
+        spec = self._features
+        want = self._model.observation_space.shape
+        if (spec.dim(engine.obs_dim),) != tuple(want):
+            raise PolicyError(f"{self.spec}: the model takes {tuple(want)} inputs; features {spec.to_json()} over "
+                              f"this engine's {engine.obs_dim} observations give {spec.dim(engine.obs_dim)}")
+        self._builder = None if spec.plain else FeatureBuilder(spec)
+        if self._builder is not None:
+            self._builder.start(engine, obs)
+
     def act(self, engine, obs):
         import numpy as np
 
+        if not self._features.plain:
+            if self._builder is None:
+                raise PolicyError(f"{self.spec}: act() before start() (the model keeps per-env state)")
+            obs = self._builder.features(engine, obs)
         a = self.predict(obs).reshape(engine.num_envs, -1)
         return np.ascontiguousarray(np.clip(a, -1.0, 1.0))
 

@@ -1,0 +1,148 @@
+"""Teacher-student tuner at small scale: oracle-schedule targets -> privileged teacher (BC) ->
+windowed student (BC on teacher rollouts, then DAgger). Writes ``OUT/teacher/`` and
+``OUT/student/`` (safe model folders, ``sb3:OUT/student`` in the harness) and
+``OUT/train_log.json`` (budgets, per-phase wall time, engine share, decisions per second,
+validation per DAgger iteration).
+
+Every episode comes from the ``train`` suite: schedule targets from its episodes
+``0 .. targets-1``, the student's BC rollouts and the DAgger batches from the episodes after
+them; model selection on ``--val-episodes`` episodes of the ``train`` ranges with base seed
+``--val-seed`` (disjoint from the train and test seeds, as ``rovtune train --val-seed``).
+Nothing here looks at the ``test`` suite.
+
+    PYTHONPATH=envs python agents/scripts/teacher_student.py --out runs/ts
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--targets", type=int, default=1024, help="episodes with oracle-schedule targets")
+    p.add_argument("--phases", type=int, default=10)
+    p.add_argument("--schedule-budget", type=int, default=161, help="schedule-search simulations per episode")
+    p.add_argument("--teacher-epochs", type=int, default=60)
+    p.add_argument("--window", type=int, default=8, help="student's window of past observations")
+    p.add_argument("--bc-episodes", type=int, default=1024, help="teacher-driven episodes for the student's BC")
+    p.add_argument("--bc-epochs", type=int, default=30)
+    p.add_argument("--dagger-iterations", type=int, default=4)
+    p.add_argument("--dagger-episodes", type=int, default=512)
+    p.add_argument("--dagger-epochs", type=int, default=8)
+    p.add_argument("--val-episodes", type=int, default=200)
+    p.add_argument("--val-seed", type=int, default=5_000_000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1, help="engine threads")
+    args = p.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(1)
+    import rovtune as rt
+    from rovtune import imitation as im
+    from rovtune.features import FeatureSpec
+    from rovtune.harness import engine_build_id
+    from rovtune.oracle_schedule import search_schedules
+
+    t_all = time.perf_counter()
+    suite = rt.Suite.builtin("train")
+    base = suite.base_seed
+    specs = {"teacher": FeatureSpec(1, True), "student": FeatureSpec(args.window, False)}
+    val_seeds = [args.val_seed + i for i in range(args.val_episodes)]
+    log: dict = {"args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
+                 "engine_build_id": engine_build_id()}
+    engine_s = 0.0
+    decisions = 0
+
+    def say(msg: str) -> None:
+        print(f"[{time.perf_counter() - t_all:7.1f} s] {msg}", flush=True)
+
+    def validate(learner, key):
+        nonlocal engine_s, decisions
+        ro = im.collect(suite, val_seeds, {key: specs[key]}, learner.actor(key), threads=args.threads)
+        engine_s += ro.engine_seconds
+        decisions += ro.decisions
+        return float(np.mean(ro.metrics["iae_cross_track"]))
+
+    # 1. clairvoyant schedule targets
+    t0 = time.perf_counter()
+    target_seeds = [base + i for i in range(args.targets)]
+    res = search_schedules(suite, target_seeds, phases=args.phases, budget=args.schedule_budget, threads=args.threads)
+    log["search_s"] = time.perf_counter() - t0
+    log["schedule_objective"] = float(res["objective"].mean())
+    log["oracle_objective"] = float(res["oracle_objective"].mean())
+    say(f"schedules of {args.targets} episodes: objective {log['schedule_objective']:.3f} "
+        f"(oracle constant {log['oracle_objective']:.3f}), {log['search_s']:.1f} s")
+
+    # 2. teacher: BC on the schedules' own trajectories
+    t0 = time.perf_counter()
+    ro = im.collect(suite, target_seeds, specs, im.schedule_actor(res["schedules"], target_seeds, suite),
+                    threads=args.threads)
+    engine_s += ro.engine_seconds
+    decisions += ro.decisions
+    teacher = im.new_learner(specs["teacher"], 28, ro.inputs["teacher"], seed=args.seed)
+    losses = im.fit(teacher, ro.inputs["teacher"], ro.labels, epochs=args.teacher_epochs, seed=args.seed)
+    log["teacher"] = {"samples": len(ro), "loss_first": losses[0], "loss_last": losses[-1],
+                      "seconds": time.perf_counter() - t0}
+    log["teacher"]["validation_iae"] = validate(teacher, "teacher")
+    say(f"teacher: {len(ro)} samples, loss {losses[0]:.4f} -> {losses[-1]:.4f}, "
+        f"validation iae {log['teacher']['validation_iae']:.3f}")
+    im.save_policy(teacher, args.out / "teacher")
+
+    # 3. student: BC on teacher-driven episodes, then DAgger
+    t0 = time.perf_counter()
+    nxt = args.targets
+    bc_seeds = [base + nxt + i for i in range(args.bc_episodes)]
+    nxt += args.bc_episodes
+    ro = im.collect(suite, bc_seeds, specs, teacher.actor("teacher"), threads=args.threads)
+    engine_s += ro.engine_seconds
+    decisions += ro.decisions
+    student = im.new_learner(specs["student"], 28, ro.inputs["student"], seed=args.seed + 1)
+    losses = im.fit(student, ro.inputs["student"], ro.labels, epochs=args.bc_epochs, seed=args.seed + 1)
+    bc_val = validate(student, "student")
+    log["student_bc"] = {"samples": len(ro), "loss_first": losses[0], "loss_last": losses[-1],
+                         "validation_iae": bc_val, "seconds": time.perf_counter() - t0}
+    say(f"student BC: {len(ro)} samples, loss {losses[0]:.4f} -> {losses[-1]:.4f}, validation iae {bc_val:.3f}")
+    batches = []
+    for _ in range(args.dagger_iterations):
+        batches.append([base + nxt + i for i in range(args.dagger_episodes)])
+        nxt += args.dagger_episodes
+    t0 = time.perf_counter()
+    bc_state = {k: v.clone() for k, v in student.policy.state_dict().items()}
+    out = im.dagger(student, teacher, suite, batches, student_key="student", teacher_key="teacher", specs=specs,
+                    base_x=ro.inputs["student"], base_y=ro.labels, epochs=args.dagger_epochs, seed=args.seed + 1,
+                    validate=lambda s: validate(s, "student"), threads=args.threads, log=say)
+    for rec in out["iterations"]:
+        engine_s += rec["engine_s"]
+        decisions += rec["decisions"]
+    if bc_val <= out["best_validation"]:  # BC alone validated best: keep it
+        student.policy.load_state_dict(bc_state)
+        out["selected"] = "bc"
+    else:
+        out["selected"] = f"dagger iteration {1 + int(np.argmin([r['validation'] for r in out['iterations']]))}"
+    out["seconds"] = time.perf_counter() - t0
+    log["dagger"] = out
+    im.save_policy(student, args.out / "student")
+    wall = time.perf_counter() - t_all
+    log["wall_s"] = wall
+    log["engine_s_outside_search"] = engine_s
+    log["decisions_outside_search"] = decisions
+    rest = wall - log["search_s"]  # the schedule search is engine runs and CMA-ES updates only
+    log["env_share_outside_search"] = engine_s / rest
+    log["decisions_per_s_outside_search"] = decisions / rest
+    say(f"done: selected {out['selected']}, wall {wall:.1f} s (search {log['search_s']:.1f} s), "
+        f"engine outside the search {engine_s:.1f} s, {decisions} decisions")
+    (args.out / "train_log.json").write_text(json.dumps(log, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
