@@ -257,3 +257,43 @@ def test_bc_and_dagger_reduce_the_imitation_loss_reproducibly():
     b = _bc_dagger_run()
     assert a[:5] == b[:5]
     assert all(torch.equal(a[5][k], b[5][k]) for k in a[5])
+
+
+def test_recurrent_model_is_batch_size_independent_and_uses_its_memory(tmp_path):
+    """A RecurrentPPO (LSTM) model in the safe format: identical episodes for batch sizes 1, 3
+    and 8, and different episodes when its LSTM state is not carried (so it is carried)."""
+    pytest.importorskip("sb3_contrib")
+    import torch
+    from sb3_contrib import RecurrentPPO
+
+    from rovtune.harness import evaluate
+    from rovtune.model_io import save_safe
+    from rovtune.policies import SB3Policy
+    from rovtune.sb3 import RovtuneVecEnv
+
+    torch.set_num_threads(1)
+    venv = RovtuneVecEnv("train", 2, seed=0, threads=1)
+    model = RecurrentPPO("MlpLstmPolicy", venv, seed=0, n_steps=8, batch_size=16, n_epochs=1,
+                         policy_kwargs={"lstm_hidden_size": 16, "net_arch": [16], "log_std_init": -2.0})
+    with torch.no_grad():  # make the memory matter: large recurrent weights
+        model.policy.lstm_actor.weight_hh_l0.mul_(20.0)
+        model.policy.action_net.weight.mul_(20.0)
+    folder = save_safe(model, None, tmp_path / "lstm", algo="recurrentppo", optimizer=False)
+    venv.close()
+    (folder / "config.yaml").write_text("algo: recurrentppo\nenv:\n  action_mode: absolute\n")
+    suite = rt.Suite.builtin("test").with_overrides({"episodes": 8})
+    csv = []
+    for batch in (1, 3, 8):
+        evaluate(suite, f"sb3:{folder}", tmp_path / str(batch), batch_size=batch, threads=1, progress=False,
+                 plots=False)
+        csv.append((tmp_path / str(batch) / "episodes.csv").read_bytes())
+    assert csv[0] == csv[1] == csv[2]
+
+    class Forgetful(SB3Policy):  # the same network, its state reset before every decision
+        def act(self, engine, obs):
+            self.start(engine, obs)
+            return super().act(engine, obs)
+
+    evaluate(suite, Forgetful(folder, spec="forgetful"), tmp_path / "f", batch_size=8, threads=1, progress=False,
+             plots=False)
+    assert (tmp_path / "f" / "episodes.csv").read_bytes() != csv[0]

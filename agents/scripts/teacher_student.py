@@ -39,6 +39,8 @@ def main(argv=None) -> int:
     p.add_argument("--dagger-epochs", type=int, default=8)
     p.add_argument("--val-episodes", type=int, default=200)
     p.add_argument("--val-seed", type=int, default=5_000_000)
+    p.add_argument("--targets-cache", type=Path, default=None,
+                   help="npz file of the schedule search (written if missing, reused if its settings match)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1, help="engine threads")
     args = p.parse_args(argv)
@@ -75,8 +77,10 @@ def main(argv=None) -> int:
     # 1. clairvoyant schedule targets
     t0 = time.perf_counter()
     target_seeds = [base + i for i in range(args.targets)]
-    res = search_schedules(suite, target_seeds, phases=args.phases, budget=args.schedule_budget, threads=args.threads)
+    res = _cached_search(args, lambda: search_schedules(suite, target_seeds, phases=args.phases,
+                                                        budget=args.schedule_budget, threads=args.threads))
     log["search_s"] = time.perf_counter() - t0
+    log["search_cached"] = bool(res.get("cached", False))
     log["schedule_objective"] = float(res["objective"].mean())
     log["oracle_objective"] = float(res["oracle_objective"].mean())
     say(f"schedules of {args.targets} episodes: objective {log['schedule_objective']:.3f} "
@@ -142,6 +146,22 @@ def main(argv=None) -> int:
         f"engine outside the search {engine_s:.1f} s, {decisions} decisions")
     (args.out / "train_log.json").write_text(json.dumps(log, indent=1) + "\n")
     return 0
+
+
+def _cached_search(args, search) -> dict:
+    """The schedule search, from ``--targets-cache`` when it holds the same settings (read
+    with ``allow_pickle=False``: plain arrays only)."""
+    key = np.asarray([args.targets, args.phases, args.schedule_budget], dtype=np.int64)
+    f = args.targets_cache
+    if f is not None and f.is_file():
+        with np.load(f, allow_pickle=False) as z:
+            if np.array_equal(z["key"], key):
+                return {**{k: z[k] for k in z.files if k != "key"}, "cached": True}
+    res = search()
+    if f is not None:
+        f.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(f, key=key, **res)
+    return res
 
 
 if __name__ == "__main__":

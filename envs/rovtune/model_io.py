@@ -58,7 +58,7 @@ OPTIMIZERS = ("Adam", "AdamW", "RMSprop", "SGD")
 #: Feature extractors accepted by name (``stable_baselines3.common.torch_layers``).
 EXTRACTORS = ("FlattenExtractor",)
 #: SB3 policy classes accepted by name.
-POLICY_CLASSES = ("ActorCriticPolicy", "SACPolicy", "TD3Policy")
+POLICY_CLASSES = ("ActorCriticPolicy", "SACPolicy", "TD3Policy", "RecurrentActorCriticPolicy")
 #: ``policy_kwargs`` entries that name a class, and the whitelist each is drawn from.
 CLASS_KWARGS = {"activation_fn": ACTIVATIONS, "optimizer_class": OPTIMIZERS,
                 "features_extractor_class": EXTRACTORS}
@@ -114,6 +114,13 @@ def _policy_class(name: str) -> type:
         from stable_baselines3.td3.policies import TD3Policy
 
         return TD3Policy
+    if name == "RecurrentActorCriticPolicy":  # sb3-contrib's RecurrentPPO (MlpLstmPolicy)
+        try:
+            from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+        except ImportError:
+            raise ModelFormatError(f"{MODEL_FILE}: policy_class {name!r} needs sb3-contrib "
+                                   "(pip install sb3-contrib)") from None
+        return RecurrentActorCriticPolicy
     raise ModelFormatError(f"{MODEL_FILE}: policy_class {name!r} is not one of {list(POLICY_CLASSES)}")
 
 
@@ -307,7 +314,7 @@ def save_safe(model, vecnormalize, folder: str | os.PathLike, *, algo: str, opti
     if cls not in POLICY_CLASSES:
         raise ModelFormatError(f"cannot store policy class {cls} (storable: {list(POLICY_CLASSES)})")
     kwargs = dict(getattr(model, "policy_kwargs", {}) or {})
-    if cls == "ActorCriticPolicy":
+    if cls in ("ActorCriticPolicy", "RecurrentActorCriticPolicy"):
         kwargs.setdefault("use_sde", bool(getattr(model, "use_sde", False)))
     meta = {
         "format": FORMAT,

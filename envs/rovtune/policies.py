@@ -813,7 +813,10 @@ class SB3Policy(Policy):
     A model whose ``model.json`` has a ``features`` entry (:mod:`rovtune.features`: a window of
     the last ``k`` observations, and/or the privileged block of a teacher) gets its inputs from
     a :class:`~rovtune.features.FeatureBuilder`, whose per-env state :meth:`start` resets for
-    every batch: an episode's actions still depend only on that episode."""
+    every batch: an episode's actions still depend only on that episode. A recurrent model
+    (sb3-contrib's ``RecurrentPPO``, policy class ``RecurrentActorCriticPolicy``) carries its LSTM
+    state per env the same way: zero and ``episode_start`` at :meth:`start`, then each env's own
+    state from decision to decision, through the same padded chunks."""
 
     output = "actions"
     #: Rows per ``predict`` call (the last chunk is padded).
@@ -827,6 +830,7 @@ class SB3Policy(Policy):
         self._norm = None
         self._features = None
         self._builder = None
+        self._lstm = None
         self._config = self._read_config()
         self._load()  # fail early, in the caller's process
 
@@ -837,7 +841,7 @@ class SB3Policy(Policy):
         self.path, self.spec = Path(state["path"]), state["spec"]
         self.trust = bool(state.get("trust", False))
         self._model = self._norm = None
-        self._features = self._builder = None
+        self._features = self._builder = self._lstm = None
         self._config = self._read_config()
 
     def _folder(self) -> Path:
@@ -985,7 +989,9 @@ class SB3Policy(Policy):
         return np.concatenate(out) if out else np.zeros((0, 0), dtype=np.float32)
 
     def start(self, engine, obs) -> None:
-        """Reset the per-env input state (window, privileged block) for a new batch."""
+        """Reset the per-env input state (window, privileged block, LSTM state) for a new batch."""
+        import numpy as np
+
         from rovtune.features import FeatureBuilder
 
         self._load()
@@ -997,6 +1003,40 @@ class SB3Policy(Policy):
         self._builder = None if spec.plain else FeatureBuilder(spec)
         if self._builder is not None:
             self._builder.start(engine, obs)
+        shape = getattr(self._model, "lstm_hidden_state_shape", None)  # (layers, 1, hidden) if recurrent
+        if shape is not None:
+            zeros = np.zeros((shape[0], engine.num_envs, shape[2]), dtype=np.float32)
+            self._lstm = (zeros, zeros.copy())
+            self._episode_start = np.ones(engine.num_envs, dtype=np.bool_)
+
+    def _predict_recurrent(self, obs):
+        """Deterministic actions of a recurrent model; each env's LSTM state advances one step.
+        Padded chunks of :attr:`CHUNK` rows as :meth:`predict`."""
+        import numpy as np
+
+        if getattr(self, "_lstm", None) is None or self._lstm[0].shape[1] != len(obs):
+            raise PolicyError(f"{self.spec}: act() before start() (the model keeps per-env state)")
+        x = self.normalize(obs)
+        n = len(x)
+        h, c = self._lstm
+        out = []
+        for i in range(0, n, self.CHUNK):
+            sl = slice(i, i + self.CHUNK)
+            k = len(x[sl])
+            pad = self.CHUNK - k
+
+            def padded(a, axis=0):
+                if not pad:
+                    return a
+                last = np.take(a, [-1], axis=axis)
+                return np.concatenate([a, np.repeat(last, pad, axis=axis)], axis=axis)
+
+            act, (h2, c2) = self._model.predict(padded(x[sl]), state=(padded(h[:, sl], 1), padded(c[:, sl], 1)),
+                                                episode_start=padded(self._episode_start[sl]), deterministic=True)
+            h[:, sl], c[:, sl] = h2[:, :k], c2[:, :k]
+            out.append(np.asarray(act, dtype=np.float32).reshape(self.CHUNK, -1)[:k])
+        self._episode_start[:] = False
+        return np.concatenate(out)
 
     def act(self, engine, obs):
         import numpy as np
@@ -1005,6 +1045,9 @@ class SB3Policy(Policy):
             if self._builder is None:
                 raise PolicyError(f"{self.spec}: act() before start() (the model keeps per-env state)")
             obs = self._builder.features(engine, obs)
+        if getattr(self._model, "lstm_hidden_state_shape", None) is not None:
+            a = self._predict_recurrent(obs).reshape(engine.num_envs, -1)
+            return np.ascontiguousarray(np.clip(a, -1.0, 1.0))
         a = self.predict(obs).reshape(engine.num_envs, -1)
         return np.ascontiguousarray(np.clip(a, -1.0, 1.0))
 
