@@ -31,12 +31,19 @@ def main(argv=None) -> int:
     p.add_argument("--phases", type=int, default=10)
     p.add_argument("--schedule-budget", type=int, default=161, help="schedule-search simulations per episode")
     p.add_argument("--teacher-epochs", type=int, default=60)
+    p.add_argument("--teacher-round", type=int, default=60,
+                   help="epochs between the teacher's validations (the best validated round is kept)")
     p.add_argument("--window", type=int, default=8, help="student's window of past observations")
     p.add_argument("--bc-episodes", type=int, default=1024, help="teacher-driven episodes for the student's BC")
     p.add_argument("--bc-epochs", type=int, default=30)
     p.add_argument("--dagger-iterations", type=int, default=4)
     p.add_argument("--dagger-episodes", type=int, default=512)
     p.add_argument("--dagger-epochs", type=int, default=8)
+    p.add_argument("--ppo-steps", type=int, default=0, help="PPO fine-tuning steps of the student (0: none)")
+    p.add_argument("--ppo-lr", type=float, default=1e-4)
+    p.add_argument("--finetune-from", type=Path, default=None,
+                   help="skip steps 1-3: PPO fine-tuning (--ppo-steps) of this saved student")
+    p.add_argument("--ppo-val-every", type=int, default=500_000)
     p.add_argument("--val-episodes", type=int, default=200)
     p.add_argument("--val-seed", type=int, default=5_000_000)
     p.add_argument("--targets-cache", type=Path, default=None,
@@ -74,6 +81,9 @@ def main(argv=None) -> int:
         decisions += ro.decisions
         return float(np.mean(ro.metrics["iae_cross_track"]))
 
+    if args.finetune_from is not None:
+        return _finetune_only(args, im, validate, say, log, t_all)
+
     # 1. clairvoyant schedule targets
     t0 = time.perf_counter()
     target_seeds = [base + i for i in range(args.targets)]
@@ -93,12 +103,19 @@ def main(argv=None) -> int:
     engine_s += ro.engine_seconds
     decisions += ro.decisions
     teacher = im.new_learner(specs["teacher"], 28, ro.inputs["teacher"], seed=args.seed)
-    losses = im.fit(teacher, ro.inputs["teacher"], ro.labels, epochs=args.teacher_epochs, seed=args.seed)
-    log["teacher"] = {"samples": len(ro), "loss_first": losses[0], "loss_last": losses[-1],
-                      "seconds": time.perf_counter() - t0}
-    log["teacher"]["validation_iae"] = validate(teacher, "teacher")
-    say(f"teacher: {len(ro)} samples, loss {losses[0]:.4f} -> {losses[-1]:.4f}, "
-        f"validation iae {log['teacher']['validation_iae']:.3f}")
+    # fitted in rounds of --teacher-round epochs, the round that validates best kept
+    losses, curve, best = [], [], (np.inf, None)
+    for r in range(-(-args.teacher_epochs // args.teacher_round)):
+        n_ep = min(args.teacher_round, args.teacher_epochs - r * args.teacher_round)
+        losses += im.fit(teacher, ro.inputs["teacher"], ro.labels, epochs=n_ep, seed=args.seed + 100 * r)
+        v = validate(teacher, "teacher")
+        curve.append([len(losses), losses[-1], v])
+        say(f"teacher: {len(losses)} epochs, loss {losses[-1]:.4f}, validation iae {v:.3f}")
+        if v < best[0]:
+            best = (v, {k: t.clone() for k, t in teacher.policy.state_dict().items()})
+    teacher.policy.load_state_dict(best[1])
+    log["teacher"] = {"samples": len(ro), "loss_first": losses[0], "loss_last": losses[-1], "curve": curve,
+                      "validation_iae": best[0], "seconds": time.perf_counter() - t0}
     im.save_policy(teacher, args.out / "teacher")
 
     # 3. student: BC on teacher-driven episodes, then DAgger
@@ -135,8 +152,19 @@ def main(argv=None) -> int:
     out["seconds"] = time.perf_counter() - t0
     log["dagger"] = out
     im.save_policy(student, args.out / "student")
+    if args.ppo_steps > 0:
+        t0 = time.perf_counter()
+        student, ft = im.finetune_ppo(student, "train", timesteps=args.ppo_steps, seed=args.seed + 2,
+                                      learning_rate=args.ppo_lr, validate_every=args.ppo_val_every,
+                                      validate=lambda s: validate(s, "student"), threads=args.threads, log=say)
+        ft["seconds"] = time.perf_counter() - t0
+        engine_s += ft["engine_s"]
+        decisions += args.ppo_steps
+        log["ppo_finetune"] = ft
+        im.save_policy(student, args.out / "student_ppo")
     wall = time.perf_counter() - t_all
     log["wall_s"] = wall
+    log["cpu_s"] = time.process_time()  # this process's CPU time: comparable on a loaded machine
     log["engine_s_outside_search"] = engine_s
     log["decisions_outside_search"] = decisions
     rest = wall - log["search_s"]  # the schedule search is engine runs and CMA-ES updates only
@@ -145,6 +173,22 @@ def main(argv=None) -> int:
     say(f"done: selected {out['selected']}, wall {wall:.1f} s (search {log['search_s']:.1f} s), "
         f"engine outside the search {engine_s:.1f} s, {decisions} decisions")
     (args.out / "train_log.json").write_text(json.dumps(log, indent=1) + "\n")
+    return 0
+
+
+def _finetune_only(args, im, validate, say, log, t_all) -> int:
+    student = im.load_learner(args.finetune_from)
+    if student.spec.window != args.window or student.spec.privileged:
+        raise SystemExit(f"{args.finetune_from}: features {student.spec.to_json()}, expected --window {args.window}")
+    student, ft = im.finetune_ppo(student, "train", timesteps=args.ppo_steps, seed=args.seed + 2,
+                                  learning_rate=args.ppo_lr, validate_every=args.ppo_val_every,
+                                  validate=lambda s: validate(s, "student"), threads=args.threads, log=say)
+    log["ppo_finetune"] = ft
+    log["wall_s"] = time.perf_counter() - t_all
+    log["cpu_s"] = time.process_time()
+    im.save_policy(student, args.out / "student_ppo")
+    (args.out / "train_log.json").write_text(json.dumps(log, indent=1) + "\n")
+    say(f"fine-tuned: best validation {ft['best_validation']:.3f}, wall {log['wall_s']:.1f} s")
     return 0
 
 

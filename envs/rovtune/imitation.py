@@ -294,3 +294,119 @@ def dagger(student: Learner, teacher: Learner, suite, seed_batches: Sequence[Seq
     if best_state is not None:
         student.policy.load_state_dict(best_state)
     return {"iterations": record, "best_validation": best_v}
+
+
+# ---------------------------------------------------------------------------- PPO fine-tuning
+
+
+def window_vec_env(venv, window: int):
+    """``venv`` (a :class:`rovtune.sb3.RovtuneVecEnv`) with observations replaced by the window
+    of the last ``window`` observations of each env (oldest first; at an episode's start the
+    window holds copies of its first observation, as :class:`rovtune.features.FeatureBuilder`).
+    ``terminal_observation`` is the window ending in the episode's last observation."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+    from gymnasium import spaces
+
+    class WindowVecEnv(VecEnvWrapper):
+        def __init__(self) -> None:
+            d = venv.observation_space.shape[0]
+            box = spaces.Box(-CLIP_OBS, CLIP_OBS, (window * d,), np.float32)
+            super().__init__(venv, observation_space=box)
+            self._w = np.zeros((venv.num_envs, window, d), dtype=np.float32)
+
+        def reset(self):
+            obs = self.venv.reset()
+            self._w[:] = obs[:, None, :]
+            return self._w.reshape(self.num_envs, -1).copy()
+
+        def step_wait(self):
+            obs, rew, done, infos = self.venv.step_wait()
+            w = self._w
+            w[:, :-1] = w[:, 1:]
+            w[:, -1] = obs
+            for i in np.flatnonzero(done).tolist():
+                w[i, -1] = infos[i]["terminal_observation"]
+                infos[i]["terminal_observation"] = w[i].reshape(-1).copy()
+                w[i] = obs[i][None, :]
+            return w.reshape(self.num_envs, -1).copy(), rew, done, infos
+
+    return WindowVecEnv()
+
+
+def finetune_ppo(student: Learner, suite_name: str, *, timesteps: int, seed: int, num_envs: int = 256,
+                 learning_rate: float = 1e-4, validate_every: int = 500_000,
+                 validate: Callable[[Learner], float] | None = None, threads: int | None = 1,
+                 log: Callable[[str], None] = lambda _m: None) -> tuple[Learner, dict[str, Any]]:
+    """PPO (the shipped ``ppo.yml`` settings but the learning rate) started at ``student``'s
+    actor (weights and input statistics; the value network starts fresh) on windowed
+    observations of ``suite_name``. Returns the best-validated learner (the start counts as a
+    candidate) and the validation history."""
+    import copy
+
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from rovtune.sb3 import RovtuneVecEnv
+
+    if student.spec.privileged:
+        raise ValueError("finetune_ppo: only students without privileged inputs")
+    base = RovtuneVecEnv(suite_name, num_envs, seed=seed, threads=threads, **{k: v for k, v in ENGINE_KWARGS.items()})
+    venv = VecNormalize(window_vec_env(base, student.spec.window), norm_obs=True, norm_reward=True,
+                        clip_obs=CLIP_OBS, gamma=0.99)
+    venv.obs_rms.mean = student.norm.obs_rms.mean.copy()
+    venv.obs_rms.var = student.norm.obs_rms.var.copy()
+    venv.obs_rms.count = student.norm.obs_rms.count
+    model = PPO("MlpPolicy", venv, n_steps=100, batch_size=3200, n_epochs=5, gamma=0.99, gae_lambda=0.92,
+                learning_rate=learning_rate, clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5,
+                policy_kwargs=dict(student.policy_kwargs), seed=seed, verbose=0)
+    actor = {k: v for k, v in student.policy.state_dict().items() if not k.startswith(("value_net", "mlp_extractor.value_net"))}
+    model.policy.load_state_dict({**model.policy.state_dict(), **actor})
+
+    def snapshot() -> Learner:
+        norm = Normalizer(np.zeros((1, venv.obs_rms.mean.shape[0])))
+        norm.obs_rms = RunningStats(venv.obs_rms.mean.copy(), venv.obs_rms.var.copy(), venv.obs_rms.count)
+        pol = copy.deepcopy(model.policy)
+        pol.set_training_mode(False)
+        return Learner(student.spec, pol, norm, dict(student.policy_kwargs), student.samples_seen + model.num_timesteps)
+
+    history: list[list[float]] = []
+    best: list[Any] = [validate(student) if validate else np.inf, student]
+    history.append([0, best[0]])
+    log(f"ppo fine-tune: start validation {best[0]:.3f}")
+
+    class Every(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.next = validate_every
+
+        def _on_step(self) -> bool:
+            if validate is not None and self.num_timesteps >= self.next:
+                self.next += validate_every
+                cand = snapshot()
+                v = validate(cand)
+                history.append([int(self.num_timesteps), v])
+                log(f"ppo fine-tune: {self.num_timesteps} steps, validation {v:.3f}")
+                if v < best[0]:
+                    best[:] = [v, cand]
+            return True
+
+    torch.manual_seed(seed)
+    try:
+        model.learn(total_timesteps=int(timesteps), callback=Every())
+    finally:
+        venv.close()
+    return best[1], {"history": history, "best_validation": best[0], "engine_s": base.engine_time}
+
+
+def load_learner(folder: str | Path) -> Learner:
+    """A :class:`Learner` from a safe model folder written by :func:`save_policy`."""
+    from rovtune import model_io
+
+    policy, norm, meta = model_io.load_safe(folder)
+    if norm is None:
+        raise model_io.ModelFormatError(f"{Path(folder) / model_io.NORM_FILE}: a learner needs its input statistics")
+    kwargs = model_io._kwargs_from_json(meta.get("policy_kwargs", {}))
+    kwargs.pop("use_sde", None)
+    return Learner(model_io.feature_spec(meta, folder), policy, norm, kwargs, int(meta.get("num_timesteps", 0)))
