@@ -297,3 +297,54 @@ def test_recurrent_model_is_batch_size_independent_and_uses_its_memory(tmp_path)
     evaluate(suite, Forgetful(folder, spec="forgetful"), tmp_path / "f", batch_size=8, threads=1, progress=False,
              plots=False)
     assert (tmp_path / "f" / "episodes.csv").read_bytes() != csv[0]
+
+
+def test_window_vec_env_windows_and_terminal_observations():
+    from rovtune.imitation import window_vec_env
+    from rovtune.sb3 import RovtuneVecEnv
+
+    base = RovtuneVecEnv("train", 2, seed=3, threads=1)
+    venv = window_vec_env(base, 3)
+    d = base.observation_space.shape[0]
+    x = venv.reset().reshape(2, 3, d)
+    assert (x == x[:, -1:, :]).all()
+    hist = [x[:, -1]]
+    ended = False
+    for _ in range(base.engine.max_decisions):
+        venv.step_async(np.zeros((2, 4), np.float32))
+        x, _, done, infos = venv.step_wait()
+        x = x.reshape(2, 3, d)
+        if done.any():
+            i = int(np.flatnonzero(done)[0])
+            term = infos[i]["terminal_observation"].reshape(3, d)
+            np.testing.assert_array_equal(term[:2], np.stack([hist[-2][i], hist[-1][i]]))
+            assert (x[i] == x[i, -1]).all()  # the new episode's window: copies of its first observation
+            ended = True
+            break
+        np.testing.assert_array_equal(x[:, :2], np.stack(hist[-2:], 1) if len(hist) > 1 else x[:, :2])
+        hist.append(x[:, -1])
+    venv.close()
+    assert ended
+
+
+def test_ppo_finetune_with_a_frozen_actor_keeps_the_students_actions(models):
+    """While the actor is frozen (value warm-up) PPO changes only the value network, and the
+    input statistics stay the student's: the snapshot acts exactly like the student."""
+    import torch
+
+    from rovtune import imitation as im
+
+    torch.set_num_threads(1)
+    student = im.load_learner(models["student"])
+    specs = {"student": student.spec}
+    seeds = [5_000_000 + i for i in range(3)]
+
+    def validate(lr):
+        return float(im.collect(rt.Suite.builtin("train"), seeds, specs, lr.actor("student")).objective.sum())
+
+    best, out = im.finetune_ppo(student, "train", timesteps=800, num_envs=4, seed=0, validate_every=400,
+                                value_warmup=10**9, validate=validate)
+    vals = [v for _, v in out["history"]]
+    assert len(vals) == 3 and vals[1] == vals[0] and vals[2] == vals[0]
+    x = np.random.default_rng(0).normal(size=(5, student.spec.dim(28))).astype(np.float32)
+    np.testing.assert_array_equal(best.mean_actions(x), student.mean_actions(x))

@@ -44,6 +44,7 @@ def main(argv=None) -> int:
     p.add_argument("--finetune-from", type=Path, default=None,
                    help="skip steps 1-3: PPO fine-tuning (--ppo-steps) of this saved student")
     p.add_argument("--ppo-val-every", type=int, default=500_000)
+    p.add_argument("--ppo-value-warmup", type=int, default=0, help="PPO steps with the actor frozen")
     p.add_argument("--val-episodes", type=int, default=200)
     p.add_argument("--val-seed", type=int, default=5_000_000)
     p.add_argument("--targets-cache", type=Path, default=None,
@@ -155,7 +156,7 @@ def main(argv=None) -> int:
     if args.ppo_steps > 0:
         t0 = time.perf_counter()
         student, ft = im.finetune_ppo(student, "train", timesteps=args.ppo_steps, seed=args.seed + 2,
-                                      learning_rate=args.ppo_lr, validate_every=args.ppo_val_every,
+                                      learning_rate=args.ppo_lr, validate_every=args.ppo_val_every, value_warmup=args.ppo_value_warmup,
                                       validate=lambda s: validate(s, "student"), threads=args.threads, log=say)
         ft["seconds"] = time.perf_counter() - t0
         engine_s += ft["engine_s"]
@@ -181,7 +182,7 @@ def _finetune_only(args, im, validate, say, log, t_all) -> int:
     if student.spec.window != args.window or student.spec.privileged:
         raise SystemExit(f"{args.finetune_from}: features {student.spec.to_json()}, expected --window {args.window}")
     student, ft = im.finetune_ppo(student, "train", timesteps=args.ppo_steps, seed=args.seed + 2,
-                                  learning_rate=args.ppo_lr, validate_every=args.ppo_val_every,
+                                  learning_rate=args.ppo_lr, validate_every=args.ppo_val_every, value_warmup=args.ppo_value_warmup,
                                   validate=lambda s: validate(s, "student"), threads=args.threads, log=say)
     log["ppo_finetune"] = ft
     log["wall_s"] = time.perf_counter() - t_all

@@ -334,13 +334,16 @@ def window_vec_env(venv, window: int):
 
 
 def finetune_ppo(student: Learner, suite_name: str, *, timesteps: int, seed: int, num_envs: int = 256,
-                 learning_rate: float = 1e-4, validate_every: int = 500_000,
+                 learning_rate: float = 1e-4, validate_every: int = 500_000, value_warmup: int = 0,
                  validate: Callable[[Learner], float] | None = None, threads: int | None = 1,
                  log: Callable[[str], None] = lambda _m: None) -> tuple[Learner, dict[str, Any]]:
     """PPO (the shipped ``ppo.yml`` settings but the learning rate) started at ``student``'s
     actor (weights and input statistics; the value network starts fresh) on windowed
-    observations of ``suite_name``. Returns the best-validated learner (the start counts as a
-    candidate) and the validation history."""
+    observations of ``suite_name``; the input statistics stay the student's (a student
+    refitted to drifting statistics would no longer be the one that validated). For the first ``value_warmup`` steps the actor is frozen
+    (only the value network learns, so the first policy updates do not follow a random
+    critic). Returns the best-validated learner (the start counts as a candidate) and the
+    validation history."""
     import copy
 
     import torch
@@ -358,7 +361,8 @@ def finetune_ppo(student: Learner, suite_name: str, *, timesteps: int, seed: int
     venv.obs_rms.mean = student.norm.obs_rms.mean.copy()
     venv.obs_rms.var = student.norm.obs_rms.var.copy()
     venv.obs_rms.count = student.norm.obs_rms.count
-    model = PPO("MlpPolicy", venv, n_steps=100, batch_size=3200, n_epochs=5, gamma=0.99, gae_lambda=0.92,
+    venv.obs_rms.update = lambda _batch: None  # the student's statistics stay exactly (returns still normalised)
+    model = PPO("MlpPolicy", venv, n_steps=100, batch_size=min(3200, 100 * num_envs), n_epochs=5, gamma=0.99, gae_lambda=0.92,
                 learning_rate=learning_rate, clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5,
                 policy_kwargs=dict(student.policy_kwargs), seed=seed, verbose=0)
     actor = {k: v for k, v in student.policy.state_dict().items() if not k.startswith(("value_net", "mlp_extractor.value_net"))}
@@ -376,12 +380,23 @@ def finetune_ppo(student: Learner, suite_name: str, *, timesteps: int, seed: int
     history.append([0, best[0]])
     log(f"ppo fine-tune: start validation {best[0]:.3f}")
 
+    actor_params = [p for n, p in model.policy.named_parameters() if not n.startswith(("value_net", "mlp_extractor.value_net"))]
+
+    def freeze(frozen: bool) -> None:
+        for p in actor_params:
+            p.requires_grad_(not frozen)
+
+    freeze(value_warmup > 0)
+
     class Every(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
             self.next = validate_every
 
         def _on_step(self) -> bool:
+            if value_warmup > 0 and self.num_timesteps >= value_warmup and not actor_params[0].requires_grad:
+                freeze(False)
+                log(f"ppo fine-tune: {self.num_timesteps} steps, actor unfrozen")
             if validate is not None and self.num_timesteps >= self.next:
                 self.next += validate_every
                 cand = snapshot()
