@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from rovtune.features import FeatureSpec, FeatureSpecError
 from rovtune.outputs import load_json, write_atomic
 
 #: Format tag written to ``model.json``.
@@ -328,8 +329,6 @@ def save_safe(model, vecnormalize, folder: str | os.PathLike, *, algo: str, opti
         "torch": torch.__version__,
     }
     if features is not None:
-        from rovtune.features import FeatureSpec
-
         spec = FeatureSpec.from_json(features)
         if not spec.plain:
             meta["features"] = spec.to_json()
@@ -370,8 +369,6 @@ def read_model_json(folder: str | os.PathLike) -> dict[str, Any]:
 def feature_spec(meta: dict[str, Any], folder: str | os.PathLike):
     """The :class:`rovtune.features.FeatureSpec` of a ``model.json`` (plain if absent);
     :class:`ModelFormatError` naming the file for a bad entry."""
-    from rovtune.features import FeatureSpec, FeatureSpecError
-
     try:
         return FeatureSpec.from_json(meta.get("features"))
     except FeatureSpecError as e:
