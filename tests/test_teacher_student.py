@@ -348,3 +348,31 @@ def test_ppo_finetune_with_a_frozen_actor_keeps_the_students_actions(models):
     assert len(vals) == 3 and vals[1] == vals[0] and vals[2] == vals[0]
     x = np.random.default_rng(0).normal(size=(5, student.spec.dim(28))).astype(np.float32)
     np.testing.assert_array_equal(best.mean_actions(x), student.mean_actions(x))
+
+
+def test_privileged_vec_env_appends_the_block():
+    from rovtune.imitation import privileged_vec_env
+    from rovtune.sb3 import RovtuneVecEnv
+
+    base = RovtuneVecEnv("train", 3, seed=11, threads=1)
+    venv = privileged_vec_env(base)
+    d = base.observation_space.shape[0]
+    x = venv.reset()
+    assert x.shape == (3, d + PRIVILEGED_DIM) and venv.observation_space.shape == (d + PRIVILEGED_DIM,)
+    np.testing.assert_array_equal(x[:, d:], PrivilegedObserver().observe(base.engine))
+    scen = base.engine.scenarios()
+    np.testing.assert_allclose(x[:, d + _col("current_mean_speed")] * 0.5, scen["current_speed"], rtol=1e-6)
+    ended = False
+    for _ in range(base.engine.max_decisions):
+        before = x
+        venv.step_async(np.zeros((3, 4), np.float32))
+        x, _, done, infos = venv.step_wait()
+        for i in np.flatnonzero(done):
+            term = infos[i]["terminal_observation"]
+            assert term.shape == (d + PRIVILEGED_DIM,)
+            np.testing.assert_array_equal(term[d:], before[i, d:])
+            ended = True
+        if ended:
+            break
+    venv.close()
+    assert ended

@@ -1,6 +1,8 @@
 """Teacher-student tuner at small scale: oracle-schedule targets -> privileged teacher (BC) ->
-windowed student (BC on teacher rollouts, then DAgger). Writes ``OUT/teacher/`` and
-``OUT/student/`` (safe model folders, ``sb3:OUT/student`` in the harness) and
+windowed student (BC on teacher rollouts, then DAgger), optionally PPO fine-tuning of the
+student (``--ppo-steps``; ``--finetune-from FOLDER`` fine-tunes a saved student only). Writes
+``OUT/teacher/``, ``OUT/student/`` and with fine-tuning ``OUT/student_ppo/`` (safe model
+folders, ``sb3:OUT/student`` in the harness) and
 ``OUT/train_log.json`` (budgets, per-phase wall time, engine share, decisions per second,
 validation per DAgger iteration).
 

@@ -333,6 +333,41 @@ def window_vec_env(venv, window: int):
     return WindowVecEnv()
 
 
+def privileged_vec_env(venv):
+    """``venv`` (a :class:`rovtune.sb3.RovtuneVecEnv`) with the privileged block
+    (:mod:`rovtune.privileged`) appended to every observation: what a teacher trained with RL
+    sees. The engine resets an ended env within the step (same-step autoreset), so the block
+    of a ``terminal_observation`` is the one of that env's previous decision (the scenario
+    entries are exact; time, arc length and the current are one decision old)."""
+    from gymnasium import spaces
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    from rovtune.privileged import PRIVILEGED_DIM, PrivilegedObserver
+
+    class PrivilegedVecEnv(VecEnvWrapper):
+        def __init__(self) -> None:
+            d = venv.observation_space.shape[0] + PRIVILEGED_DIM
+            super().__init__(venv, observation_space=spaces.Box(-CLIP_OBS, CLIP_OBS, (d,), np.float32))
+            self._observer = PrivilegedObserver()
+            self._last = np.zeros((venv.num_envs, PRIVILEGED_DIM), dtype=np.float32)
+
+        def _with_block(self, obs):
+            self._last = self._observer.observe(venv.engine)
+            return np.concatenate([obs, self._last], axis=1)
+
+        def reset(self):
+            return self._with_block(self.venv.reset())
+
+        def step_wait(self):
+            previous = self._last
+            obs, rew, done, infos = self.venv.step_wait()
+            for i in np.flatnonzero(done).tolist():
+                infos[i]["terminal_observation"] = np.concatenate([infos[i]["terminal_observation"], previous[i]])
+            return self._with_block(obs), rew, done, infos
+
+    return PrivilegedVecEnv()
+
+
 def finetune_ppo(student: Learner, suite_name: str, *, timesteps: int, seed: int, num_envs: int = 256,
                  learning_rate: float = 1e-4, validate_every: int = 500_000, value_warmup: int = 0,
                  validate: Callable[[Learner], float] | None = None, threads: int | None = 1,
