@@ -14,6 +14,11 @@ Ross et al. 2011):
    ``k`` observations), is fitted to the teacher's actions on the teacher's trajectories, then
    DAgger: the student drives fresh episodes, the teacher labels the states the student
    visits, the data are aggregated and the student refitted.
+4. **Fine-tuning** (optional): PPO started at the student (:func:`finetune_ppo`, on
+   :func:`window_vec_env` observations).
+
+:func:`privileged_vec_env` gives a ``RovtuneVecEnv`` whose observations carry the privileged
+block, for a teacher trained with RL instead.
 
 Everything runs on batches of whole episodes in one :class:`rovtune.Engine` (autoreset
 disabled, ``absolute`` action mode), stepped decision by decision; networks are SB3
