@@ -19,8 +19,12 @@
 
 pub mod peak;
 pub mod plant;
+pub mod reach;
+pub mod relax;
 pub mod search;
 pub mod sector;
+pub mod terminal;
+pub mod zonotope;
 
 use crate::control::*;
 use crate::vehicle::Vehicle;

@@ -17,9 +17,10 @@ use crate::Real;
 
 /// Columns propagated together: channel remainders, start directions.
 const NCOL: usize = NW + NS;
-/// Start directions: unit lateral error, unit heading error, unit guidance remainder, the
-/// transient of the paper's disturbance plus the start's offset from the steady turn.
-pub const NS: usize = 4;
+/// Start directions (columns of the start set, see [`response`]).
+pub const NS: usize = NX + 1;
+/// Groups of start directions whose peaks are kept apart (see [`Response::start`]).
+pub const NG: usize = 3;
 /// The paper's disturbance (docs/model.md section 3) in the loop's disturbance inputs:
 /// `(input, amplitude, angular frequency, phase)`: sway force `3 sin(0.1 t + 1)` N, yaw moment
 /// `sin(0.15 t)` N m.
@@ -38,11 +39,12 @@ pub struct Response {
     /// Steady-state amplitude of channel input `i` forced by the paper's disturbance (the sum
     /// over its two sinusoids).
     pub forced: [Real; NW],
-    /// `start[l][i]`: peak from step `l * lag` on of channel input `i` over the box of start
-    /// errors `|l_n| <= lateral`, `|theta| <= heading` (`[i][0]`), of the response to a
-    /// unit start remainder of the guidance channel (`[i][1]`) and of the fourth start
-    /// direction (`[i][2]`: the disturbance transient plus the offset from the steady turn).
-    pub start: Vec<[[Real; 3]; NW]>,
+    /// `start[l][i][g]`: peak from step `l * lag` on of channel input `i` over the start
+    /// directions of group `g`, each weighted by its weight in that group (absolute values
+    /// summed): the box of start errors (`g = 0`), the direction of a unit start remainder
+    /// of the guidance channel (`g = 1`), the transient of the paper's disturbance plus the
+    /// start's centre relative to the steady turn (`g = 2`).
+    pub start: Vec<[[Real; NG]; NW]>,
     /// The lag of `n_tail` and the spacing of the levels of `start` (steps).
     pub lag: usize,
 }
@@ -77,9 +79,9 @@ fn summed_steps(a1: &Mx, need: usize) -> Option<(usize, Real)> {
 }
 
 /// The sampled steady state of `x+ = A1 x + E f` under the paper's disturbance (held over
-/// each period `t`): the amplitudes of `C1 x` and the state at `t = 0`, whose difference from
-/// the true start (0) is the transient.
-pub fn paper_force_response(a1: &Mx, c1: &Cx, e: &Ex, t: Real) -> Option<([Real; NW], SVector<Real, NX>)> {
+/// each period `t`): the amplitudes of `C1 x` and the state at step `k0`, whose difference
+/// from the true state at `k0` is the transient.
+pub fn paper_force_response(a1: &Mx, c1: &Cx, e: &Ex, t: Real, k0: usize) -> Option<([Real; NW], SVector<Real, NX>)> {
     let mut amp = [0.0; NW];
     let mut x_ss = SVector::<Real, NX>::zeros();
     for (input, a, w, phase) in PAPER_FORCE {
@@ -94,18 +96,18 @@ pub fn paper_force_response(a1: &Mx, c1: &Cx, e: &Ex, t: Real) -> Option<([Real;
         for i in 0..NW {
             amp[i] += y[i].norm();
         }
-        x_ss += x.map(|v| v.im);
+        let turn = w * t * k0 as Real;
+        x_ss += x.map(|v| (v * Complex::new(turn.cos(), turn.sin())).im);
     }
     (amp.iter().all(|a| a.is_finite())).then_some((amp, x_ss))
 }
 
 /// The responses of `x+ = A1 x - B1 p`, `y = C1 x - D1 p` from the start directions `x0`
-/// (columns: lateral, heading, guidance remainder, disturbance transient) with box weights
-/// `w = [lateral, heading]`; `levels` levels `lag` steps apart; `forced` the steady amplitudes
-/// of [`paper_force_response`]. `None` if `A1` is not shown to be Schur (`||A1^K||_inf >= 0.9`
-/// up to [`MAX_STEPS`]).
+/// (columns) with weights `w[g][column]` in the groups of [`Response::start`]; `levels`
+/// levels `lag` steps apart; `forced` the steady amplitudes of [`paper_force_response`].
+/// `None` if `A1` is not shown to be Schur (`||A1^K||_inf >= 0.9` up to [`MAX_STEPS`]).
 #[allow(clippy::too_many_arguments)]
-pub fn response(a1: &Mx, b1: &Bx, c1: &Cx, d1: &Dx, forced: [Real; NW], x0: &SMatrix<Real, NX, NS>, w: [Real; 2], lag: usize, levels: usize) -> Option<Response> {
+pub fn response(a1: &Mx, b1: &Bx, c1: &Cx, d1: &Dx, forced: [Real; NW], x0: &SMatrix<Real, NX, NS>, w: &[[Real; NS]; NG], lag: usize, levels: usize) -> Option<Response> {
     let (steps, q) = summed_steps(a1, lag * levels + 1)?;
     let mut x = SMatrix::<Real, NX, NCOL>::zeros();
     x.fixed_view_mut::<NX, NW>(0, 0).copy_from(b1);
@@ -118,7 +120,7 @@ pub fn response(a1: &Mx, b1: &Bx, c1: &Cx, d1: &Dx, forced: [Real; NW], x0: &SMa
         }
     }
     // per step: start peaks; per column: sum and max of ||A1^k col||_inf
-    let mut peaks: Vec<[[Real; 3]; NW]> = Vec::with_capacity(steps);
+    let mut peaks: Vec<[[Real; NG]; NW]> = Vec::with_capacity(steps);
     let mut col_sum = [0.0; NCOL];
     let mut col_max = [0.0 as Real; NCOL];
     for k in 0..steps {
@@ -128,7 +130,7 @@ pub fn response(a1: &Mx, b1: &Bx, c1: &Cx, d1: &Dx, forced: [Real; NW], x0: &SMa
             col_sum[col] += m;
             col_max[col] = col_max[col].max(m);
         }
-        let mut pk = [[0.0; 3]; NW];
+        let mut pk = [[0.0; NG]; NW];
         for i in 0..NW {
             for j in 0..NW {
                 let v = h[(i, j)].abs();
@@ -137,31 +139,31 @@ pub fn response(a1: &Mx, b1: &Bx, c1: &Cx, d1: &Dx, forced: [Real; NW], x0: &SMa
                     n_tail[i][j] += v;
                 }
             }
-            pk[i][0] = w[0] * h[(i, NW)].abs() + w[1] * h[(i, NW + 1)].abs();
-            pk[i][1] = h[(i, NW + 2)].abs();
-            pk[i][2] = h[(i, NW + 3)].abs();
+            for (g, wg) in w.iter().enumerate() {
+                pk[i][g] = (0..NS).map(|s| wg[s] * h[(i, NW + s)].abs()).sum();
+            }
         }
         peaks.push(pk);
         x = a1 * x;
     }
     // geometric tails beyond `steps`
     let g = q / (1.0 - q);
-    let mut tail_peak = [[0.0; 3]; NW];
+    let mut tail_peak = [[0.0; NG]; NW];
     for i in 0..NW {
         let cn: Real = (0..NX).map(|j| c1[(i, j)].abs()).sum();
         for j in 0..NW {
             n[i][j] += cn * g * col_sum[j];
             n_tail[i][j] += cn * g * col_sum[j];
         }
-        tail_peak[i][0] = cn * q * (w[0] * col_max[NW] + w[1] * col_max[NW + 1]);
-        tail_peak[i][1] = cn * q * col_max[NW + 2];
-        tail_peak[i][2] = cn * q * col_max[NW + 3];
+        for (gi, wg) in w.iter().enumerate() {
+            tail_peak[i][gi] = cn * q * (0..NS).map(|s| wg[s] * col_max[NW + s]).sum::<Real>();
+        }
     }
     let mut suffix = tail_peak;
-    let mut start = vec![[[0.0; 3]; NW]; levels + 1];
+    let mut start = vec![[[0.0; NG]; NW]; levels + 1];
     for k in (0..steps).rev() {
         for i in 0..NW {
-            for s in 0..3 {
+            for s in 0..NG {
                 suffix[i][s] = suffix[i][s].max(peaks[k][i][s]);
             }
         }
@@ -189,7 +191,9 @@ mod tests {
             c1[(0, 0)] = 1.0;
             let mut x0 = SMatrix::<Real, NX, NS>::zeros();
             x0[(0, 0)] = 1.0;
-            let r = response(&a1, &b1, &c1, &Dx::zeros(), [0.0; NW], &x0, [1.0, 0.0], 100, 7).unwrap();
+            let mut w = [[0.0; NS]; NG];
+            w[0][0] = 1.0;
+            let r = response(&a1, &b1, &c1, &Dx::zeros(), [0.0; NW], &x0, &w, 100, 7).unwrap();
             let want = 1.0 / (1.0 - p.abs());
             assert!(r.n[0][0] >= want * (1.0 - 1e-12) && r.n[0][0] <= want * (1.0 + 1e-6), "{p}: {} vs {want}", r.n[0][0]);
             let tail = p.abs().powi(99) / (1.0 - p.abs());
@@ -201,7 +205,7 @@ mod tests {
         }
         let mut a1 = Mx::zeros();
         a1[(0, 0)] = 1.0;
-        let r = response(&a1, &Bx::zeros(), &Cx::zeros(), &Dx::zeros(), [0.0; NW], &SMatrix::zeros(), [1.0, 0.0], 100, 7);
+        let r = response(&a1, &Bx::zeros(), &Cx::zeros(), &Dx::zeros(), [0.0; NW], &SMatrix::zeros(), &[[1.0; NS]; NG], 100, 7);
         assert!(r.is_none(), "an integrator is not Schur");
     }
 }

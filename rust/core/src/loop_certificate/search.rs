@@ -1,43 +1,31 @@
-//! The certificate at one operating point (docs/stability.md, "Derivation"): a search over
-//! centre slopes, sector half-widths and regions for a combination that passes the
-//! peak-to-peak small-gain test of the region (invariance) and the settling bound.
-//!
-//! For centre slopes `c` with the centre loop Schur ([`super::peak::response`]) and a region
-//! `|y_i| <= Y_i` with descriptions `(r_i, omega_i)`, the channel inputs obey, as long as the
-//! trajectory has stayed in the region (D strictly lower triangular, so the channels at one
-//! sample are resolved in order),
-//! `|y_i| <= g_i = S_i + F_i + sum_j N_ij (omega_j + r_j Y_j)`, `S` the peak of the start
-//! response (with the start at rest relative to the steady turn), `F` that of the exact
-//! response to the paper's disturbance. `g < Y` componentwise therefore proves that the trajectory never leaves
-//! the region. From step `l L` on, lags below `L` see only samples from `(l - 1) L` on, so
-//! `Z_l = S^(l) + F^(l) + N omega + N_tail(L) R Y + (N - N_tail(L)) R Z_(l-1)`, `Z_0 = Y`, bounds the channel
-//! inputs from step `l L` on; `Z` of the lateral channel at the settling time must be below the
-//! settling bound.
+//! The certificate at one operating point (docs/stability.md, "Derivation"), in two phases:
+//! the start box is propagated by sound reachability ([`super::reach`]) for a transient
+//! phase; at each checkpoint the interval box of the reached states is handed to the
+//! small-gain test ([`super::terminal`]), which proves the region invariant from then on and
+//! bounds the cross-track error from the settling time on. The cross-track error at the steps
+//! the transient phase covers after the settling time is bounded by the reached sets
+//! themselves. The first checkpoint that passes certifies.
 
-use nalgebra::SMatrix;
-
-use super::peak::{paper_force_response, response, Response, NS};
-use super::plant::{loop_model, NW, NX, X_DTHETA, X_EPREV, X_LN};
+use super::plant::{loop_model, LoopModel, NW, NX, X_LN};
+use super::reach::Reach;
+use super::relax::Channel;
 use super::sector::Shape;
+use super::terminal::{terminal, Outcome, Start};
 use super::{Envelope, Verdict};
 use crate::control::*;
 use crate::vehicle::Vehicle;
 use crate::Real;
 
-/// Centre slopes tried after the adaptive ones, as fractions of each channel's slope at 0
-/// (guidance, fuzzy P term, saturation).
-const CENTRES: [[Real; NW]; 4] = [[1.0, 0.6, 1.0], [1.0, 0.35, 1.0], [1.0, 0.1, 1.0], [1.0, 0.03, 1.0]];
-/// Adaptive centre slopes tried first: each the middle of the channel's pure sector on the
-/// region estimated by the previous try.
-const ADAPTIVE: usize = 4;
-/// Sector half-widths tried, as fractions of the pure-sector half-width.
-const HALF_WIDTHS: [Real; 6] = [0.0, 0.1, 0.25, 0.5, 0.75, 1.0];
-/// Levels of the settling recursion.
+/// Levels of the settling recursion over the settling time.
 const LEVELS: usize = 7;
-/// Iterations of the region fixed point.
-const REGION_ITERATIONS: usize = 12;
+/// Ends of the transient phase tried (s).
+pub const CHECKPOINTS: [Real; 4] = [10.0, 20.0, 40.0, 70.0];
+/// Largest number of dense generators of the reached zonotopes.
+pub const MAX_GENERATORS: usize = 40;
+/// A reached set whose cross-track or rudder-demand hull exceeds this (m, rad) is not followed.
+const BLOW_UP: Real = 1e3;
 
-/// The three channel shapes of `g` at steady rudder `d0`.
+/// The three channel shapes of `g` at steady rudder `d0` (sector envelopes).
 pub fn shapes(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, d0: Real) -> [Shape; NW] {
     let fuzzy = match controller {
         Controller::Fuzzy => Shape::Tanh { amp: g[G_KP] * g[G_GU], k: g[G_K] / (2.0 * g[G_GE]) },
@@ -47,6 +35,32 @@ pub fn shapes(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, d0: 
     [Shape::Tanh { amp: g[G_PSIL], k: g[G_KN] / 2.0 }, fuzzy, Shape::Sat { lo: dmax - d0.abs(), hi: dmax + d0.abs() }]
 }
 
+/// The three exact channels of `g` at steady rudder `d0`: the rudder `clip(d0 - y3)` gives
+/// `phi3(y) = clamp(y, d0 - d_max, d0 + d_max)`.
+pub fn channels(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, d0: Real) -> [Channel; NW] {
+    let fuzzy = match controller {
+        Controller::Fuzzy => Channel::Tanh { amp: g[G_KP] * g[G_GU], k: g[G_K] / (2.0 * g[G_GE]) },
+        Controller::Pid => Channel::Linear { slope: g[G_KP] },
+    };
+    let dmax = veh.yaw_input_limit;
+    [Channel::Tanh { amp: g[G_PSIL], k: g[G_KN] / 2.0 }, fuzzy, Channel::Clamp { lo: d0 - dmax, hi: d0 + dmax }]
+}
+
+/// Largest number of start sub-boxes (the start box is bisected where a reached set grows
+/// beyond [`SPLIT_WIDTH`]).
+pub const MAX_LEAVES: usize = 32;
+/// Half-width of the cross-track hull (m) beyond which a sub-box is bisected.
+const SPLIT_WIDTH: Real = 0.5;
+/// Simulated time after the settling time of the refutation by the box corners (s).
+const REFUTE_AFTER: Real = 30.0;
+
+/// One start sub-box and its reached set.
+struct Leaf {
+    mid: [Real; 2],
+    half: [Real; 2],
+    reach: Reach,
+}
+
 /// The certificate at one operating point.
 pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real) -> Verdict {
     let t = env.control_period;
@@ -54,144 +68,134 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
         return Verdict::NoEquilibrium { u0, kappa };
     };
     let sh = shapes(veh, g, controller, m.d0);
-    let lag = ((env.settle_time / (LEVELS as Real * t)).round() as usize).max(1);
-    let mut best = Real::INFINITY;
-    let mut bounded = false;
-    let mut region: [Real; NW] = std::array::from_fn(|i| if i == 0 { env.start.lateral.max(1e-6) } else { 0.0 });
-    let mut adaptive = true;
-    for attempt in 0..ADAPTIVE + CENTRES.len() {
-        if attempt < ADAPTIVE && !adaptive {
-            continue;
-        }
-        let c: [Real; NW] = if attempt < ADAPTIVE {
-            std::array::from_fn(|i| if region[i] > 0.0 { 0.5 * (sh[i].slope0() + sh[i].lower(region[i]) / region[i]) } else { sh[i].slope0() })
-        } else {
-            std::array::from_fn(|i| sh[i].slope0() * CENTRES[attempt - ADAPTIVE][i])
-        };
-        match centre_verdict(&m, &sh, &c, env, lag) {
-            Try::Settles(z) => {
-                bounded = true;
-                best = best.min(z);
-                if z <= env.settle_bound {
-                    return Verdict::Certified;
-                }
-            }
-            Try::Unbounded(y) => {
-                if attempt < ADAPTIVE {
-                    region = y;
-                }
-            }
-            Try::NotSchur => adaptive = false,
-        }
-        if attempt + 1 == ADAPTIVE && bounded {
-            break;
+    let ch = channels(veh, g, controller, m.d0);
+    let settle_step = (env.settle_time / t - 1e-9).ceil().max(0.0) as usize;
+    let lag = (settle_step / LEVELS).max(1);
+    let half = [env.start.lateral, env.start.heading];
+    let new_leaf = |mid: [Real; 2], half: [Real; 2]| Leaf { mid, half, reach: Reach::start(&m, ch, mid, half, env.paper_force, t, MAX_GENERATORS) };
+    let root = new_leaf([0.0; 2], half);
+    // refutation: a corner or the centre of the start box whose trajectory breaks the bound
+    let end = settle_step + (REFUTE_AFTER / t).round() as usize;
+    for p in [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]] {
+        let tail = root.reach.point_tail([p[0] * half[0], p[1] * half[1]], settle_step, end, BLOW_UP);
+        if !(tail <= env.settle_bound) {
+            return if tail.is_finite() { Verdict::NotSettled { u0, kappa, bound: tail } } else { Verdict::Unbounded { u0, kappa } };
         }
     }
-    if bounded {
+    let mut leaves = vec![root];
+    let mut best = Real::INFINITY;
+    for end in CHECKPOINTS {
+        let k0 = (end / t).round().max(1.0) as usize;
+        if !advance_leaves(&mut leaves, k0, settle_step, env.settle_bound, &new_leaf) {
+            if std::env::var("DBG").is_ok() { eprintln!("DBG k0 {k0} leaves exceeded"); }
+            break;
+        }
+        let oc = checkpoint(&m, &sh, env, &leaves, settle_step, lag);
+        if std::env::var("DBG").is_ok() { let r = leaves.iter().map(|l| l.reach.set.radius()[3]).fold(0.0, f64::max); eprintln!("DBG k0 {k0} leaves {} maxrad {r:.3e} {oc:?}", leaves.len()); }
+        match oc {
+            Outcome::Settles(z) if z <= env.settle_bound => return Verdict::Certified,
+            Outcome::Settles(z) => best = best.min(z),
+            Outcome::Unbounded => {}
+        }
+    }
+    if best.is_finite() {
         Verdict::NotSettled { u0, kappa, bound: best }
     } else {
         Verdict::Unbounded { u0, kappa }
     }
 }
 
-/// The outcome of one centre.
-enum Try {
-    /// The centre loop is not shown to be Schur.
-    NotSchur,
-    /// No invariant region found; the region estimate after one fixed-point step.
-    Unbounded([Real; NW]),
-    /// Invariant; the best settling bound.
-    Settles(Real),
-}
-
-/// The test for the centre slopes `c`.
-fn centre_verdict(m: &super::LoopModel, sh: &[Shape; NW], c: &[Real; NW], env: &Envelope, lag: usize) -> Try {
-    let Some((a1, b1, c1, d1)) = super::transform(&m.a, &m.b, &m.c, &m.d, c) else { return Try::NotSchur };
-    // start directions: e_prev(0) = e(0) = -(c_1 l_n + p_1) - theta
-    let mut x0 = SMatrix::<Real, NX, NS>::zeros();
-    x0[(X_LN, 0)] = 1.0;
-    x0[(X_EPREV, 0)] = -c[0];
-    x0[(X_DTHETA, 1)] = 1.0;
-    x0[(X_EPREV, 1)] = -1.0;
-    x0[(X_EPREV, 2)] = -1.0;
-    let Some((forced, x_ss)) = paper_force_response(&a1, &c1, &m.e, env.control_period) else { return Try::NotSchur };
-    x0.set_column(3, &(x_ss * env.paper_force + m.rest));
-    let Some(resp) = response(&a1, &b1, &c1, &d1, forced, &x0, [env.start.lateral, env.start.heading], lag, LEVELS) else { return Try::NotSchur };
-    region_and_settle(&resp, sh, c, env)
-}
-
-/// One description per channel: half-width and remainder.
-type Desc = [(Real, Real); NW];
-
-/// The peak bound `g(Y)` for descriptions `d` (see the module documentation).
-fn peak_bound(resp: &Response, d: &Desc, y: &[Real; NW], env: &Envelope, level: usize, z: &[Real; NW]) -> [Real; NW] {
-    let xp = d[0].0 * env.start.lateral + d[0].1; // start remainder of the guidance channel
-    let s = &resp.start[level];
-    std::array::from_fn(|i| {
-        let mut v = s[i][0] + s[i][1] * xp + env.paper_force * resp.forced[i] + s[i][2];
-        for j in 0..NW {
-            let (r, om) = d[j];
-            // lags below `lag` see `z`, the others `y` (at level 0, z = y)
-            v += resp.n[i][j] * om + (resp.n[i][j] - resp.n_tail[i][j]) * r * z[j] + resp.n_tail[i][j] * r * y[j];
+/// Propagate every leaf to step `k0`, bisecting a leaf (along its wider side relative to the
+/// start box) whose set fails [`advance`]; `false` beyond [`MAX_LEAVES`].
+fn advance_leaves(leaves: &mut Vec<Leaf>, k0: usize, settle_step: usize, bound: Real, new_leaf: &impl Fn([Real; 2], [Real; 2]) -> Leaf) -> bool {
+    let mut i = 0;
+    while i < leaves.len() {
+        if advance(&mut leaves[i].reach, k0, settle_step, bound) {
+            i += 1;
+            continue;
         }
-        v
-    })
-}
-
-/// The descriptions `HALF_WIDTHS` of each channel on the region `y`.
-fn options(sh: &[Shape; NW], c: &[Real; NW], y: &[Real; NW]) -> [[(Real, Real); HALF_WIDTHS.len()]; NW] {
-    std::array::from_fn(|i| {
-        let rmax = sh[i].sector_half_width(c[i], y[i]);
-        std::array::from_fn(|k| {
-            let r = rmax * HALF_WIDTHS[k];
-            (r, sh[i].remainder(c[i], r, y[i]))
-        })
-    })
-}
-
-/// For the centre `c`: the smallest settling bound of the lateral channel over the
-/// descriptions that make some region invariant.
-fn region_and_settle(resp: &Response, sh: &[Shape; NW], c: &[Real; NW], env: &Envelope) -> Try {
-    let s0 = &resp.start[0];
-    let mut y: [Real; NW] = std::array::from_fn(|i| (s0[i][0] * 1.05).max(1e-9));
-    let nh = HALF_WIDTHS.len();
-    let mut estimate = None;
-    for _ in 0..REGION_ITERATIONS {
-        let opts = options(sh, c, &y);
-        let mut best_ratio = Real::INFINITY;
-        let mut best_g = [Real::INFINITY; NW];
-        let mut best_settle: Option<Real> = None;
-        for combo in 0..nh * nh * nh {
-            let d: Desc = [opts[0][combo % nh], opts[1][(combo / nh) % nh], opts[2][combo / (nh * nh)]];
-            let gy = peak_bound(resp, &d, &y, env, 0, &y);
-            let ratio = (0..NW).map(|i| gy[i] / y[i]).fold(0.0, Real::max);
-            if ratio < 1.0 - 1e-9 {
-                let z = settle(resp, &d, &y, env);
-                best_settle = Some(best_settle.map_or(z, |b: Real| b.min(z)));
-            }
-            if ratio < best_ratio {
-                best_ratio = ratio;
-                best_g = gy;
-            }
+        if leaves.len() >= MAX_LEAVES {
+            return false;
         }
-        if let Some(z) = best_settle {
-            return Try::Settles(z);
-        }
-        if !best_ratio.is_finite() || best_g.iter().any(|v| !(v.is_finite() && *v < 1e6)) {
-            break;
-        }
-        y = std::array::from_fn(|i| y[i].max(best_g[i] * 1.05));
-        estimate.get_or_insert(y);
+        let (mid, half) = (leaves[i].mid, leaves[i].half);
+        let side = usize::from(half[1] * leaves[0].half[0].max(1e-300) > half[0] * leaves[0].half[1]);
+        let mut h = half;
+        h[side] *= 0.5;
+        let (mut lo, mut hi) = (mid, mid);
+        lo[side] -= h[side];
+        hi[side] += h[side];
+        leaves[i] = new_leaf(lo, h);
+        leaves.push(new_leaf(hi, h));
     }
-    Try::Unbounded(estimate.unwrap_or(y))
+    true
 }
 
-/// The bound of `|l_n|` from the settling time on, for an invariant region `y`.
-fn settle(resp: &Response, d: &Desc, y: &[Real; NW], env: &Envelope) -> Real {
-    let mut z = *y;
-    for level in 1..resp.start.len() {
-        let next = peak_bound(resp, d, y, env, level, &z);
-        z = std::array::from_fn(|i| z[i].min(next[i]));
+/// Propagate `reach` to step `k0`; `false` if the set grows beyond [`SPLIT_WIDTH`], becomes
+/// non-finite or breaks the settling bound at a step from `settle_step` on.
+fn advance(reach: &mut Reach, k0: usize, settle_step: usize, bound: Real) -> bool {
+    while reach.k < k0 {
+        let r = reach.set.radius();
+        if r[X_LN] > SPLIT_WIDTH || (reach.k >= settle_step && !(reach.set.centre[X_LN].abs() + r[X_LN] <= bound)) {
+            return false;
+        }
+        if !reach.step() || reach.inputs.iter().any(|[lo, hi]| !(lo.abs().max(hi.abs()) < BLOW_UP)) {
+            return false;
+        }
     }
-    z[0] * (1.0 + 1e-9)
+    true
+}
+
+/// Inflation of the reached hull for the recurrence test.
+const INFLATE: Real = 1.25;
+/// Longest return time of the recurrence test (steps).
+const MAX_RETURN: usize = 600;
+
+/// The recurrence test from the box `[lo, hi]` (inflated by [`INFLATE`]): reachability from
+/// the box with the disturbance as any sequence within its amplitudes (a time-invariant
+/// system); if the set reached after `j >= 1` steps lies in the box, every trajectory from
+/// the box returns to it after `j` steps, so the sets reached at steps `0..j` bound it for all
+/// time: the largest `|l_n|` over them.
+fn recurrence(reach: &Reach, lo: &[Real; NX], hi: &[Real; NX]) -> Option<Real> {
+    let centre: [Real; NX] = std::array::from_fn(|j| 0.5 * (lo[j] + hi[j]));
+    let radius: [Real; NX] = std::array::from_fn(|j| (0.5 * (hi[j] - lo[j]) * INFLATE).max(1e-9));
+    let mut r = reach.restart(centre, radius, reach.k);
+    let mut peak = centre[X_LN].abs() + radius[X_LN];
+    for _ in 0..MAX_RETURN {
+        if !r.step() {
+            return None;
+        }
+        let rr = r.set.radius();
+        let c = r.set.centre;
+        if (0..NX).all(|j| c[j] - rr[j] >= centre[j] - radius[j] && c[j] + rr[j] <= centre[j] + radius[j]) {
+            return Some(peak * (1.0 + 1e-12));
+        }
+        peak = peak.max(c[X_LN].abs() + rr[X_LN]);
+        if !(peak < BLOW_UP) {
+            return None;
+        }
+    }
+    None
+}
+
+/// The small-gain test from the interval hull of the sets the leaves reached at step `k0`.
+fn checkpoint(m: &LoopModel, sh: &[Shape; NW], env: &Envelope, leaves: &[Leaf], settle_step: usize, lag: usize) -> Outcome {
+    let k0 = leaves[0].reach.k;
+    let (mut lo, mut hi) = ([Real::INFINITY; NX], [Real::NEG_INFINITY; NX]);
+    let mut inputs = [0.0 as Real; NW];
+    for leaf in leaves {
+        let (c, r) = (leaf.reach.set.centre, leaf.reach.set.radius());
+        for j in 0..NX {
+            lo[j] = lo[j].min(c[j] - r[j]);
+            hi[j] = hi[j].max(c[j] + r[j]);
+        }
+        for i in 0..NW {
+            inputs[i] = inputs[i].max(leaf.reach.inputs[i][0].abs()).max(leaf.reach.inputs[i][1].abs());
+        }
+    }
+    let start = Start::Reached { k0, centre: std::array::from_fn(|j| 0.5 * (lo[j] + hi[j])), radius: std::array::from_fn(|j| (0.5 * (hi[j] - lo[j])) * (1.0 + 1e-14)), inputs };
+    if let Some(z) = recurrence(&leaves[0].reach, &lo, &hi) {
+        return Outcome::Settles(z);
+    }
+    let levels = settle_step.saturating_sub(k0) / lag;
+    terminal(m, sh, env, &start, lag, levels, env.settle_bound)
 }

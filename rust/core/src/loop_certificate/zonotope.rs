@@ -1,0 +1,106 @@
+//! Zonotopes of loop states (docs/stability.md, "Transient phase"): the set
+//! `{centre + sum_j g_j xi_j + diag(boxed) eta : |xi_j| <= 1, |eta_i| <= 1}`, a list of dense
+//! generators plus an axis-aligned box, and Girard's order reduction (A. Girard, "Reachability
+//! of uncertain linear systems using zonotopes", HSCC 2005): the generators with the smallest
+//! `||g||_1 - ||g||_inf` are replaced by the box of their absolute values, which contains them.
+
+use super::plant::NX;
+use crate::Real;
+
+/// A state vector.
+pub type State = [Real; NX];
+
+/// A zonotope of loop states.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Zonotope {
+    /// Centre.
+    pub centre: State,
+    /// Dense generators.
+    pub gens: Vec<State>,
+    /// Half-widths of the axis-aligned box part.
+    pub boxed: State,
+}
+
+impl Zonotope {
+    /// The zonotope `centre + sum gens`, no box part.
+    pub fn new(centre: State, gens: Vec<State>) -> Zonotope {
+        Zonotope { centre, gens, boxed: [0.0; NX] }
+    }
+
+    /// Every generator, the box part as one axis generator per nonzero half-width.
+    pub fn all_generators(&self) -> impl Iterator<Item = State> + '_ {
+        let axes = (0..NX).filter(|&i| self.boxed[i] != 0.0).map(|i| {
+            let mut g = [0.0; NX];
+            g[i] = self.boxed[i];
+            g
+        });
+        self.gens.iter().copied().chain(axes)
+    }
+
+    /// Half-widths of the interval hull (rounded up).
+    pub fn radius(&self) -> State {
+        let mut r = self.boxed;
+        for g in &self.gens {
+            for i in 0..NX {
+                r[i] += g[i].abs();
+            }
+        }
+        r.map(|v| v * (1.0 + 1e-14))
+    }
+
+    /// Keep at most `max` dense generators: the ones with the smallest Girard criterion
+    /// `||g||_1 - ||g||_inf` go into the box part.
+    pub fn reduce(&mut self, max: usize) {
+        if self.gens.len() <= max {
+            return;
+        }
+        let crit = |g: &State| g.iter().map(|v| v.abs()).sum::<Real>() - g.iter().map(|v| v.abs()).fold(0.0, Real::max);
+        self.gens.sort_by(|a, b| crit(b).total_cmp(&crit(a)));
+        for g in self.gens.drain(max..) {
+            for i in 0..NX {
+                self.boxed[i] += g[i].abs();
+            }
+        }
+        self.boxed = self.boxed.map(|v| v * (1.0 + 1e-14));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reduction_contains_the_original() {
+        // every vertex combination of the removed generators stays inside the new box
+        let g = |s: Real| std::array::from_fn::<Real, NX, _>(|i| s * ((i as Real + 1.0) * s).sin());
+        let mut z = Zonotope::new([0.5; NX], (1..=6).map(|k| g(k as Real * 0.3)).collect());
+        let orig = z.clone();
+        z.reduce(2);
+        assert_eq!(z.gens.len(), 2);
+        for signs in 0..(1u32 << 6) {
+            let mut p = orig.centre;
+            for (j, gj) in orig.gens.iter().enumerate() {
+                let s = if signs >> j & 1 == 1 { 1.0 } else { -1.0 };
+                for i in 0..NX {
+                    p[i] += s * gj[i];
+                }
+            }
+            // p - centre - (kept part with the same signs) must be within the box
+            for kept in &z.gens {
+                let j = orig.gens.iter().position(|o| o == kept).unwrap();
+                let s = if signs >> j & 1 == 1 { 1.0 } else { -1.0 };
+                for i in 0..NX {
+                    p[i] -= s * kept[i];
+                }
+            }
+            for i in 0..NX {
+                assert!((p[i] - z.centre[i]).abs() <= z.boxed[i], "{signs} {i}");
+            }
+        }
+        let r = z.radius();
+        let r0 = orig.radius();
+        for i in 0..NX {
+            assert!(r[i] >= r0[i] * (1.0 - 1e-15));
+        }
+    }
+}
