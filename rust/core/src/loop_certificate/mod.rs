@@ -103,6 +103,16 @@ pub enum Verdict {
         /// Curvature (1/m).
         kappa: Real,
     },
+    /// The model's own trajectory from this start `[l_n, theta]` of the start box breaks the
+    /// settling bound or leaves `|l_n| <= 1000 m` (a simulation, so no certificate exists).
+    Refuted {
+        /// Speed (m/s).
+        u0: Real,
+        /// Curvature (1/m).
+        kappa: Real,
+        /// The start.
+        point: [Real; 2],
+    },
     /// Bounded, but the best cross-track bound after the settling time exceeds the bound.
     NotSettled {
         /// Speed (m/s).

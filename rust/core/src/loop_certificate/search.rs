@@ -79,7 +79,7 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
     for p in [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]] {
         let tail = root.reach.point_tail([p[0] * half[0], p[1] * half[1]], settle_step, end, BLOW_UP);
         if !(tail <= env.settle_bound) {
-            return if tail.is_finite() { Verdict::NotSettled { u0, kappa, bound: tail } } else { Verdict::Unbounded { u0, kappa } };
+            return Verdict::Refuted { u0, kappa, point: [p[0] * half[0], p[1] * half[1]] };
         }
     }
     let mut leaves = vec![root];
@@ -87,12 +87,9 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
     for end in CHECKPOINTS {
         let k0 = (end / t).round().max(1.0) as usize;
         if !advance_leaves(&mut leaves, k0, settle_step, env.settle_bound, &new_leaf) {
-            if std::env::var("DBG").is_ok() { eprintln!("DBG k0 {k0} leaves exceeded"); }
             break;
         }
-        let oc = checkpoint(&m, &sh, env, &leaves, settle_step, lag);
-        if std::env::var("DBG").is_ok() { let r = leaves.iter().map(|l| l.reach.set.radius()[3]).fold(0.0, f64::max); eprintln!("DBG k0 {k0} leaves {} maxrad {r:.3e} {oc:?}", leaves.len()); }
-        match oc {
+        match checkpoint(&m, &sh, env, &leaves, settle_step, lag) {
             Outcome::Settles(z) if z <= env.settle_bound => return Verdict::Certified,
             Outcome::Settles(z) => best = best.min(z),
             Outcome::Unbounded => {}

@@ -1,6 +1,7 @@
 //! Unit tests of the loop certificate: refusals, the bound against a direct simulation of the
 //! discrete Lur'e system it is about.
 use super::plant::{NW, X_DTHETA, X_EPREV, X_LN};
+use super::{reach, search};
 use super::*;
 
 fn remus() -> Vehicle {
@@ -27,56 +28,103 @@ fn known_unstable_gains_are_refused() {
     assert!(matches!(loop_verdict(&v, &PAPER_GAINS, Controller::Fuzzy, &Envelope::point(0.1, 1.5, 1.0)), Verdict::NoEquilibrium { .. }));
 }
 
-/// The largest `|l_n|` from `settle` s on of the discrete Lur'e system itself (linearised
-/// plant, the true channel nonlinearities, the paper's force) from a corner of the start box.
-fn simulate(v: &Vehicle, g: &[Real; NUM_GAINS], u0: Real, env: &Envelope, corner: [Real; 2]) -> (Real, Real) {
-    let m = loop_model(v, g, Controller::Fuzzy, env.control_period, u0, 0.0).unwrap();
+/// The states of the discrete Lur'e system itself (linearised plant, the true channel
+/// nonlinearities written out here, the paper's force) from the start `(l_n, theta)`,
+/// `steps` samples.
+fn simulate(v: &Vehicle, g: &[Real; NUM_GAINS], u0: Real, kappa: Real, env: &Envelope, start: [Real; 2], steps: usize) -> Vec<nalgebra::SVector<Real, 7>> {
+    let m = loop_model(v, g, Controller::Fuzzy, env.control_period, u0, kappa).unwrap();
     let phi1 = |y: Real| g[G_PSIL] * (g[G_KN] * y / 2.0).tanh();
     let phi2 = |y: Real| g[G_KP] * g[G_GU] * (g[G_K] * y / (2.0 * g[G_GE])).tanh();
     let dmax = v.yaw_input_limit;
-    let mut x = nalgebra::SVector::<Real, 7>::zeros();
-    x[X_LN] = corner[0] * env.start.lateral;
-    x[X_DTHETA] = corner[1] * env.start.heading;
-    x[X_EPREV] = -phi1(x[X_LN]) - x[X_DTHETA];
-    let (mut peak, mut tail) = (0.0 as Real, 0.0 as Real);
-    let steps = (100.0 / env.control_period) as usize;
+    let mut x = m.rest;
+    x[X_LN] += start[0];
+    x[X_DTHETA] += start[1];
+    // e_prev(0) = e(0) = psi_a - (theta + dbeta)
+    x[X_EPREV] = -phi1(x[X_LN]) + (m.a * x)[X_EPREV];
+    let mut out = Vec::with_capacity(steps);
     for k in 0..steps {
+        out.push(x);
         let t = k as Real * env.control_period;
         let cx = m.c * x;
         let mut w = [0.0; NW];
         w[0] = -phi1(cx[0]);
         w[1] = -phi2(cx[1] + m.d[(1, 0)] * w[0]);
-        w[2] = -(cx[2] + m.d[(2, 0)] * w[0] + m.d[(2, 1)] * w[1]).clamp(-dmax, dmax);
+        // rudder clip(d0 + s o) - d0 with y3 = -s o
+        let y3 = cx[2] + m.d[(2, 0)] * w[0] + m.d[(2, 1)] * w[1];
+        w[2] = (m.d0 - y3).clamp(-dmax, dmax) - m.d0;
         let f = nalgebra::Vector2::new(3.0 * (0.1 * t + 1.0).sin(), (0.15 * t).sin()) * env.paper_force;
-        peak = peak.max(x[X_LN].abs());
-        if t >= env.settle_time {
-            tail = tail.max(x[X_LN].abs());
-        }
         x = m.a * x + m.b * nalgebra::Vector3::from(w) + m.e * f;
     }
-    (peak, tail)
+    out
+}
+
+/// Starts in the box `mid +- half`: the corners, the centre and `n` pseudo-random points.
+fn starts(mid: [Real; 2], half: [Real; 2], n: usize) -> Vec<[Real; 2]> {
+    let mut p: Vec<[Real; 2]> = [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]].to_vec();
+    let mut s = 0x9e37_79b9_7f4a_7c15u64;
+    let mut u = || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        2.0 * ((s >> 11) as Real / (1u64 << 53) as Real) - 1.0
+    };
+    p.extend((0..n).map(|_| [u(), u()]));
+    p.iter().map(|q| [mid[0] + q[0] * half[0], mid[1] + q[1] * half[1]]).collect()
 }
 
 #[test]
-fn settling_bound_holds_in_a_direct_simulation() {
-    // the first of a fixed set of random gains that is certified at 1.5 m/s on a line with a quarter of the paper's force; with a
-    // settling bound that cannot be met the verdict reports the best bound proven, and the
-    // simulated Lur'e system from every corner of the start box stays below it
+fn reached_sets_contain_the_simulated_trajectories() {
+    // gains that saturate the rudder and bend both sigmoids, on a line and a circle with the
+    // paper's force: every simulated state lies in the interval hull of the reached zonotope
     let v = remus();
-    let env = Envelope { paper_force: 0.25, ..Envelope::point(0.1, 1.5, 0.0) };
+    let gains = crate::falsification::random_gains(6, 5);
+    let mut checked = 0;
+    for (i, g) in gains.iter().chain([PAPER_GAINS].iter()).enumerate() {
+        let kappa = if i % 2 == 0 { 0.0 } else { 1.0 / 24.0 };
+        let env = Envelope::point(0.1, 1.5, kappa);
+        let m = loop_model(&v, g, Controller::Fuzzy, 0.1, 1.5, kappa).unwrap();
+        let ch = search::channels(&v, g, Controller::Fuzzy, m.d0);
+        let (mid, half) = ([0.05, -0.005], [0.05, 0.005]);
+        let mut r = reach::Reach::start(&m, ch, mid, half, 1.0, 0.1, 20);
+        let trajectories: Vec<_> = starts(mid, half, 40).iter().map(|&p| simulate(&v, g, 1.5, kappa, &env, p, 400)).collect();
+        for k in 0..400 {
+            let (c, rad) = (r.set.centre, r.set.radius());
+            if rad.iter().any(|x| !(*x < 1e3)) {
+                break;
+            }
+            for x in trajectories.iter().map(|tr| tr[k]) {
+                for j in 0..7 {
+                    assert!((x[j] - c[j]).abs() <= rad[j] * (1.0 + 1e-9) + 1e-12, "gains {i} step {k} state {j}: {} outside {} +- {}", x[j], c[j], rad[j]);
+                }
+                checked += 1;
+            }
+            assert!(r.step());
+        }
+    }
+    assert!(checked > 20_000, "{checked}");
+}
+
+#[test]
+fn certified_gains_settle_in_a_direct_simulation() {
+    // the first of a fixed set of random gains certified at 1.5 m/s on a line with the
+    // paper's force: the simulated Lur'e system from the corners and 200 points of the start
+    // box stays below the settling bound from the settling time on
+    let v = remus();
+    let env = Envelope::point(0.1, 1.5, 0.0);
     let gains = crate::falsification::random_gains(2000, 11);
     let g = gains.iter().find(|g| loop_certified(&v, g, Controller::Fuzzy, &env)).expect("some certified gains");
-    let tight = Envelope { settle_bound: 1e-12, ..env };
-    let Verdict::NotSettled { bound, .. } = loop_verdict(&v, g, Controller::Fuzzy, &tight) else { panic!("expected a bound") };
-    assert!(bound > 0.0 && bound <= env.settle_bound, "{bound}");
     let mut worst: Real = 0.0;
-    for corner in [[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]] {
-        let (peak, tail) = simulate(&v, g, 1.5, &env, corner);
-        assert!(peak <= 1e3 && tail <= bound, "{g:?} {corner:?}: tail {tail} > bound {bound}");
+    for p in starts([0.0; 2], [env.start.lateral, env.start.heading], 200) {
+        let tr = simulate(&v, g, 1.5, 0.0, &env, p, 1500);
+        let tail = tr[700..].iter().map(|x| x[X_LN].abs()).fold(0.0, Real::max);
+        assert!(tail <= env.settle_bound, "{g:?} {p:?}: tail {tail}");
         worst = worst.max(tail);
     }
-    // the bound is not vacuous: the paper's force keeps the error moving
-    assert!(worst > 1e-3 && worst > bound * 1e-3, "{worst} vs {bound}");
+    // not vacuous: the paper's force keeps the error moving
+    assert!(worst > 1e-3, "{worst}");
+    // a start whose trajectory breaks the bound refutes
+    let tight = Envelope { settle_bound: worst * 0.5, ..env };
+    assert!(matches!(loop_verdict(&v, g, Controller::Fuzzy, &tight), Verdict::Refuted { .. } | Verdict::NotSettled { .. }));
 }
 
 #[test]
