@@ -1,8 +1,9 @@
 //! Falsification benchmark of the stability certificates (docs/stability.md): random extended
 //! gain vectors on lines and circles, with and without the paper force, starts uniform in the
 //! certified start box; prints the confusion matrix of the heading-loop certificate
-//! (`certify::certified`) and of the loop certificate (`loop_certificate::loop_certified`),
-//! and loop certificates per second.
+//! (`certify::certified`) and of the loop certificate (`loop_certificate::loop_verdict`),
+//! the settling cases the certificate's own model refutes (a simulated start of the box breaks
+//! the bound: no certificate for that model can cover them), and loop certificates per second.
 //!
 //! `cargo run --release -p rovtune-core --example falsify -- [--n 8192] [--seed 2]
 //!  [--start LATERAL HEADING] [--bound METRES] [--families line,line+force,circle,circle+force]`
@@ -15,7 +16,7 @@ use rovtune_core::certify;
 use rovtune_core::control::{Controller, PAPER_GAINS};
 use rovtune_core::falsification::{run, Case, Confusion, Family, Outcome};
 use rovtune_core::loop_certificate::search::shapes;
-use rovtune_core::loop_certificate::{loop_certified, loop_model, loop_verdict, spectral_radius, transform, Envelope, StartRegion, DEFAULT_SETTLE_BOUND, DEFAULT_START};
+use rovtune_core::loop_certificate::{loop_model, loop_verdict, spectral_radius, transform, Envelope, StartRegion, Verdict, DEFAULT_SETTLE_BOUND, DEFAULT_START};
 use rovtune_core::Vehicle;
 
 /// Whether the loop linearised at the path (every channel at its slope at 0) is Schur.
@@ -57,7 +58,7 @@ fn main() -> Result<(), rovtune_core::Error> {
         }
     }
     let (mut all_old, mut all_new) = (Confusion::default(), Confusion::default());
-    let (mut n_cert, mut t_cert) = (0usize, 0.0f64);
+    let (mut n_cert, mut t_cert, mut n_refuted, mut n_settles) = (0usize, 0.0f64, 0usize, 0usize);
     for fam in families.split(',') {
         let (family, force) = match fam {
             "line" => (Family::Line, false),
@@ -71,12 +72,17 @@ fn main() -> Result<(), rovtune_core::Error> {
         let t_sim = t0.elapsed().as_secs_f64();
         let old = Confusion::of(&cases, |c| certify::certified(&veh, c.u0, &c.gains, Controller::Fuzzy));
         let t1 = Instant::now();
-        let flags: Vec<bool> = cases.iter().map(|c| loop_certified(&veh, &c.gains, Controller::Fuzzy, &env_of(c.u0, c.kappa, force))).collect();
+        let verdicts: Vec<Verdict> = cases.iter().map(|c| loop_verdict(&veh, &c.gains, Controller::Fuzzy, &env_of(c.u0, c.kappa, force))).collect();
         t_cert += t1.elapsed().as_secs_f64();
+        let flags: Vec<bool> = verdicts.iter().map(Verdict::is_certified).collect();
+        let refuted = cases.iter().zip(&verdicts).filter(|(c, v)| c.outcome == Outcome::Settles && matches!(v, Verdict::Refuted { .. })).count();
+        let settles = cases.iter().filter(|c| c.outcome == Outcome::Settles).count();
+        n_refuted += refuted;
+        n_settles += settles;
         n_cert += cases.len();
         let mut it = flags.iter();
         let new = Confusion::of(&cases, |_| *it.next().unwrap());
-        println!("\n## {fam} (simulated in {t_sim:.1} s)\nheading-loop certificate:\n{old}\nloop certificate:\n{new}");
+        println!("\n## {fam} (simulated in {t_sim:.1} s)\nheading-loop certificate:\n{old}\nloop certificate:\n{new}\nsettling cases refuted by the model: {refuted}/{settles}");
         all_old.add(&old);
         all_new.add(&new);
         if std::env::var("FALSIFY_TAIL").is_ok() {
@@ -94,6 +100,7 @@ fn main() -> Result<(), rovtune_core::Error> {
         }
     }
     println!("\n## all families\nheading-loop certificate:\n{all_old}\nloop certificate:\n{all_new}");
+    println!("settling cases refuted by the model: {n_refuted}/{n_settles}");
     println!("\nloop certificates per second (one core): {:.0}", n_cert as f64 / t_cert);
     Ok(())
 }

@@ -5,13 +5,16 @@
 //! runs it, and three nonlinear channels: the guidance sigmoid, the fuzzy P term and the rudder
 //! saturation ([`plant`]).
 //!
-//! The claim is ultimate boundedness, not convergence: every channel is written
-//! `phi(y) = c y + p`, `|p| <= r |y| + omega` on a region `|y| <= Y` ([`sector`]); the loop
-//! closed at the centre slopes `c` is Schur, and its peak-to-peak gains ([`peak`]) give, by the
-//! l-infinity small-gain theorem, componentwise bounds of the channel inputs. If those bounds,
-//! for every start in the start box and every disturbance within the force bound, stay inside
-//! `Y`, the trajectory never leaves the region where the descriptions hold (an invariant-set
-//! argument); the same bounds, applied from a sequence of later times on, bound the cross-track
+//! The claim is ultimate boundedness, not convergence, proved in two phases ([`search`]).
+//! First the start box's corners and centre are simulated: a trajectory that breaks the bound
+//! refutes (no certificate exists). Then the start box is propagated by sound zonotope
+//! reachability ([`reach`], [`zonotope`], [`relax`]), bisected where the reached set grows
+//! too wide, up to a checkpoint; from the interval box of the reached states either a
+//! recurrence test (the set reached from the box returns into it) or the l-infinity
+//! small-gain test ([`terminal`]: every channel written `phi(y) = c y + p`,
+//! `|p| <= r |y| + omega` on a region `|y| <= Y` ([`sector`]), the loop closed at the centre
+//! slopes `c` Schur, its peak-to-peak gains ([`peak`]) keeping the channel inputs in the
+//! region) proves that the trajectories stay bounded from then on and bounds the cross-track
 //! error after the settling time.
 
 // NaN must fail every check: negated comparisons are deliberate.

@@ -66,7 +66,6 @@ pub enum Outcome {
 
 /// The test from `start`: the best bound of the lateral channel from step
 /// `k0 + levels * lag` on, over the centres tried (stops at the first one at most `bound`).
-#[allow(clippy::too_many_arguments)]
 pub fn terminal(m: &LoopModel, sh: &[Shape; NW], env: &Envelope, start: &Start, lag: usize, levels: usize, bound: Real) -> Outcome {
     let mut best = Outcome::Unbounded;
     let mut region: [Real; NW] = match start {
