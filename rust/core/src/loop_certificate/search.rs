@@ -82,8 +82,14 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
             return Verdict::Refuted { u0, kappa, point: [p[0] * half[0], p[1] * half[1]] };
         }
     }
-    let mut leaves = vec![root];
     let mut best = Real::INFINITY;
+    // the small-gain test from the start box itself
+    match terminal(&m, &sh, env, &Start::Box, lag, settle_step / lag, env.settle_bound) {
+        Outcome::Settles(z) if z <= env.settle_bound => return Verdict::Certified,
+        Outcome::Settles(z) => best = z,
+        Outcome::Unbounded => {}
+    }
+    let mut leaves = vec![root];
     for end in CHECKPOINTS {
         let k0 = (end / t).round().max(1.0) as usize;
         if !advance_leaves(&mut leaves, k0, settle_step, env.settle_bound, &new_leaf) {

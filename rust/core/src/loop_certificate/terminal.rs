@@ -130,7 +130,10 @@ fn start_directions(m: &LoopModel, c: &[Real; NW], env: &Envelope, start: &Start
             x0[(X_DTHETA, 1)] = 1.0;
             x0[(X_EPREV, 1)] = -1.0;
             x0[(X_EPREV, 2)] = -1.0;
-            x0.set_column(3, &(m.rest - x_ss * env.paper_force));
+            // the start at rest, with e_prev(0) = e(0) of its offset from the steady turn
+            let mut rest = m.rest;
+            rest[X_EPREV] = (m.a * m.rest)[X_EPREV];
+            x0.set_column(3, &(rest - x_ss * env.paper_force));
             w[0][0] = env.start.lateral;
             w[0][1] = env.start.heading;
             w[1][2] = 1.0;
