@@ -46,7 +46,7 @@ def test_every_measurement_present(report):
     names = {(r["name"], r["num_envs"]) for r in report["results"]}
     sizes = report["config"]["sizes"]
     for n in sizes:
-        for name in ("engine.run_gains", "engine.step_gains", "engine.step", "vector_env", "numpy"):
+        for name in ("engine.run_gains", "engine.step_gains", "engine.batch", "engine.step", "vector_env", "numpy"):
             assert (name, n) in names, (name, n)
     assert any(r["name"] == "engine.run_gains" and r["threads"] == 1 for r in report["results"])
     assert any(r["name"] == "sync_vector_env" for r in report["results"])
@@ -63,7 +63,7 @@ def test_result_records(report):
         assert r["calls"] >= 1 and r["control_steps"] >= 1 and r["seconds"] > 0
         assert math.isfinite(r["control_steps_per_s"]) and r["control_steps_per_s"] > 0
         assert r["control_steps_per_s"] == pytest.approx(r["control_steps"] / r["seconds"])
-        if r["name"] == "engine.run_gains":
+        if r["name"] in ("engine.run_gains", "engine.batch"):
             assert r["episodes"] == r["calls"] * r["num_envs"]
             assert r["episodes_per_s"] > 0
         elif r["name"].startswith("harness."):
@@ -89,7 +89,7 @@ def test_ratios(report):
     big = max(report["config"]["sizes"])
     loop_n = report["config"]["per_vehicle_loop_n"]
     for key in (
-        f"vector_env_over_engine_step@{big}", f"engine_per_core_over_numpy@{big}",
+        f"engine_step_over_batch@{big}", f"vector_env_over_engine_step@{big}", f"engine_per_core_over_numpy@{big}",
         f"vector_env_per_core_over_numpy@{big}", f"engine_per_core_over_vectorised_numpy@{big}",
         f"vector_env_per_core_over_vectorised_numpy@{big}", f"vectorised_numpy_over_per_vehicle_numpy@{big}",
         f"numpy_per_vehicle_loop_over_n1@{loop_n}", "harness_fixed_episodes_per_s",

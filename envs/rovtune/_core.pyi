@@ -17,7 +17,7 @@ Conventions (see ``docs/model.md``):
   field or argument and the engine state is left unchanged.
 """
 
-from typing import Any, Literal, Mapping, Sequence
+from typing import Any, Literal, Mapping, Sequence, overload
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,6 +38,19 @@ NUM_GAINS: int
 #: (NaN when the vehicle never converged), ``success`` (1.0 / 0.0), ``diverged``
 #: (1.0 / 0.0), ``duration`` (s simulated), ``certified_fraction``.
 METRIC_NAMES: tuple[str, ...]
+#: What ``Engine.step(..., episodes=True)`` returns as its fifth element: ``(ended,
+#: metrics (len(METRIC_NAMES), num_envs), end_reason (uint8), started, scenario
+#: (len(SCENARIO_NAMES), num_envs), seed (uint64), episode (uint64), final_obs)``.
+EpisodeBuffers = tuple[
+    NDArray[np.bool_],
+    NDArray[np.float64],
+    NDArray[np.uint8],
+    NDArray[np.bool_],
+    NDArray[np.float64],
+    NDArray[np.uint64],
+    NDArray[np.uint64],
+    NDArray[np.float32],
+]
 #: Per-episode scenario parameters returned by :meth:`Engine.scenarios` (all float64;
 #: ``path_kind`` is an index into :data:`PATH_KINDS`).
 SCENARIO_NAMES: tuple[str, ...]
@@ -241,9 +254,17 @@ class Engine:
         ``seeds[i]`` (shape ``(num_envs,)``) restarts env ``i``'s stream at episode 0 with
         that seed; without seeds each env goes on to the next episode of its stream.
         Returns the observations, shape ``(num_envs, obs_dim)``."""
+    @overload
     def step(
-        self, actions: NDArray[np.float32] | NDArray[np.float64], *, copy: bool = True
-    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_]]:
+        self, actions: NDArray[np.float32] | NDArray[np.float64], *, copy: bool = True, episodes: Literal[False] = False
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_]]: ...
+    @overload
+    def step(
+        self, actions: NDArray[np.float32] | NDArray[np.float64], *, copy: bool = True, episodes: Literal[True]
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_], EpisodeBuffers]: ...
+    def step(
+        self, actions: NDArray[np.float32] | NDArray[np.float64], *, copy: bool = True, episodes: bool = False
+    ) -> tuple[Any, ...]:
         """Apply actions (shape ``(num_envs, act_dim)``, values in [-1, 1] after clipping,
         NaN/inf rejected) and simulate ``decision_periods`` control periods.
 
@@ -252,10 +273,20 @@ class Engine:
         stepped (its action ignored, reward 0, not done); ``same_step``: an env that ends
         is reset at once, its last observation is in :meth:`final_obs`; ``disabled``:
         finished envs stay finished (further steps leave them unchanged) until
-        :meth:`reset` with a mask."""
+        :meth:`reset` with a mask.
+
+        With ``episodes=True`` the same call also returns, as a fifth element, the
+        engine-owned buffers ``(ended, metrics, end_reason, started, scenario, seed,
+        episode, final_obs)`` (see :data:`EpisodeBuffers`), rewritten by every such step
+        (never copied: copy what you keep). ``ended[i]``: env ``i``'s episode ended in this
+        step; for those envs ``metrics[:, i]`` (``METRIC_NAMES`` rows) are the episode's
+        metrics, ``end_reason[i]`` its ``END_REASONS`` code and (same_step)
+        ``final_obs[i]`` its last observation. ``started[i]``: env ``i`` began a new episode
+        in this step (autoreset); for those ``scenario[:, i]`` (``SCENARIO_NAMES`` rows),
+        ``seed[i]`` and ``episode[i]`` describe it. Other entries hold stale values."""
     def step_gains(
-        self, gains: NDArray[np.float64], *, copy: bool = True
-    ) -> tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_]]:
+        self, gains: NDArray[np.float64], *, copy: bool = True, episodes: bool = False
+    ) -> tuple[Any, ...]:
         """As :meth:`step` but with absolute gain vectors, shape ``(num_envs, NUM_GAINS)``
         (no action mapping, no clipping; invalid gains, e.g. ``Ge <= 0``, raise ActionError)."""
     def run_gains(self, gains: NDArray[np.float64]) -> None:

@@ -10,8 +10,9 @@ simulated) of:
   vectors or actions (``next_step`` autoreset, the mode of the vector environment);
 * ``vector_env``: ``gymnasium.make_vec("rovtune/FuzzyPidTuning-v0", num_envs=N)`` with random
   actions (pre-drawn, so the random generator is not timed), N = 1, 256, 4096; it and
-  ``engine.step`` are timed in alternating rounds on the same actions
-  (:func:`bench_step_pair`), so machine-speed drift cancels out of their ratio;
+  ``engine.step`` are timed in alternating rounds on the same actions, with a batch-evaluation
+  pass (``engine.batch``: reset and ``run_gains`` at N) in each round
+  (:func:`bench_step_pair`), so machine-speed drift cancels out of their ratios;
 * ``numpy``: the vectorised NumPy loop ``simulate`` of ``benchmarks/numpy_sim.py`` (circles, fixed
   gains), N = 1, 256, 4096. At N = 1 it is the straightforward loop: one vehicle stepped with
   NumPy;
@@ -42,6 +43,9 @@ wheel) the ``numpy``, ``numpy.per_vehicle`` and ``sync_vector_env`` rows are lis
 
 Ratios and targets (``ratios`` / ``targets`` in ``bench.json``, one table):
 
+* ``engine_step_over_batch@N`` (N >= 256), target >= 0.75: ``engine.step`` at the default
+  10-period decisions (random actions) against batch evaluation (``engine.batch``, timed in the
+  same interleaved rounds).
 * ``vector_env_over_engine_step@N`` (N >= 256), target >= 0.9: the Python layer costs < 10 %.
 * ``engine_per_core_over_numpy@4096`` and ``vector_env_per_core_over_numpy@4096``, target
   >= 1000. The issue asks for the VectorEnv to be "at least 1000x faster per core than a
@@ -116,6 +120,7 @@ from rovtune.argtypes import non_negative_float, output_dir, positive_int
 
 SCHEMA = "rovtune-bench/2"
 TARGETS = {
+    "engine_step_over_batch": 0.75,
     "vector_env_over_engine_step": 0.9,
     "engine_per_core_over_numpy": 1000.0,
     "vector_env_per_core_over_numpy": 1000.0,
@@ -292,14 +297,21 @@ def bench_step_gains(rovtune, suite, n, threads, n_calls):
 
 
 def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
-    """``engine.step`` and the ``VectorEnv``'s ``step`` on the same actions, timed in alternating
-    rounds (each a tenth of ``n_calls``) until both did ``n_calls`` and ``min_time`` s passed.
-    Interleaving keeps the ratio of the two honest when the machine's speed drifts between
-    measurements (it does on shared 2-core VMs: separate runs of a fraction of a second each
-    gave ratios from 0.7 to 1.5)."""
+    """Batch evaluation (``engine.batch``: reset and ``run_gains`` with the paper gains to the end
+    of every episode), ``engine.step`` and the ``VectorEnv``'s ``step`` (the same random actions),
+    timed in alternating rounds (one batch pass, then a tenth of ``n_calls`` of each step) until
+    both steps did ``n_calls`` and ``min_time`` s passed. Interleaving keeps the ratios of the
+    three honest when the machine's speed drifts between measurements (it does on shared 2-core
+    VMs: separate runs of a fraction of a second each gave ratios from 0.7 to 1.5)."""
     eng = rovtune.Engine(suite, n, threads=threads)
+    bat = rovtune.Engine(suite, n, threads=threads, autoreset="disabled")
     envs = gymnasium.make_vec(ENV_ID, num_envs=n, suite=suite, threads=threads)
     try:
+        gains = np.ascontiguousarray(np.tile(rovtune.paper_gains(), (n, 1)))
+        seeds = np.arange(n, dtype=np.uint64)
+        bat.reset(seeds=seeds)
+        bat.run_gains(gains)  # warm-up (thread pool, caches)
+        t_bat, s_bat0, passes = 0.0, bat.control_steps, 0
         eng.reset(seeds=np.arange(n, dtype=np.uint64))
         envs.reset(seed=0)
         rng = np.random.default_rng(0)
@@ -317,7 +329,12 @@ def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
         calls, t_eng, t_vec = 0, 0.0, 0.0
         s_eng0, s_vec0 = eng.control_steps, simulated(inner, 0, dp_v)
         while calls < n_calls or t_eng + t_vec < min_time:
+            tb = time.perf_counter()
+            bat.reset(seeds=seeds + np.uint64(passes * n))
+            bat.run_gains(gains)
+            passes += 1
             t0 = time.perf_counter()
+            t_bat += t0 - tb
             for i in range(chunk):
                 eng.step(pool[(calls + i) % len(pool)])
             t1 = time.perf_counter()
@@ -329,10 +346,13 @@ def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
         s_vec = simulated(inner, calls, dp_v) - s_vec0
         actual_e = eng.threads
         actual_v = getattr(getattr(envs, "engine", None), "threads", threads)
+        s_bat, actual_b = bat.control_steps - s_bat0, bat.threads
     finally:
         eng.close()
+        bat.close()
         envs.close()
     return [
+        _record("engine.batch", n, actual_b, passes, s_bat, t_bat, episodes=passes * n),
         _record("engine.step", n, actual_e, calls, s_eng, t_eng),
         _record("vector_env", n, actual_v, calls, s_vec, t_vec),
     ]
@@ -597,7 +617,7 @@ def run(args: argparse.Namespace) -> int:
     for n in sizes:
         c = step_calls[n]
         cases.append((f"engine.step_gains N={n}", lambda n=n, c=c: bench_step_gains(rovtune, suite, n, threads, c)))
-        cases.append((f"engine.step + vector_env N={n} (interleaved)",
+        cases.append((f"engine.batch + engine.step + vector_env N={n} (interleaved)",
                       lambda n=n, c=c: bench_step_pair(rovtune, gymnasium, suite, n, threads, c, min_time)))  # fmt: skip
     if numpy_sim is not None:
         for n in sizes:
@@ -649,6 +669,7 @@ def run(args: argparse.Namespace) -> int:
     ratios: dict[str, float | None] = {}
     for n in sizes:
         if n >= 256 or (quick and n == big):
+            ratios[f"engine_step_over_batch@{n}"] = _ratio(_find(results, "engine.step", n), _find(results, "engine.batch", n))
             ratios[f"vector_env_over_engine_step@{n}"] = _ratio(_find(results, "vector_env", n), _find(results, "engine.step", n))
     per_core = _find(results, "engine.run_gains", big, threads=1)
     venv_per_core = _per_core(_find(results, "vector_env", big))

@@ -184,7 +184,7 @@ class RovtuneVecEnv(VecEnv):
             self._check_open()
             raise rovtune.StateError("step() before reset(): call reset() first")
         t0 = time.perf_counter()
-        obs, rewards, terminated, truncated = self.engine.step(np.asarray(self._actions))
+        obs, rewards, terminated, truncated, ep = self.engine.step(np.asarray(self._actions), episodes=True)
         self.engine_time += time.perf_counter() - t0
         self.step_calls += 1
         dones = terminated | truncated
@@ -196,7 +196,7 @@ class RovtuneVecEnv(VecEnv):
             self._episode_lengths += 1
         if dones.any():
             self._dirty = idx = np.flatnonzero(dones)
-            self._fill_end_infos(idx, terminated, truncated)
+            self._fill_end_infos(idx, terminated, truncated, ep)
         elif self._dirty.size:
             self._dirty = np.zeros(0, dtype=np.intp)
         return obs, rewards, dones, infos
@@ -255,28 +255,28 @@ class RovtuneVecEnv(VecEnv):
             raise rovtune.StateError("the environment is closed")
 
     def _fill_end_infos(
-        self, idx: np.ndarray, terminated: np.ndarray, truncated: np.ndarray
+        self, idx: np.ndarray, terminated: np.ndarray, truncated: np.ndarray, ep: tuple[np.ndarray, ...]
     ) -> None:
-        final = self.engine.final_obs()
-        compact = final.shape[0] != self.num_envs
-        metrics = self.engine.episode_metrics()
-        names = list(metrics)
-        columns = np.stack([metrics[k][idx] for k in names], axis=1).tolist()
-        # The same-step reset already started the next episode (its ``end_reason`` is
-        # "running"); ``last_end_reason`` is why the episode that just ended ended.
-        reasons = end_reason_names(self.engine.info()["last_end_reason"][idx])
-        success = metrics.get("success")
+        """The info dicts of the envs ``idx`` that ended, from the step's episode buffers
+        (``Engine.step(..., episodes=True)``: metrics, end reason and final observation of
+        the episode that ended, copied for those envs only)."""
+        _, metrics, end_reason, _, _, _, _, final_obs = ep
+        final = final_obs[idx]
+        names = rovtune.METRIC_NAMES
+        columns = metrics[:, idx].T.tolist()
+        reasons = end_reason_names(end_reason[idx])
+        success = names.index("success") if "success" in names else None
         now = round(time.time() - self._t_start, 6)
         infos = self._infos
         for j, i in enumerate(idx.tolist()):
             term = bool(terminated[i])
             info = infos[i]
-            info["terminal_observation"] = final[j] if compact else final[i]
+            info["terminal_observation"] = final[j]
             info["TimeLimit.truncated"] = bool(truncated[i]) and not term
             info["metrics"] = dict(zip(names, columns[j]))
             info["end_reason"] = reasons[j]
             if success is not None:
-                info["is_success"] = bool(success[i] > 0.5)
+                info["is_success"] = bool(columns[j][success] > 0.5)
             if self.monitor:
                 info["episode"] = {
                     "r": float(self._episode_returns[i]),

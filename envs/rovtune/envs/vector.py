@@ -231,14 +231,14 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
         if self._needs_reset:
             self._check_open()
             raise rovtune.StateError("step() before reset(): call reset() first")
-        obs, rewards, terminations, truncations = self.engine.step(np.asarray(actions))
+        obs, rewards, terminations, truncations, ep = self.engine.step(np.asarray(actions), episodes=True)
+        ended, metrics, end_reason, restarted, scenario, seed, episode, _ = ep
         infos = self._infos() if self.step_info else {}
-        restarted = self._prev_done
         if restarted.any():
-            self._add_scenarios(infos, restarted)
+            self._set_scenarios(infos, restarted, scenario, seed, episode)
         done = terminations | truncations
         if done.any():
-            self._add_episode_end(infos, done)
+            self._add_episode_end(infos, done, metrics, end_reason)
         if self._trajectories is not None:
             if restarted.any():
                 self._restart_trajectories(restarted, record=False)
@@ -331,32 +331,40 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
         }
 
     def _add_scenarios(self, infos: dict[str, Any], mask: np.ndarray) -> None:
-        # the engine returns fresh arrays: zero the other entries in place (np.where per key
-        # was most of the Python layer's cost per step at N = 256)
-        scenarios = self.engine.scenarios()
-        others = ~mask
+        """The scenarios of the envs in ``mask`` after a reset (read from the engine)."""
+        sc = self.engine.scenarios()
+        rows = np.stack([sc[k] for k in rovtune.SCENARIO_NAMES])
+        self._set_scenarios(infos, mask, rows, sc["seed"], sc["episode"])
+
+    def _set_scenarios(
+        self, infos: dict[str, Any], mask: np.ndarray, rows: np.ndarray, seed: np.ndarray, episode: np.ndarray
+    ) -> None:
+        """``infos["scenario"]`` from the engine's scenario rows (``SCENARIO_NAMES`` x
+        num_envs), seeds and episode indices: fresh arrays, 0 outside ``mask``."""
         flags = _read_only(mask)
+        fresh = np.where(mask, rows, 0.0)
         nested: dict[str, Any] = {}
-        for key, values in scenarios.items():
-            np.putmask(values, others, 0)
-            nested[key] = values
+        for j, key in enumerate(rovtune.SCENARIO_NAMES):
+            nested[key] = fresh[j]
+            nested["_" + key] = flags
+        for key, values in (("seed", seed), ("episode", episode)):
+            nested[key] = np.where(mask, values, np.uint64(0))
             nested["_" + key] = flags
         infos["scenario"] = nested
         infos["_scenario"] = flags
 
-    def _add_episode_end(self, infos: dict[str, Any], done: np.ndarray) -> None:
-        metrics = self.engine.episode_metrics()
-        others = ~done
+    def _add_episode_end(self, infos: dict[str, Any], done: np.ndarray, metrics: np.ndarray, codes: np.ndarray) -> None:
+        """The metrics (``METRIC_NAMES`` x num_envs rows of the step's buffers) and end
+        reasons of the envs that ended: fresh arrays, 0 / None outside ``done``."""
         flags = _read_only(done)
+        fresh = np.where(done, metrics, 0.0)
         nested: dict[str, Any] = {}
-        for key, values in metrics.items():
-            np.putmask(values, others, 0.0)
-            nested[key] = values
+        for j, key in enumerate(rovtune.METRIC_NAMES):
+            nested[key] = fresh[j]
             nested["_" + key] = flags
         infos["metrics"] = nested
         infos["_metrics"] = flags
         reasons = np.full(self.num_envs, None, dtype=object)
-        codes = self.engine.info()["end_reason"]
         idx = np.flatnonzero(done)
         reasons[idx] = end_reason_names(codes[idx])
         infos["end_reason"] = reasons

@@ -12,18 +12,24 @@
 //! it on `train` at N = 4096), and criterion's element count is that. Also prints the bytes of state per environment.
 //!
 //! Before the criterion groups, `step_over_batch` times, in 3 alternating rounds of one run,
-//! batch evaluation (`reset` + `run_gains`) and `step` with random actions at 10-period
-//! decisions (next-step autoreset, the vector environment's mode) on `train`, N = 4096, 2
-//! threads, and prints both throughputs and their ratio per round and the medians.
+//! batch evaluation (`reset` + `run_gains`) and the one-call step the vector environment makes
+//! (`step_episodes_polled`: random actions, 10-period decisions, next-step autoreset, the
+//! per-episode outputs written in the same call) on `train`, N = 4096, 2 threads, and prints
+//! both throughputs and their ratio per round, the medians and the ratio's target (>= 0.75).
+//! The Python `VectorEnv` over that step is measured by `rovtune bench`
+//! (`vector_env_over_engine_step`, target >= 0.9).
 //!
 //! `cargo bench -p rovtune-core` (criterion); `ROVTUNE_BENCH_QUICK=1` for a short run.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use rovtune_core::control::PAPER_GAINS;
-use rovtune_core::engine::{Autoreset, Input, Outputs, OBS_DIM};
+use rovtune_core::engine::{Autoreset, EpisodeOut, Input, Outputs, NUM_SCENARIO, OBS_DIM};
+use rovtune_core::kernel::NUM_METRICS;
 use rovtune_core::{Engine, EngineConfig, Suite};
 
 const PERIODS: u32 = 50;
+/// Target of `engine.step` at 10-period decisions over batch evaluation.
+const STEP_OVER_BATCH_TARGET: f64 = 0.75;
 
 /// Control steps per second of `f` (which returns the control steps it simulated).
 fn rate(mut f: impl FnMut() -> u64) -> f64 {
@@ -56,6 +62,9 @@ fn step_over_batch(quick: bool) {
         .collect();
     let (mut fin, mut rew) = (vec![0f32; n * OBS_DIM], vec![0f32; n]);
     let (mut term, mut trunc) = (vec![false; n], vec![false; n]);
+    let (mut ended, mut started, mut reason) = (vec![false; n], vec![false; n], vec![0u8; n]);
+    let (mut metrics, mut scenario) = (vec![0.0; n * NUM_METRICS], vec![0.0; n * NUM_SCENARIO]);
+    let (mut ep_seed, mut ep_index) = (vec![0u64; n], vec![0u64; n]);
     let calls = if quick { 20 } else { 200 };
     let (mut rb, mut rs, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
     for round in 0..3 {
@@ -69,7 +78,16 @@ fn step_over_batch(quick: bool) {
             let s0 = step.control_steps();
             for k in 0..calls {
                 let out = Outputs { obs: &mut obs, reward: &mut rew, terminated: &mut term, truncated: &mut trunc, final_obs: &mut fin };
-                step.step(Input::Actions(&pool[k % pool.len()]), out).unwrap();
+                let ep = EpisodeOut {
+                    ended: &mut ended,
+                    metrics: &mut metrics,
+                    end_reason: &mut reason,
+                    started: &mut started,
+                    scenario: &mut scenario,
+                    seed: &mut ep_seed,
+                    episode: &mut ep_index,
+                };
+                step.step_episodes_polled(Input::Actions(&pool[k % pool.len()]), out, Some(ep), &mut || false, usize::MAX).unwrap();
             }
             step.control_steps() - s0
         });
@@ -78,11 +96,12 @@ fn step_over_batch(quick: bool) {
         rs.push(s);
         ratio.push(s / b);
     }
+    let r = median(ratio);
     println!(
-        "step_over_batch (train, N {n}, {threads} threads, 10-period decisions) medians: batch {:.2} M/s, step {:.2} M/s, step/batch {:.3}",
+        "step_over_batch (train, N {n}, {threads} threads, 10-period decisions) medians: batch {:.2} M/s, step {:.2} M/s, step/batch {r:.3} (target >= {STEP_OVER_BATCH_TARGET}: {})",
         median(rb) / 1e6,
         median(rs) / 1e6,
-        median(ratio)
+        if r >= STEP_OVER_BATCH_TARGET { "met" } else { "not met" }
     );
 }
 

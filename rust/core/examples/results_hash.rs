@@ -67,8 +67,8 @@ pub fn results_hash() -> u64 {
                 for m in e.last_metrics() {
                     h.f64s(&m);
                 }
-                for v in e.visit(|_, _, _, sc| sc.scenario.values()) {
-                    h.f64s(&v);
+                for row in e.scenario_rows() {
+                    h.f64s(&row.values);
                 }
             }
         }

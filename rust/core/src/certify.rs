@@ -19,6 +19,8 @@
 //! linearised loop, not a proof for the nonlinear sampled system.
 
 use crate::control::*;
+use crate::math::sigmoid_pm;
+use crate::simd::Flt;
 use crate::vehicle::Vehicle;
 use crate::Real;
 
@@ -28,50 +30,70 @@ pub const SIGMA_MAX: Real = 0.2;
 /// Frequencies checked, log-spaced in [1e-3, 1e3] rad/s.
 pub const FREQS: usize = 48;
 
-type M4 = [[Real; 4]; 4];
+type M4<F> = [[F; 4]; 4];
 
-fn matmul(a: &M4, b: &M4) -> M4 {
-    let mut c = [[0.0; 4]; 4];
+#[inline(always)]
+fn matmul<F: Flt>(a: &M4<F>, b: &M4<F>) -> M4<F> {
+    let mut c = [[F::splat(0.0); 4]; 4];
     for i in 0..4 {
         for j in 0..4 {
             for k in 0..4 {
-                c[i][j] += a[i][k] * b[k][j];
+                c[i][j] = c[i][j] + a[i][k] * b[k][j];
             }
         }
     }
     c
 }
 
+/// Sum of four values, in order from `-0.0` (as `Iterator::sum`).
+#[inline(always)]
+fn sum4<F: Flt>(x: [F; 4]) -> F {
+    F::splat(-0.0) + x[0] + x[1] + x[2] + x[3]
+}
+
+/// `C M B`.
+#[inline(always)]
+fn cmb<F: Flt>(c: &[F; 4], m: &M4<F>, b: &[F; 4]) -> F {
+    let mut rows = [F::splat(0.0); 4];
+    for (r, mi) in rows.iter_mut().zip(m) {
+        *r = sum4([mi[0] * b[0], mi[1] * b[1], mi[2] * b[2], mi[3] * b[3]]);
+    }
+    sum4([c[0] * rows[0], c[1] * rows[1], c[2] * rows[2], c[3] * rows[3]])
+}
+
 /// Coefficients (ascending powers) of `D(s) = det(sI - A)` (monic, degree 4) and
 /// `N(s) = C adj(sI - A) B` (degree 3), by Faddeev-LeVerrier.
-fn transfer(a: &M4, b: &[Real; 4], c: &[Real; 4]) -> ([Real; 5], [Real; 4]) {
-    let mut m: M4 = [[0.0; 4]; 4];
+#[inline(always)]
+fn transfer<F: Flt>(a: &M4<F>, b: &[F; 4], c: &[F; 4]) -> ([F; 5], [F; 4]) {
+    let mut m: M4<F> = [[F::splat(0.0); 4]; 4];
     for (i, row) in m.iter_mut().enumerate() {
-        row[i] = 1.0;
+        row[i] = F::splat(1.0);
     }
-    let mut d = [0.0; 5];
-    d[4] = 1.0;
-    let mut n = [0.0; 4];
-    let cmb = |m: &M4| -> Real { (0..4).map(|i| c[i] * (0..4).map(|j| m[i][j] * b[j]).sum::<Real>()).sum() };
+    let mut d = [F::splat(0.0); 5];
+    d[4] = F::splat(1.0);
+    let mut n = [F::splat(0.0); 4];
     for k in 1..=4 {
         // N gets C M_k B at power 4 - k
-        n[4 - k] = cmb(&m);
+        n[4 - k] = cmb(c, &m, b);
         let am = matmul(a, &m);
-        let tr: Real = (0..4).map(|i| am[i][i]).sum();
-        let ck = -tr / k as Real;
+        let tr = sum4([am[0][0], am[1][1], am[2][2], am[3][3]]);
+        let ck = -tr / F::splat(k as Real);
         d[4 - k] = ck;
         m = am;
         for (i, row) in m.iter_mut().enumerate() {
-            row[i] += ck;
+            row[i] = row[i] + ck;
         }
     }
     (d, n)
 }
 
 /// Routh-Hurwitz for a quartic `p0 + p1 s + p2 s^2 + p3 s^3 + p4 s^4` with `p4 > 0`.
-fn hurwitz4(p: &[Real; 5]) -> bool {
+#[inline(always)]
+fn hurwitz4<F: Flt>(p: &[F; 5]) -> F::Mask {
     let [a0, a1, a2, a3, a4] = *p;
-    a4 > 0.0 && a3 > 0.0 && a2 > 0.0 && a1 > 0.0 && a0 > 0.0 && a3 * a2 > a4 * a1 && a3 * a2 * a1 > a4 * a1 * a1 + a3 * a3 * a0
+    let zero = F::splat(0.0);
+    let signs = F::and(F::and(F::and(a4.gt(zero), a3.gt(zero)), F::and(a2.gt(zero), a1.gt(zero))), a0.gt(zero));
+    F::and(signs, F::and((a3 * a2).gt(a4 * a1), (a3 * a2 * a1).gt(a4 * a1 * a1 + a3 * a3 * a0)))
 }
 
 /// The squared frequencies `w^2` checked, `w` log-spaced in [1e-3, 1e3] rad/s.
@@ -85,6 +107,37 @@ fn freq_grid() -> &'static [Real; FREQS] {
     })
 }
 
+/// Real part and imaginary part over `w` of a quartic `d` at `s = jw`, `x = w^2`.
+#[inline(always)]
+fn at_freq<F: Flt>(d: &[F; 5], x: F) -> (F, F) {
+    (d[0] - d[2] * x + d[4] * x * x, d[1] - d[3] * x)
+}
+
+/// The vehicle's part of the linearised yaw loop at one forward speed: the sway-yaw matrix
+/// `A2 = M^-1 F` and the rudder column `b2` (rudder sign included). It depends on the vehicle
+/// and the speed only, the gains enter in [`certified_plant`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Plant<F> {
+    /// `M^-1` times the linearised sway-yaw damping and Coriolis terms.
+    pub a2: [[F; 2]; 2],
+    /// `M^-1` times the rudder force and moment per unit rudder angle.
+    pub b2: [F; 2],
+}
+
+impl Plant<Real> {
+    /// The plant of `vehicle` at forward speed `u0` (m/s; at least 0.05).
+    pub fn at(vehicle: &Vehicle, u0: Real) -> Plant<Real> {
+        let v = vehicle;
+        let u0 = u0.max(0.05);
+        let s = v.rudder_sign;
+        let im = v.inv_m2;
+        let f = [[v.Y_uv * u0 + v.Y_v, (v.Y_ur - v.m) * u0], [v.N_uv * u0, v.N_ur * u0 + v.N_r]];
+        let a2 = [[im[0] * f[0][0] + im[1] * f[1][0], im[0] * f[0][1] + im[1] * f[1][1]], [im[2] * f[0][0] + im[3] * f[1][0], im[2] * f[0][1] + im[3] * f[1][1]]];
+        let g = [v.Y_uudr * u0 * u0 + v.Y_d, v.N_uudr * u0 * u0 + v.N_d];
+        Plant { a2, b2: [s * (im[0] * g[0] + im[1] * g[1]), s * (im[2] * g[0] + im[3] * g[1])] }
+    }
+}
+
 /// Whether `gains` are certified for `vehicle` at forward speed `u0` (m/s) with the given
 /// controller.
 pub fn certified(vehicle: &Vehicle, u0: Real, gains: &[Real; NUM_GAINS], controller: Controller) -> bool {
@@ -93,59 +146,52 @@ pub fn certified(vehicle: &Vehicle, u0: Real, gains: &[Real; NUM_GAINS], control
 
 /// [`certified`] for the region `|y| <= sigma_max`.
 pub fn certified_region(vehicle: &Vehicle, u0: Real, gains: &[Real; NUM_GAINS], controller: Controller, sigma_max: Real) -> bool {
-    let v = vehicle;
-    let u0 = u0.max(0.05);
-    let s = v.rudder_sign;
-    let im = v.inv_m2;
-    let f = [[v.Y_uv * u0 + v.Y_v, (v.Y_ur - v.m) * u0], [v.N_uv * u0, v.N_ur * u0 + v.N_r]];
-    let a2 = [[im[0] * f[0][0] + im[1] * f[1][0], im[0] * f[0][1] + im[1] * f[1][1]], [im[2] * f[0][0] + im[3] * f[1][0], im[2] * f[0][1] + im[3] * f[1][1]]];
-    let g = [v.Y_uudr * u0 * u0 + v.Y_d, v.N_uudr * u0 * u0 + v.N_d];
-    let b2 = [s * (im[0] * g[0] + im[1] * g[1]), s * (im[2] * g[0] + im[3] * g[1])];
+    certified_plant(&Plant::at(vehicle, u0), gains, controller, sigma_max)
+}
+
+/// [`certified_region`] on a [`Plant`], for one value (`f64`) or for the [`crate::simd::W`]
+/// lanes of a block at once ([`crate::simd::V`]; each lane gets exactly the scalar result).
+#[inline(always)]
+pub fn certified_plant<F: Flt>(p: &Plant<F>, gains: &[F; NUM_GAINS], controller: Controller, sigma_max: Real) -> F::Mask {
+    let (zero, one) = (F::splat(0.0), F::splat(1.0));
+    let (a2, b2) = (p.a2, p.b2);
     let (ki, kd) = (gains[G_KI], gains[G_KD]);
-    let a: M4 = [
-        [a2[0][0], a2[0][1] - b2[0] * kd, 0.0, b2[0] * ki],
-        [a2[1][0], a2[1][1] - b2[1] * kd, 0.0, b2[1] * ki],
-        [0.0, 1.0, 0.0, 0.0],
-        [0.0, 0.0, -1.0, 0.0],
+    let a: M4<F> = [
+        [a2[0][0], a2[0][1] - b2[0] * kd, zero, b2[0] * ki],
+        [a2[1][0], a2[1][1] - b2[1] * kd, zero, b2[1] * ki],
+        [zero, one, zero, zero],
+        [zero, zero, -one, zero],
     ];
-    let b = [b2[0], b2[1], 0.0, 0.0];
+    let b = [b2[0], b2[1], zero, zero];
     let (lam, k1, k2) = match controller {
-        Controller::Pid => (1.0, gains[G_KP], gains[G_KP]),
+        Controller::Pid => (one, gains[G_KP], gains[G_KP]),
         Controller::Fuzzy => {
-            let k2 = gains[G_KP] * gains[G_GU] * gains[G_K] / (2.0 * gains[G_GE]);
-            let x = gains[G_K] * sigma_max / (2.0 * gains[G_GE]);
-            let k1 = if x < 1e-8 { k2 } else { k2 * crate::math::sigmoid_pm(2.0 * x) / x };
+            let k2 = gains[G_KP] * gains[G_GU] * gains[G_K] / (F::splat(2.0) * gains[G_GE]);
+            let x = gains[G_K] * F::splat(sigma_max) / (F::splat(2.0) * gains[G_GE]);
+            let k1 = F::select(x.lt(F::splat(1e-8)), k2, k2 * sigmoid_pm(F::splat(2.0) * x) / x);
             (gains[G_LAM], k1, k2)
         }
     };
-    let c = [0.0, 1.0 - lam, lam, 0.0];
-    if !(k1.is_finite() && k2.is_finite()) {
-        return false;
-    }
+    let c = [zero, one - lam, lam, zero];
+    let finite = F::and(k1.finite(), k2.finite());
     let (d, n) = transfer(&a, &b, &c);
-    let d1: [Real; 5] = [d[0] + k1 * n[0], d[1] + k1 * n[1], d[2] + k1 * n[2], d[3] + k1 * n[3], d[4]];
-    if !hurwitz4(&d1) {
-        return false;
-    }
-    if k2 - k1 <= 1e-12 * k2.abs().max(1.0) {
-        return true;
-    }
-    let d2: [Real; 5] = [d[0] + k2 * n[0], d[1] + k2 * n[1], d[2] + k2 * n[2], d[3] + k2 * n[3], d[4]];
+    let d1: [F; 5] = [d[0] + k1 * n[0], d[1] + k1 * n[1], d[2] + k1 * n[2], d[3] + k1 * n[3], d[4]];
+    let stable = F::and(finite, hurwitz4(&d1));
+    // a linear P term (sector of zero width) needs the Hurwitz test only
+    let linear = (k2 - k1).le(F::splat(1e-12) * k2.abs().max(one));
+    let d2: [F; 5] = [d[0] + k2 * n[0], d[1] + k2 * n[1], d[2] + k2 * n[2], d[3] + k2 * n[3], d[4]];
     // w -> 0: ratio d2(0) / d1(0) > 0; w -> inf: both monic quartics, ratio -> 1 > 0
-    if d2[0] * d1[0] <= 0.0 {
-        return false;
-    }
+    let mut failed = F::select((d2[0] * d1[0]).le(zero), one, zero);
     // Re[D2(jw) conj(D1(jw))] = A2 A1 + x B2 B1 with x = w^2, A = d0 - d2 x + d4 x^2 (real part),
-    // B = d1 - d3 x (imaginary part over w): a quartic in x, checked on the grid
-    let ev = |d: &[Real; 5], x: Real| (d[0] - d[2] * x + d[4] * x * x, d[1] - d[3] * x);
+    // B = d1 - d3 x (imaginary part over w): a quartic in x, checked on the grid (a NaN value
+    // does not fail a frequency, as `<= 0` is false for it)
     for &x in freq_grid() {
-        let (a2r, b2r) = ev(&d2, x);
-        let (a1r, b1r) = ev(&d1, x);
-        if a2r * a1r + x * b2r * b1r <= 0.0 {
-            return false;
-        }
+        let x = F::splat(x);
+        let (a2r, b2r) = at_freq(&d2, x);
+        let (a1r, b1r) = at_freq(&d1, x);
+        failed = F::select((a2r * a1r + x * b2r * b1r).le(zero), one, failed);
     }
-    true
+    F::and(stable, F::or(linear, failed.eq(zero)))
 }
 
 #[cfg(test)]
@@ -155,7 +201,7 @@ mod tests {
     #[test]
     fn faddeev_leverrier_matches_a_known_system() {
         // diagonal A: D = prod (s - a_i); with B = C = e_1, N = prod_{i>1} (s - a_i)
-        let a: M4 = [[-1.0, 0.0, 0.0, 0.0], [0.0, -2.0, 0.0, 0.0], [0.0, 0.0, -3.0, 0.0], [0.0, 0.0, 0.0, -4.0]];
+        let a: M4<Real> = [[-1.0, 0.0, 0.0, 0.0], [0.0, -2.0, 0.0, 0.0], [0.0, 0.0, -3.0, 0.0], [0.0, 0.0, 0.0, -4.0]];
         let (d, n) = transfer(&a, &[1.0, 0.0, 0.0, 0.0], &[1.0, 0.0, 0.0, 0.0]);
         assert_eq!(d, [24.0, 50.0, 35.0, 10.0, 1.0]);
         assert_eq!(n, [24.0, 26.0, 9.0, 1.0]);

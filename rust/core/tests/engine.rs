@@ -76,7 +76,7 @@ fn rollout(n: usize, threads: usize, base: u64, steps: u64) -> Vec<(Vec<u64>, Ve
             trace[i].1.extend(r.obs[i * OBS_DIM..(i + 1) * OBS_DIM].iter().map(|v| v.to_bits()));
         }
     }
-    let states = r.engine.visit(|_, b, l, _| [b.x[l], b.y[l], b.psi[l], b.u[l], b.v[l], b.r[l], b.s[l]].map(f64::to_bits));
+    let states = r.engine.status().iter().map(|s| [s.x, s.y, s.psi, s.u, s.v, s.r, s.s].map(f64::to_bits)).collect::<Vec<_>>();
     for (i, s) in states.iter().enumerate() {
         trace[i].0.extend_from_slice(s);
     }
@@ -216,7 +216,7 @@ fn current_process_statistics() {
     let mut r = Run::new(suite, n, cfg, &seeds);
     let gains: Vec<f64> = (0..n).flat_map(|_| PAPER_GAINS).collect();
     r.step(Input::Gains(&gains));
-    let v = r.engine.visit(|_, b, l, _| b.cur_v[l]);
+    let v: Vec<f64> = r.engine.status().iter().map(|s| s.current_speed).collect();
     let mean = v.iter().sum::<f64>() / n as f64;
     let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
     // after 100 s (5 time constants) the variance is within 0.1% of stationary
@@ -239,13 +239,13 @@ fn control_steps_count_simulated_periods() {
     for _ in 0..5 {
         r.step(Input::Gains(&gains));
     }
-    let ks: u64 = r.engine.visit(|_, b, l, _| b.k[l] as u64).iter().sum();
+    let ks: u64 = r.engine.status().iter().map(|s| s.samples).sum();
     assert_eq!(r.engine.control_steps(), ks);
     assert!(ks <= (n * 1000) as u64 && ks > (n * 500) as u64, "{ks}");
     // run_gains adds the rest of the episodes of a fresh reset
     let mut obs = vec![0.0; n * OBS_DIM];
     r.engine.reset(Some(&seeds), None, &mut obs).unwrap();
     r.engine.run_gains(&gains).unwrap();
-    let ks2: u64 = r.engine.visit(|_, b, l, _| b.k[l] as u64).iter().sum();
+    let ks2: u64 = r.engine.status().iter().map(|s| s.samples).sum();
     assert_eq!(r.engine.control_steps(), ks + ks2);
 }

@@ -96,8 +96,7 @@ proptest! {
             prop_assert!(fin.iter().all(|v| v.is_finite()), "non-finite final observation");
             prop_assert!(rew.iter().all(|v| v.is_finite()), "non-finite reward");
         }
-        let t = e.control_period();
-        for m in e.visit(|_, b, l, _| rovtune_core::kernel::metrics_of(b, l, t)) {
+        for m in e.running_metrics() {
             for (name, v) in METRIC_NAMES.iter().zip(m) {
                 prop_assert!(v.is_finite() || *name == "converge_time", "{} = {}", name, v);
             }

@@ -5,7 +5,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use rovtune_core::control::PAPER_GAINS;
-use rovtune_core::engine::{bytes_needed, try_vec, Autoreset, Input, Outputs, OBS_DIM};
+use rovtune_core::engine::{bytes_needed, episode_out_bytes, try_vec, Autoreset, Input, Outputs, OBS_DIM};
 use rovtune_core::{Engine, EngineConfig, Error, Suite};
 
 fn gains(n: usize) -> Vec<f64> {
@@ -34,7 +34,8 @@ fn bytes_needed_counts_state_records_paths_and_buffers() {
     assert!(one as usize >= per, "{one} < {per}");
     let big = bytes_needed(&s, 1 << 26);
     let lanes = 1u64 << 26;
-    let expect = lanes * per as u64 + lanes * (2 * OBS_DIM as u64 * 4 + 4 + 2 + 9 * 8);
+    let expect = lanes * per as u64 + lanes * (2 * OBS_DIM as u64 * 4 + 4 + 2 + 9 * 8 + episode_out_bytes() as u64);
+    assert_eq!(episode_out_bytes(), 3 + (13 + 14) * 8 + 16);
     assert_eq!(big, expect);
     // the documented maximum batch needs far more than this machine class has
     assert!(big > 64 << 30, "{big}");
@@ -68,7 +69,7 @@ fn run_gains_in_slices_and_groups_is_bit_identical_and_resumable() {
     let mut stopped = engine("train", n, 1, Autoreset::Disabled);
     let mut k = 0;
     assert!(!stopped.run_gains_polled(&gains(n), 50, &mut || { k += 1; k > 5 }, 2).unwrap());
-    assert!(stopped.visit(|_, b, l, _| b.done[l]).iter().any(|d| !d));
+    assert!(stopped.status().iter().any(|s| !s.done));
     stopped.run_gains(&gains(n)).unwrap();
     assert_eq!(metric_bits(&plain), metric_bits(&stopped));
 }
@@ -130,7 +131,7 @@ fn any_episode_index_is_drawn_directly_and_matches_stepping_through_the_stream()
     walked.run_gains(&PAPER_GAINS).unwrap();
     direct.run_gains(&PAPER_GAINS).unwrap();
     assert_eq!(metric_bits(&walked), metric_bits(&direct));
-    assert_eq!(direct.visit(|_, _, _, sc| sc.episode), vec![5]);
+    assert_eq!(direct.scenario_rows().iter().map(|r| r.episode).collect::<Vec<_>>(), vec![5]);
     // a huge index costs the same as a small one
     direct.reset_episodes(&[77], &[1 << 63], None, &mut obs).unwrap();
     let rows = direct.trace_rows(0, &PAPER_GAINS, &mut || false).unwrap().unwrap();

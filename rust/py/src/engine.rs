@@ -8,8 +8,8 @@ use numpy::{PyArray1, PyArray2, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyTuple};
 use rovtune_core::control::{GAIN_NAMES, NUM_GAINS};
-use rovtune_core::engine::{Input, Outputs, RewardWeights, OBS_DIM, POLL_SLICE};
-use rovtune_core::kernel::{metrics_of, METRIC_NAMES};
+use rovtune_core::engine::{EpisodeOut, Input, Outputs, RewardWeights, NUM_SCENARIO, OBS_DIM, POLL_SLICE};
+use rovtune_core::kernel::{METRIC_NAMES, NUM_METRICS};
 use rovtune_core::suite::SCENARIO_NAMES;
 use rovtune_core::{Engine, EngineConfig};
 
@@ -82,6 +82,9 @@ impl PyEngine {
     }
 }
 
+/// A column of `state()`: its name and how it reads an env's status.
+type StatusColumn = (&'static str, fn(&rovtune_core::engine::EnvStatus) -> f64);
+
 /// The `(low, high)` arrays of `gain_bounds`.
 type Bounds<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 
@@ -94,8 +97,70 @@ pub struct Inner {
     reward: Py<PyArray1<f32>>,
     term: Py<PyArray1<bool>>,
     trunc: Py<PyArray1<bool>>,
+    episodes: EpisodeBuffers,
     input: Vec<f64>,
     warned_fork: bool,
+}
+
+/// The per-episode outputs of `step(..., episodes=True)` ([`EpisodeOut`]), NumPy arrays owned
+/// by the engine and rewritten by every such step: `ended`, `metrics` (`NUM_METRICS x n`),
+/// `end_reason`, `started`, `scenario` (`NUM_SCENARIO x n`), `seed`, `episode` (the step
+/// returns them with the engine's `final_obs` buffer).
+struct EpisodeBuffers {
+    ended: Py<PyArray1<bool>>,
+    metrics: Py<PyArray2<f64>>,
+    end_reason: Py<PyArray1<u8>>,
+    started: Py<PyArray1<bool>>,
+    scenario: Py<PyArray2<f64>>,
+    seed: Py<PyArray1<u64>>,
+    episode: Py<PyArray1<u64>>,
+}
+
+impl EpisodeBuffers {
+    fn new(py: Python<'_>, n: usize) -> PyResult<EpisodeBuffers> {
+        Ok(EpisodeBuffers {
+            ended: np_zeros(py, vec![n], "bool")?,
+            metrics: np_zeros(py, vec![NUM_METRICS, n], "float64")?,
+            end_reason: np_zeros(py, vec![n], "uint8")?,
+            started: np_zeros(py, vec![n], "bool")?,
+            scenario: np_zeros(py, vec![NUM_SCENARIO, n], "float64")?,
+            seed: np_zeros(py, vec![n], "uint64")?,
+            episode: np_zeros(py, vec![n], "uint64")?,
+        })
+    }
+
+    /// The arrays as a tuple, in field order, then the engine's `final_obs` buffer.
+    fn tuple<'py>(&self, py: Python<'py>, final_obs: &Bound<'py, PyArray2<f32>>) -> PyResult<Bound<'py, PyTuple>> {
+        let b = self;
+        PyTuple::new(
+            py,
+            [
+                b.ended.bind(py).clone().into_any(),
+                b.metrics.bind(py).clone().into_any(),
+                b.end_reason.bind(py).clone().into_any(),
+                b.started.bind(py).clone().into_any(),
+                b.scenario.bind(py).clone().into_any(),
+                b.seed.bind(py).clone().into_any(),
+                b.episode.bind(py).clone().into_any(),
+                final_obs.clone().into_any(),
+            ],
+        )
+    }
+
+    /// Replace any array a caller made unwritable by a fresh one.
+    fn ensure_writable(&mut self, py: Python<'_>, n: usize) -> PyResult<()> {
+        if self.ended.bind(py).try_readwrite().is_err()
+            || self.started.bind(py).try_readwrite().is_err()
+            || self.metrics.bind(py).try_readwrite().is_err()
+            || self.end_reason.bind(py).try_readwrite().is_err()
+            || self.scenario.bind(py).try_readwrite().is_err()
+            || self.seed.bind(py).try_readwrite().is_err()
+            || self.episode.bind(py).try_readwrite().is_err()
+        {
+            *self = EpisodeBuffers::new(py, n)?;
+        }
+        Ok(())
+    }
 }
 
 /// Copy a float32/float64 C-contiguous array of `rows x cols` into `out`; `name` is the
@@ -241,21 +306,28 @@ impl Inner {
             reward: np_zeros(py, vec![n], "float32")?,
             term: np_zeros(py, vec![n], "bool")?,
             trunc: np_zeros(py, vec![n], "bool")?,
+            episodes: EpisodeBuffers::new(py, n)?,
             input,
             warned_fork: false,
         })
     }
 
-    fn outputs<'py>(&self, py: Python<'py>, copy: bool) -> PyResult<Bound<'py, PyTuple>> {
+    /// `(obs, reward, terminated, truncated)`, plus the tuple of the [`EpisodeBuffers`]
+    /// (never copied) with `episodes`.
+    fn outputs<'py>(&self, py: Python<'py>, copy: bool, episodes: bool) -> PyResult<Bound<'py, PyTuple>> {
         let o = self.obs.bind(py);
         let r = self.reward.bind(py);
         let t = self.term.bind(py);
         let u = self.trunc.bind(py);
-        if copy {
-            PyTuple::new(py, [o.call_method0("copy")?, r.call_method0("copy")?, t.call_method0("copy")?, u.call_method0("copy")?])
+        let mut items = if copy {
+            vec![o.call_method0("copy")?, r.call_method0("copy")?, t.call_method0("copy")?, u.call_method0("copy")?]
         } else {
-            PyTuple::new(py, [o.clone().into_any(), r.clone().into_any(), t.clone().into_any(), u.clone().into_any()])
+            vec![o.clone().into_any(), r.clone().into_any(), t.clone().into_any(), u.clone().into_any()]
+        };
+        if episodes {
+            items.push(self.episodes.tuple(py, self.final_obs.bind(py))?.into_any());
         }
+        PyTuple::new(py, items)
     }
 
     /// Warn once when the process forked after the thread pool started (the engine then runs
@@ -295,9 +367,33 @@ impl Inner {
         Ok(())
     }
 
-    fn run_step(&mut self, py: Python<'_>, gains: bool) -> PyResult<()> {
+    fn run_step(&mut self, py: Python<'_>, gains: bool, episodes: bool) -> PyResult<()> {
         self.warn_if_forked(py)?;
         self.ensure_writable(py)?;
+        let n = self.inner.num_envs();
+        if episodes {
+            self.episodes.ensure_writable(py, n)?;
+        }
+        let eb = &self.episodes;
+        let (ended, metrics, end_reason, started, scenario, seed, episode) =
+            (eb.ended.bind(py).clone(), eb.metrics.bind(py).clone(), eb.end_reason.bind(py).clone(), eb.started.bind(py).clone(), eb.scenario.bind(py).clone(), eb.seed.bind(py).clone(), eb.episode.bind(py).clone());
+        let mut ep_rw = if episodes {
+            Some((ended.readwrite(), metrics.readwrite(), end_reason.readwrite(), started.readwrite(), scenario.readwrite(), seed.readwrite(), episode.readwrite()))
+        } else {
+            None
+        };
+        let ep_out = match ep_rw.as_mut() {
+            Some((a, m, r, s, sc, se, e)) => Some(EpisodeOut {
+                ended: a.as_slice_mut()?,
+                metrics: m.as_slice_mut()?,
+                end_reason: r.as_slice_mut()?,
+                started: s.as_slice_mut()?,
+                scenario: sc.as_slice_mut()?,
+                seed: se.as_slice_mut()?,
+                episode: e.as_slice_mut()?,
+            }),
+            None => None,
+        };
         let obs = self.obs.bind(py).clone();
         let fin = self.final_obs.bind(py).clone();
         let rew = self.reward.bind(py).clone();
@@ -323,7 +419,7 @@ impl Inner {
             let mut poll = signal_poll(&mut err);
             py.detach(move || {
                 let inp = if gains { Input::Gains(input) } else { Input::Actions(input) };
-                inner.step_polled(inp, out, &mut poll, group)
+                inner.step_episodes_polled(inp, out, ep_out, &mut poll, group)
             })
             .py_err()?
         };
@@ -418,17 +514,17 @@ impl Inner {
             Ok(obs.into_any())
         }
     }
-    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>, copy: bool) -> PyResult<Bound<'py, PyTuple>> {
+    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>, copy: bool, episodes: bool) -> PyResult<Bound<'py, PyTuple>> {
         let (n, d) = (self.inner.num_envs(), self.inner.act_dim());
         read_matrix(actions, "actions", n, d, &mut self.input)?;
-        self.run_step(py, false)?;
-        self.outputs(py, copy)
+        self.run_step(py, false, episodes)?;
+        self.outputs(py, copy, episodes)
     }
-    fn step_gains<'py>(&mut self, py: Python<'py>, gains: &Bound<'py, PyAny>, copy: bool) -> PyResult<Bound<'py, PyTuple>> {
+    fn step_gains<'py>(&mut self, py: Python<'py>, gains: &Bound<'py, PyAny>, copy: bool, episodes: bool) -> PyResult<Bound<'py, PyTuple>> {
         let n = self.inner.num_envs();
         read_matrix(gains, "gains", n, NUM_GAINS, &mut self.input)?;
-        self.run_step(py, true)?;
-        self.outputs(py, copy)
+        self.run_step(py, true, episodes)?;
+        self.outputs(py, copy, episodes)
     }
     fn run_gains(&mut self, py: Python<'_>, gains: &Bound<'_, PyAny>) -> PyResult<()> {
         let n = self.inner.num_envs();
@@ -455,7 +551,7 @@ impl Inner {
         PyArray1::from_vec(py, v).reshape([n, OBS_DIM])
     }
     fn done<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
-        PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.done[l]))
+        PyArray1::from_vec(py, self.inner.status().iter().map(|s| s.done).collect())
     }
     fn episode_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
@@ -469,8 +565,7 @@ impl Inner {
     fn running_metrics<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let n = self.inner.num_envs();
-        let t = self.inner.control_period();
-        let rows = self.inner.visit(|_, b, l, _| metrics_of(b, l, t));
+        let rows = self.inner.running_metrics();
         for (j, name) in METRIC_NAMES.iter().enumerate() {
             dict_f64(&d, name, rows.iter().map(|r| r[j]).collect(), n, 1)?;
         }
@@ -479,44 +574,35 @@ impl Inner {
     fn scenarios<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let n = self.inner.num_envs();
-        let rows = self.inner.visit(|_, _, _, sc| sc.scenario.values());
+        let rows = self.inner.scenario_rows();
         for (j, name) in SCENARIO_NAMES.iter().enumerate() {
-            dict_f64(&d, name, rows.iter().map(|r| r[j]).collect(), n, 1)?;
+            dict_f64(&d, name, rows.iter().map(|r| r.values[j]).collect(), n, 1)?;
         }
-        d.set_item("seed", PyArray1::from_vec(py, self.inner.visit(|_, _, _, sc| sc.seed)))?;
-        d.set_item("episode", PyArray1::from_vec(py, self.inner.visit(|_, _, _, sc| sc.episode)))?;
+        d.set_item("seed", PyArray1::from_vec(py, rows.iter().map(|r| r.seed).collect()))?;
+        d.set_item("episode", PyArray1::from_vec(py, rows.iter().map(|r| r.episode).collect()))?;
         Ok(d)
     }
     fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
-        let t = self.inner.control_period();
         let n = self.inner.num_envs();
-        dict_f64(&d, "time", self.inner.visit(|_, b, l, _| b.k[l] * t), n, 1)?;
-        d.set_item("decision", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.decision[l] as i64)))?;
-        d.set_item("end_reason", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.end_reason[l] as i64)))?;
-        d.set_item("last_end_reason", PyArray1::from_vec(py, self.inner.visit(|_, b, l, _| b.last_end_reason[l] as i64)))?;
-        d.set_item(
-            "certified",
-            PyArray1::from_vec(
-                py,
-                self.inner.visit(|_, b, l, sc| if b.k[l] * t >= sc.consts.step_time { b.certified_after[l] > 0.5 } else { b.certified[l] > 0.5 }),
-            ),
-        )?;
+        let st = self.inner.status();
+        dict_f64(&d, "time", st.iter().map(|s| s.time).collect(), n, 1)?;
+        d.set_item("decision", PyArray1::from_vec(py, st.iter().map(|s| s.decision as i64).collect()))?;
+        d.set_item("end_reason", PyArray1::from_vec(py, st.iter().map(|s| s.end_reason as i64).collect()))?;
+        d.set_item("last_end_reason", PyArray1::from_vec(py, st.iter().map(|s| s.last_end_reason as i64).collect()))?;
+        d.set_item("certified", PyArray1::from_vec(py, st.iter().map(|s| s.certified).collect()))?;
         d.set_item("gains", self.gains(py)?)?;
         Ok(d)
     }
     fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         let n = self.inner.num_envs();
-        let t = self.inner.control_period();
-        dict_f64(&d, "x", self.inner.visit(|_, b, l, _| b.x[l]), n, 1)?;
-        dict_f64(&d, "y", self.inner.visit(|_, b, l, _| b.y[l]), n, 1)?;
-        dict_f64(&d, "psi", self.inner.visit(|_, b, l, _| b.psi[l]), n, 1)?;
-        dict_f64(&d, "u", self.inner.visit(|_, b, l, _| b.u[l]), n, 1)?;
-        dict_f64(&d, "v", self.inner.visit(|_, b, l, _| b.v[l]), n, 1)?;
-        dict_f64(&d, "r", self.inner.visit(|_, b, l, _| b.r[l]), n, 1)?;
-        dict_f64(&d, "s", self.inner.visit(|_, b, l, _| b.s[l]), n, 1)?;
-        dict_f64(&d, "time", self.inner.visit(|_, b, l, _| b.k[l] * t), n, 1)?;
+        let st = self.inner.status();
+        let cols: [StatusColumn; 8] =
+            [("x", |s| s.x), ("y", |s| s.y), ("psi", |s| s.psi), ("u", |s| s.u), ("v", |s| s.v), ("r", |s| s.r), ("s", |s| s.s), ("time", |s| s.time)];
+        for (name, f) in cols {
+            dict_f64(&d, name, st.iter().map(f).collect(), n, 1)?;
+        }
         let cur = self.inner.current_samples();
         for (j, name) in ["l_t", "l_n", "heading_error", "u_cmd", "current_x", "current_y"].iter().enumerate() {
             dict_f64(&d, name, cur.iter().map(|r| r[j]).collect(), n, 1)?;
@@ -525,8 +611,7 @@ impl Inner {
     }
     fn gains<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let n = self.inner.num_envs();
-        let mut v = Vec::with_capacity(n * NUM_GAINS);
-        self.inner.visit(|_, _, _, sc| v.extend_from_slice(&sc.gains));
+        let v: Vec<f64> = self.inner.gains().iter().flatten().copied().collect();
         PyArray1::from_vec(py, v).reshape([n, NUM_GAINS])
     }
     fn map_actions<'py>(&self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
@@ -658,13 +743,13 @@ impl PyEngine {
     fn reset<'py>(&self, py: Python<'py>, seeds: Option<Bound<'py, PyAny>>, mask: Option<Bound<'py, PyAny>>, copy: bool) -> PyResult<Bound<'py, PyAny>> {
         self.lock()?.reset(py, seeds, mask, copy)
     }
-    #[pyo3(signature = (actions, *, copy = true))]
-    fn step<'py>(&self, py: Python<'py>, actions: &Bound<'py, PyAny>, copy: bool) -> PyResult<Bound<'py, PyTuple>> {
-        self.lock()?.step(py, actions, copy)
+    #[pyo3(signature = (actions, *, copy = true, episodes = false))]
+    fn step<'py>(&self, py: Python<'py>, actions: &Bound<'py, PyAny>, copy: bool, episodes: bool) -> PyResult<Bound<'py, PyTuple>> {
+        self.lock()?.step(py, actions, copy, episodes)
     }
-    #[pyo3(signature = (gains, *, copy = true))]
-    fn step_gains<'py>(&self, py: Python<'py>, gains: &Bound<'py, PyAny>, copy: bool) -> PyResult<Bound<'py, PyTuple>> {
-        self.lock()?.step_gains(py, gains, copy)
+    #[pyo3(signature = (gains, *, copy = true, episodes = false))]
+    fn step_gains<'py>(&self, py: Python<'py>, gains: &Bound<'py, PyAny>, copy: bool, episodes: bool) -> PyResult<Bound<'py, PyTuple>> {
+        self.lock()?.step_gains(py, gains, copy, episodes)
     }
 
     fn run_gains(&self, py: Python<'_>, gains: &Bound<'_, PyAny>) -> PyResult<()> {

@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use super::observe::observe_block;
-use super::step::{periods_since, reset_one, run_block, set_gains, step_block};
+use super::step::{certify_lanes, periods_since, reset_one, run_block, set_gains, step_block};
 use super::*;
 use crate::kernel::Coeffs;
 
@@ -69,6 +69,7 @@ impl Engine {
             let obs = obs_ptr;
             for (bi, b) in blocks.iter_mut().enumerate() {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
+                let mut need = [false; W];
                 for l in 0..W {
                     let i = base + l;
                     if i >= sh.n || !mask.is_none_or(|m| m[i]) {
@@ -79,8 +80,9 @@ impl Engine {
                         None if first => (i as u64, 0),
                         None => (scen[bi * W + l].seed, scen[bi * W + l].episode + 1),
                     };
-                    reset_one(b, l, &mut scen[bi * W + l], &sh, seed, episode);
+                    need[l] = reset_one(b, l, &mut scen[bi * W + l], &sh, seed, episode);
                 }
+                certify_lanes(b, &scen[bi * W..bi * W + W], &sh, &need);
                 let rows = observe_block(b, &scen[bi * W..bi * W + W], &sh, None);
                 for l in 0..W {
                     let i = base + l;
@@ -132,6 +134,13 @@ impl Engine {
     /// [`Error::State`] until a [`Engine::reset`] completes. The results of a complete call do
     /// not depend on `group`.
     pub fn step_polled(&mut self, input: Input, out: Outputs, poll: &mut dyn FnMut() -> bool, group: usize) -> Result<bool> {
+        self.step_episodes_polled(input, out, None, poll, group)
+    }
+
+    /// [`Engine::step_polled`] that also writes, in the same pass, what the envs that ended or
+    /// started an episode in this step report ([`EpisodeOut`]): the metrics and end reason of
+    /// the episode that ended, the scenario and stream ids of the one that started.
+    pub fn step_episodes_polled(&mut self, input: Input, out: Outputs, episodes: Option<EpisodeOut>, poll: &mut dyn FnMut() -> bool, group: usize) -> Result<bool> {
         self.check_open()?;
         if !self.seeded {
             return Err(Error::State("step() before reset()".into()));
@@ -140,7 +149,11 @@ impl Engine {
             return Err(Error::State("an earlier step() or reset() was interrupted part way through the batch: call reset() (with seeds to restart the streams) before stepping again".into()));
         }
         self.check_out(&out)?;
+        if let Some(ep) = &episodes {
+            check_episode_out(ep, self.n)?;
+        }
         self.validate_input(input)?;
+        let ep_ptrs = episodes.map(EpisodePtrs::new);
         let ptrs = OutPtrs {
             obs: SyncPtr(out.obs.as_mut_ptr()),
             reward: SyncPtr(out.reward.as_mut_ptr()),
@@ -172,6 +185,9 @@ impl Engine {
                         *p.trunc.0.add(i) = res.trunc[l];
                         if res.reset_now[l] {
                             std::ptr::copy_nonoverlapping(res.final_obs[l].as_ptr(), p.final_obs.0.add(i * OBS_DIM), OBS_DIM);
+                        }
+                        if let Some(ep) = &ep_ptrs {
+                            ep.write(b, l, &sc[l], i, sh.n, sh.ctx.t, res.term[l] || res.trunc[l], res.started[l]);
                         }
                     }
                 }
@@ -229,13 +245,15 @@ impl Engine {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
                 let sc = &mut scen[bi * W..bi * W + W];
                 let mut running = [false; W];
+                let mut need = [false; W];
                 for l in 0..W {
                     let i = base + l;
                     if i < sh.n && !b.done[l] {
-                        set_gains(b, l, &mut sc[l], &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], &sh);
+                        need[l] = set_gains(b, l, &mut sc[l], &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS]);
                         running[l] = true;
                     }
                 }
+                certify_lanes(b, sc, &sh, &need);
                 if !running.iter().any(|r| *r) {
                     continue;
                 }
@@ -297,6 +315,69 @@ where
 pub(super) struct SyncPtr<T>(*mut T);
 unsafe impl<T> Send for SyncPtr<T> {}
 unsafe impl<T> Sync for SyncPtr<T> {}
+
+fn check_episode_out(ep: &EpisodeOut, n: usize) -> Result<()> {
+    if ep.ended.len() != n
+        || ep.started.len() != n
+        || ep.metrics.len() != n * kernel::NUM_METRICS
+        || ep.end_reason.len() != n
+        || ep.scenario.len() != n * NUM_SCENARIO
+        || ep.seed.len() != n
+        || ep.episode.len() != n
+    {
+        return Err(Error::action("episodes", "buffer sizes do not match num_envs"));
+    }
+    Ok(())
+}
+
+/// The buffers of an [`EpisodeOut`] as pointers the chunks write through (each env's entries
+/// by the one chunk that owns the env).
+struct EpisodePtrs {
+    ended: SyncPtr<bool>,
+    metrics: SyncPtr<Real>,
+    end_reason: SyncPtr<u8>,
+    started: SyncPtr<bool>,
+    scenario: SyncPtr<Real>,
+    seed: SyncPtr<u64>,
+    episode: SyncPtr<u64>,
+}
+
+impl EpisodePtrs {
+    fn new(ep: EpisodeOut) -> EpisodePtrs {
+        EpisodePtrs {
+            ended: SyncPtr(ep.ended.as_mut_ptr()),
+            metrics: SyncPtr(ep.metrics.as_mut_ptr()),
+            end_reason: SyncPtr(ep.end_reason.as_mut_ptr()),
+            started: SyncPtr(ep.started.as_mut_ptr()),
+            scenario: SyncPtr(ep.scenario.as_mut_ptr()),
+            seed: SyncPtr(ep.seed.as_mut_ptr()),
+            episode: SyncPtr(ep.episode.as_mut_ptr()),
+        }
+    }
+
+    /// Write env `i`'s entries (lane `l` of `b`, record `sc`, `n` envs, control period `t`).
+    ///
+    /// Safety: `i < n` and env `i` is written by no other thread during the call.
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn write(&self, b: &Block, l: usize, sc: &EnvRecord, i: usize, n: usize, t: Real, ended: bool, started: bool) {
+        *self.ended.0.add(i) = ended;
+        *self.started.0.add(i) = started;
+        if ended {
+            for (j, m) in kernel::last_metrics(b, l, sc, t).into_iter().enumerate() {
+                *self.metrics.0.add(j * n + i) = m;
+            }
+            // an env reset in the same step keeps the reason in `last_end_reason`
+            *self.end_reason.0.add(i) = if b.done[l] { b.end_reason[l] } else { b.last_end_reason[l] };
+        }
+        if started {
+            for (j, v) in sc.scenario.values().into_iter().enumerate() {
+                *self.scenario.0.add(j * n + i) = v;
+            }
+            *self.seed.0.add(i) = sc.seed;
+            *self.episode.0.add(i) = sc.episode;
+        }
+    }
+}
 
 pub(super) struct OutPtrs {
     obs: SyncPtr<f32>,

@@ -5,14 +5,21 @@ use super::*;
 /// Bytes an engine of `n` environments of `suite` needs: the block state, the scenario
 /// records, each environment's path buffer sized for the suite's longest path, and the
 /// caller's per-step buffers (observations and final observations, rewards, end flags, the
-/// input copy of the binding). Saturates at `u64::MAX`.
+/// input copy of the binding, the per-episode outputs of [`EpisodeOut`]). Saturates at
+/// `u64::MAX`.
 pub fn bytes_needed(suite: &Suite, n: usize) -> u64 {
     let nb = n.div_ceil(W) as u128;
     let block = std::mem::size_of::<Block>() as u128;
     let record = std::mem::size_of::<EnvRecord>() as u128 + suite.max_pieces() as u128 * std::mem::size_of::<crate::path::Piece>() as u128;
-    let io = (2 * OBS_DIM * std::mem::size_of::<f32>() + std::mem::size_of::<f32>() + 2 + NUM_GAINS * std::mem::size_of::<Real>()) as u128;
+    let io = (2 * OBS_DIM * std::mem::size_of::<f32>() + std::mem::size_of::<f32>() + 2 + NUM_GAINS * std::mem::size_of::<Real>() + episode_out_bytes()) as u128;
     let total = nb * block + nb * W as u128 * record + n as u128 * io;
     total.min(u64::MAX as u128) as u64
+}
+
+/// Bytes per env of an [`EpisodeOut`]: two flags, the end reason, the metrics and scenario
+/// columns, the seed and the episode index.
+pub fn episode_out_bytes() -> usize {
+    3 + (kernel::NUM_METRICS + NUM_SCENARIO) * std::mem::size_of::<Real>() + 2 * std::mem::size_of::<u64>()
 }
 
 /// Bytes this process can still allocate: `ROVTUNE_MEMORY_LIMIT` (a byte count) when set,

@@ -15,7 +15,7 @@
 //! (the calls over the whole batch, chunked over the thread pool), [`step`] (one decision of
 //! one block: gains, rewards, autoreset), [`observe`] (the observation table and its
 //! computation), [`trace`] (per-period records of one env), [`snapshot`] (state to bytes and
-//! back), [`dispatch`] (the instruction set the block kernels run with) and [`memory`] (sizing
+//! back), [`status`] (typed per-env views for callers outside the crate), [`dispatch`] (the instruction set the block kernels run with) and [`memory`] (sizing
 //! and fallible allocation).
 
 mod batch;
@@ -24,6 +24,7 @@ mod dispatch;
 mod memory;
 mod observe;
 mod snapshot;
+mod status;
 mod step;
 #[cfg(test)]
 mod tests;
@@ -31,7 +32,8 @@ mod trace;
 
 pub use config::{Autoreset, EngineConfig, RewardWeights};
 pub use dispatch::{cap_isa, isa, Isa};
-pub use memory::{bytes_needed, check_memory, memory_available, try_vec};
+pub use memory::{bytes_needed, check_memory, episode_out_bytes, memory_available, try_vec};
+pub use status::{EnvStatus, ScenarioRow};
 pub use observe::{OBS_DESCRIPTIONS, OBS_DIM, OBS_NAMES, OBS_SCALES, OBS_UNITS};
 pub use trace::{TRACE_DIM, TRACE_NAMES};
 
@@ -89,6 +91,29 @@ pub struct Outputs<'a> {
     /// Last observation of envs reset in this step (same-step mode), `num_envs * OBS_DIM`.
     pub final_obs: &'a mut [f32],
 }
+
+/// Per-episode outputs of a step ([`Engine::step_episodes_polled`]), each column-major: column
+/// `j` of env `i` at `j * num_envs + i`. Only the rows of the envs concerned are written (the
+/// others keep what they held), so the caller reads them through `ended` and `started`.
+pub struct EpisodeOut<'a> {
+    /// Whether env i's episode ended in this step (`terminated | truncated`).
+    pub ended: &'a mut [bool],
+    /// Metrics of the episode that ended ([`kernel::METRIC_NAMES`] columns), rows of `ended`.
+    pub metrics: &'a mut [Real],
+    /// Why it ended ([`kernel::END_REASONS`] code), rows of `ended`.
+    pub end_reason: &'a mut [u8],
+    /// Whether env i started a new episode in this step (autoreset).
+    pub started: &'a mut [bool],
+    /// The new episode's scenario ([`crate::suite::SCENARIO_NAMES`] columns), rows of `started`.
+    pub scenario: &'a mut [Real],
+    /// The new episode's stream seed, rows of `started`.
+    pub seed: &'a mut [u64],
+    /// The new episode's index in its stream, rows of `started`.
+    pub episode: &'a mut [u64],
+}
+
+/// Number of scenario values per episode ([`crate::suite::SCENARIO_NAMES`]).
+pub const NUM_SCENARIO: usize = crate::suite::SCENARIO_NAMES.len();
 
 struct Shared<'a> {
     suite: &'a Suite,
@@ -230,8 +255,9 @@ impl Engine {
     pub fn max_decisions(&self) -> u32 {
         self.suite.samples().div_ceil(self.cfg.decision_periods)
     }
-    /// Bytes of simulation state per environment that the kernel updates every control
-    /// period (the [`Block`] share of one env). The per-episode constants, the last episode's
+    /// Bytes of simulation state per environment (the `kernel::Block` share of one env: what
+    /// the kernel updates every control period and the observation's look-ahead cache,
+    /// docs/CONVENTIONS.md "State layout"). The per-episode constants, the last episode's
     /// metrics and the path live beside it in the env's [`EnvRecord`]
     /// ([`Engine::scenario_bytes_per_env`] plus the path's pieces).
     pub fn state_bytes_per_env() -> usize {
@@ -310,7 +336,7 @@ impl Engine {
     }
 
     /// Per-env view of the blocks: `f(env, block, lane, scenario)`.
-    pub fn visit<T>(&self, mut f: impl FnMut(usize, &Block, usize, &EnvRecord) -> T) -> Vec<T> {
+    pub(crate) fn visit<T>(&self, mut f: impl FnMut(usize, &Block, usize, &EnvRecord) -> T) -> Vec<T> {
         (0..self.n).map(|i| f(i, &self.blocks[i / W], i % W, &self.scen[i])).collect()
     }
 

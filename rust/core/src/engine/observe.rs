@@ -170,7 +170,8 @@ pub(super) fn observe_block(b: &mut Block, sc: &[EnvRecord], sh: &Shared, gather
     let smp = guidance_now(b, sc, c, &sh.ctx);
     let mut rows = [[0.0f32; OBS_DIM]; W];
     for l in 0..W {
-        let vals = values(b, l, &sc[l], sh, c, &smp);
+        let ahead = look_ahead(b, l, &sc[l]);
+        let vals = values(b, l, &sc[l], sh, c, &smp, ahead);
         for (j, v) in vals.iter().enumerate() {
             rows[l][j] = entry(j, *v);
         }
@@ -178,11 +179,32 @@ pub(super) fn observe_block(b: &mut Block, sc: &[EnvRecord], sh: &Shared, gather
     rows
 }
 
-/// The unscaled observation values of lane `l` (see [`OBS_NAMES`], [`OBS_UNITS`]).
+/// The path curvatures 10 m and 25 m ahead of lane `l`'s virtual target: the cached piece
+/// while the point is inside its range ([`Block::ahead_lo`]), else the piece `locate` finds
+/// (the last one starting at or before the point), cached with its range.
 #[inline(always)]
-fn values(b: &Block, l: usize, sc: &EnvRecord, sh: &Shared, c: &Coeffs, smp: &Sample) -> [Real; OBS_DIM] {
-    let t = sh.ctx.t;
+fn look_ahead(b: &mut Block, l: usize, sc: &EnvRecord) -> [Real; 2] {
     let path = &sc.scenario.path;
+    for (j, dist) in [10.0, 25.0].into_iter().enumerate() {
+        let s = path.wrap_s(b.s[l] + dist);
+        if s >= b.ahead_lo[j][l] && s < b.ahead_hi[j][l] {
+            continue;
+        }
+        let p = &path.pieces;
+        let i = path.locate(s, b.ahead[j][l] as usize);
+        b.ahead[j][l] = i as u32;
+        b.ahead_lo[j][l] = if i == 0 { Real::NEG_INFINITY } else { p[i].s0 };
+        b.ahead_hi[j][l] = if i + 1 == p.len() { Real::INFINITY } else { p[i + 1].s0 };
+        b.ahead_kappa[j][l] = p[i].kappa;
+    }
+    [b.ahead_kappa[0][l], b.ahead_kappa[1][l]]
+}
+
+/// The unscaled observation values of lane `l` (see [`OBS_NAMES`], [`OBS_UNITS`]), with its
+/// look-ahead curvatures `ahead`.
+#[inline(always)]
+fn values(b: &Block, l: usize, sc: &EnvRecord, sh: &Shared, c: &Coeffs, smp: &Sample, ahead: [Real; 2]) -> [Real; OBS_DIM] {
+    let t = sh.ctx.t;
     let (ss, cs) = (smp.sin_sf[l], smp.cos_sf[l]);
     let n_i = b.i_n[l];
     let g = &sc.gains;
@@ -198,8 +220,8 @@ fn values(b: &Block, l: usize, sc: &EnvRecord, sh: &Shared, c: &Coeffs, smp: &Sa
         b.v[l],
         smp.vt[l],
         smp.kappa[l],
-        path.kappa_near(b.s[l] + 10.0, b.piece[l] as usize),
-        path.kappa_near(b.s[l] + 25.0, b.piece[l] as usize),
+        ahead[0],
+        ahead[1],
         smp.vcx[l] * cs + smp.vcy[l] * ss,
         -smp.vcx[l] * ss + smp.vcy[l] * cs,
         if n_i > 0.0 { b.i_ct[l] / (n_i * t) } else { 0.0 },

@@ -61,6 +61,7 @@ impl Engine {
             for l in 0..W {
                 let path = &snap.scen[bi * W + l].scenario.path;
                 kernel::set_piece(b, l, path, b.piece[l] as usize);
+                kernel::invalidate_ahead(b, l);
             }
         }
         self.suite = suite;

@@ -6,6 +6,7 @@ use super::observe::{after_speed_step, observe_block};
 use super::*;
 use crate::certify;
 use crate::kernel::{Coeffs, Sample};
+use crate::simd::V;
 
 pub(super) struct BlockResult {
     pub(super) obs: [[f32; OBS_DIM]; W],
@@ -14,6 +15,8 @@ pub(super) struct BlockResult {
     pub(super) term: [bool; W],
     pub(super) trunc: [bool; W],
     pub(super) reset_now: [bool; W],
+    /// Lanes that started a new episode in this step (either autoreset mode).
+    pub(super) started: [bool; W],
     /// Control periods the block's running lanes simulated.
     pub(super) periods: u64,
 }
@@ -24,14 +27,13 @@ pub(super) fn periods_since(b: &Block, k0: &kernel::Lane) -> u64 {
     (0..W).map(|l| (b.k[l] - k0[l]).max(0.0) as u64).sum()
 }
 
-/// Set lane `l`'s gains (episode `sc`) and certify them unless nothing changed.
-pub(super) fn set_gains(b: &mut Block, l: usize, sc: &mut EnvRecord, g: &[Real], sh: &Shared) {
+/// Set lane `l`'s gains (episode `sc`). Returns whether their certificate must be computed
+/// ([`certify_lanes`]): false when the gains, speeds and vehicle are those of the last one.
+pub(super) fn set_gains(b: &Block, l: usize, sc: &mut EnvRecord, g: &[Real]) -> bool {
     let mut gv = [0.0; NUM_GAINS];
     gv.copy_from_slice(&g[..NUM_GAINS]);
     sc.gains = gv;
     let (u_cmd, u_after) = (sc.consts.u_cmd, sc.consts.u_cmd_after);
-    let veh = &sh.vehicles[b.vehicle[l] as usize];
-    let c = sh.cfg.controller;
     // FNV-1a over the bits of everything the certificate depends on
     let mut key: u64 = 0xcbf2_9ce4_8422_2325;
     for x in gv.iter().chain([u_cmd, u_after, b.vehicle[l] as Real].iter()) {
@@ -39,12 +41,48 @@ pub(super) fn set_gains(b: &mut Block, l: usize, sc: &mut EnvRecord, g: &[Real],
     }
     let key = key | 1; // 0 means "none yet"
     if sc.cert_key == key {
-        return; // same gains, speeds and vehicle as last time: same certificate
+        return false;
     }
     sc.cert_key = key;
-    let cert = |u: Real| if certify::certified(veh, u, &gv, c) { 1.0 } else { 0.0 };
-    b.certified[l] = cert(u_cmd);
-    b.certified_after[l] = if u_after == u_cmd { b.certified[l] } else { cert(u_after) };
+    true
+}
+
+/// Certify the gains of the lanes in `need` at their commanded speeds before and after the
+/// speed step, all lanes of the block at once ([`certify::certified_plant`] on lanes).
+#[inline(always)]
+pub(super) fn certify_lanes(b: &mut Block, sc: &[EnvRecord], sh: &Shared, need: &[bool; W]) {
+    if !need.iter().any(|x| *x) {
+        return;
+    }
+    let gains: [V; NUM_GAINS] = std::array::from_fn(|i| V(std::array::from_fn(|l| sc[l].gains[i])));
+    let c = sh.cfg.controller;
+    let before = certify::certified_plant(&plant_lanes(b, sc, sh, false), &gains, c, certify::SIGMA_MAX);
+    let stepped = (0..W).any(|l| need[l] && sc[l].consts.u_cmd_after != sc[l].consts.u_cmd);
+    let after = if stepped { certify::certified_plant(&plant_lanes(b, sc, sh, true), &gains, c, certify::SIGMA_MAX) } else { before };
+    for l in 0..W {
+        if need[l] {
+            b.certified[l] = if before.get(l) { 1.0 } else { 0.0 };
+            b.certified_after[l] = if sc[l].consts.u_cmd_after == sc[l].consts.u_cmd { b.certified[l] } else if after.get(l) { 1.0 } else { 0.0 };
+        }
+    }
+}
+
+/// The lanes' plants ([`certify::Plant`]) at the commanded speed before (`after` false) or
+/// after the speed step.
+#[inline(always)]
+fn plant_lanes(b: &Block, sc: &[EnvRecord], sh: &Shared, after: bool) -> certify::Plant<V> {
+    let mut p = certify::Plant::<V>::default();
+    for l in 0..W {
+        let k = &sc[l].consts;
+        let one = certify::Plant::at(&sh.vehicles[b.vehicle[l] as usize], if after { k.u_cmd_after } else { k.u_cmd });
+        for i in 0..2 {
+            for j in 0..2 {
+                p.a2[i][j].0[l] = one.a2[i][j];
+            }
+            p.b2[i].0[l] = one.b2[i];
+        }
+    }
+    p
 }
 
 /// Move `g` towards the paper gains (in normalised coordinates) until it is certified at
@@ -70,14 +108,16 @@ pub(super) fn project(g: &mut [Real; NUM_GAINS], veh: &Vehicle, u: Real, sh: &Sh
     *g = if lo == 0.0 { PAPER_GAINS } else { at(lo) };
 }
 
-pub(super) fn reset_one(b: &mut Block, l: usize, sc: &mut EnvRecord, sh: &Shared, seed: u64, episode: u64) {
+/// Start episode `episode` of stream `seed` in lane `l`, with the paper gains; returns whether
+/// their certificate must be computed ([`set_gains`]).
+pub(super) fn reset_one(b: &mut Block, l: usize, sc: &mut EnvRecord, sh: &Shared, seed: u64, episode: u64) -> bool {
     sc.last_metrics = kernel::last_metrics(b, l, sc, sh.ctx.t);
     let mut rng = crate::suite::episode_rng(seed, episode);
     sh.suite.sample_into(&mut rng, &mut sc.scenario);
     kernel::reset_lane(b, l, sc, sh.suite, sh.suite_vehicle, rng);
     sc.seed = seed;
     sc.episode = episode;
-    set_gains(b, l, sc, &PAPER_GAINS, sh);
+    set_gains(b, l, sc, &PAPER_GAINS)
 }
 
 dispatch!(
@@ -112,6 +152,7 @@ pub(super) fn step_block_impl(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, 
         term: [false; W],
         trunc: [false; W],
         reset_now: [false; W],
+        started: [false; W],
         periods: 0,
     };
     let stepped = start_decision(b, sc, sh, base, input, act_dim, &mut res);
@@ -131,6 +172,7 @@ pub(super) fn step_block_impl(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, 
 #[inline(always)]
 fn start_decision(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize, input: Input, act_dim: usize, res: &mut BlockResult) -> [bool; W] {
     let mut running = [false; W];
+    let mut need = [false; W];
     for l in 0..W {
         let i = base + l;
         if i >= sh.n {
@@ -140,7 +182,8 @@ fn start_decision(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize,
             match sh.cfg.autoreset {
                 Autoreset::NextStep => {
                     let (seed, episode) = (sc[l].seed, sc[l].episode + 1);
-                    reset_one(b, l, &mut sc[l], sh, seed, episode);
+                    need[l] = reset_one(b, l, &mut sc[l], sh, seed, episode);
+                    res.started[l] = true;
                 }
                 _ => {
                     res.term[l] = matches!(b.end_reason[l], kernel::END_CORRIDOR | kernel::END_NON_FINITE);
@@ -161,7 +204,7 @@ fn start_decision(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize,
             }
             Input::Gains(gs) => g.copy_from_slice(&gs[i * NUM_GAINS..(i + 1) * NUM_GAINS]),
         }
-        set_gains(b, l, &mut sc[l], &g, sh);
+        need[l] = set_gains(b, l, &mut sc[l], &g);
         b.i_ct[l] = 0.0;
         b.i_e2[l] = 0.0;
         b.i_d2[l] = 0.0;
@@ -169,6 +212,7 @@ fn start_decision(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize,
         b.i_n[l] = 0.0;
         running[l] = true;
     }
+    certify_lanes(b, sc, sh, &need);
     running
 }
 
@@ -222,16 +266,19 @@ fn rewards(b: &mut Block, sc: &[EnvRecord], sh: &Shared, stepped: &[bool; W], re
 #[inline(always)]
 fn reset_ended(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, stepped: &[bool; W], res: &mut BlockResult) {
     let mut any = false;
+    let mut need = [false; W];
     for l in 0..W {
         if stepped[l] && b.done[l] {
             res.final_obs[l] = res.obs[l];
             res.reset_now[l] = true;
+            res.started[l] = true;
             let (seed, episode) = (sc[l].seed, sc[l].episode + 1);
-            reset_one(b, l, &mut sc[l], sh, seed, episode);
+            need[l] = reset_one(b, l, &mut sc[l], sh, seed, episode);
             any = true;
         }
     }
     if any {
+        certify_lanes(b, sc, sh, &need);
         let fresh = observe_block(b, sc, sh, None);
         for l in 0..W {
             if res.reset_now[l] {

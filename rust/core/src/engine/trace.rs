@@ -1,6 +1,6 @@
 //! Per-period records of one env's episode with fixed gains.
 
-use super::step::set_gains;
+use super::step::{certify_lanes, set_gains};
 use super::*;
 use crate::kernel::{Coeffs, Sample};
 use crate::math;
@@ -31,8 +31,10 @@ impl Engine {
         rows.try_reserve_exact(left as usize).map_err(|e| Error::Memory { needed: left * (TRACE_DIM * 8) as u64, msg: format!("the trace: {e}") })?;
         let (sh, _, blocks, scen) = self.parts();
         let b = &mut blocks[bi];
-        set_gains(b, l, &mut scen[bi * W + l], gains, &sh);
+        let mut need = [false; W];
+        need[l] = set_gains(b, l, &mut scen[bi * W + l], gains);
         let sc = &scen[bi * W..bi * W + W];
+        certify_lanes(b, sc, &sh, &need);
         let c = Coeffs::gather(sh.vehicles, b, sc);
         let mut running = [false; W];
         running[l] = !b.done[l];

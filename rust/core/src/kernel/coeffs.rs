@@ -67,7 +67,7 @@ impl Coeffs {
     /// Gather the coefficients of each lane's vehicle and the constants of its episode
     /// (`recs`: the block's [`W`] env records).
     #[inline(always)]
-    pub fn gather(vehicles: &[Vehicle], b: &Block, recs: &[EnvRecord]) -> Coeffs {
+    pub(crate) fn gather(vehicles: &[Vehicle], b: &Block, recs: &[EnvRecord]) -> Coeffs {
         let gains: [Lane; NUM_GAINS] = std::array::from_fn(|i| std::array::from_fn(|l| recs[l].gains[i]));
         let mut c = Coeffs { gains, fuzzy: FuzzyGains::of_lanes(&gains), ..Coeffs::default() };
         for l in 0..W {

@@ -72,7 +72,7 @@ fn p_term(c: &Coeffs, controller: Controller, e: V, e_dot: V) -> V {
 /// The heading controller at heading error `e` and the block's state (yaw rate, controller
 /// memory), with conditional-integration anti-windup unless in paper mode.
 #[inline(always)]
-pub fn heading(b: &Block, c: &Coeffs, ctx: &Ctx, e: V) -> Heading {
+pub(crate) fn heading(b: &Block, c: &Coeffs, ctx: &Ctx, e: V) -> Heading {
     let t_per = V::splat(ctx.t);
     let zero = V::splat(0.0);
     let g = |i: usize| V(c.gains[i]);
@@ -100,7 +100,7 @@ pub fn after_speed_step(c: &Coeffs, t_now: V) -> Mk {
 /// The surge controller: `(u_cmd, tau_X)`, the commanded speed at `t_now` and the surge force
 /// `clip((m - X_udot) k_u (u_cmd - u) - X_u|u| u|u| - X_u u, -tau_max, tau_max)`.
 #[inline(always)]
-pub fn surge(b: &Block, c: &Coeffs, t_now: V) -> (V, V) {
+pub(crate) fn surge(b: &Block, c: &Coeffs, t_now: V) -> (V, V) {
     let u = v(&b.u);
     let u_cmd = V::select(after_speed_step(c, t_now), v(&c.u_cmd_after), v(&c.u_cmd));
     let tau = v(&c.m11) * v(&c.k_u) * (u_cmd - u) - v(&c.xuu) * u * u.abs() - v(&c.xu) * u;

@@ -11,7 +11,7 @@ use super::{v, Block, Coeffs, Ctx, Lane, W};
 
 /// The current's velocity `V (cos chi, sin chi)` in NED.
 #[inline(always)]
-pub fn current_velocity(b: &Block) -> (V, V) {
+pub(crate) fn current_velocity(b: &Block) -> (V, V) {
     let (sc, cc) = (v(&b.sc_chi[0]), v(&b.sc_chi[1]));
     let cur = v(&b.cur_v);
     (cur * cc, cur * sc)
@@ -21,7 +21,7 @@ pub fn current_velocity(b: &Block) -> (V, V) {
 /// `0.05 t` (double- and triple-angle identities), plus the random sum of sinusoids from its
 /// phasors when a running lane has it on (the second value says whether one does).
 #[inline(always)]
-pub fn forces(b: &Block, c: &Coeffs, run: Mk) -> ([V; 3], bool) {
+pub(crate) fn forces(b: &Block, c: &Coeffs, run: Mk) -> ([V; 3], bool) {
     let (s1, c1) = (v(&b.pf[0]), v(&b.pf[1]));
     let s2 = V::splat(2.0) * s1 * c1;
     let c2 = c1 * c1 - s1 * s1;
@@ -52,7 +52,7 @@ fn rotate(s: &mut Lane, co: &mut Lane, r: &[Lane; 2], m: Mk) {
 /// Advance the force phasors by one period on the `run` lanes (the random terms only when
 /// `rf_any`, see [`forces`]).
 #[inline(always)]
-pub fn advance_phasors(b: &mut Block, c: &Coeffs, ctx: &Ctx, run: Mk, rf_any: bool) {
+pub(crate) fn advance_phasors(b: &mut Block, c: &Coeffs, ctx: &Ctx, run: Mk, rf_any: bool) {
     let [p0, p1] = &mut b.pf;
     rotate(p0, p1, &[[ctx.pf_rot.0; W], [ctx.pf_rot.1; W]], run);
     if rf_any {
@@ -87,7 +87,7 @@ fn box_muller(b: &mut Block, noisy: Mk) -> (V, V) {
 /// `chi <- wrap(chi + T mu wrap(chi_mean - chi) + sigma_chi sqrt(T) w2)`. A lane draws noise
 /// only when its process is noisy, so its stream never depends on other lanes.
 #[inline(always)]
-pub fn advance_current(b: &mut Block, c: &Coeffs, t_per: Real, adv: Mk) {
+pub(crate) fn advance_current(b: &mut Block, c: &Coeffs, t_per: Real, adv: Mk) {
     let zero = V::splat(0.0);
     let tv = V::splat(t_per);
     let noisy = V::and(adv, V::or(v(&c.cur_sv).gt(zero), v(&c.cur_schi).gt(zero)));

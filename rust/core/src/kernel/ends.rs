@@ -64,7 +64,7 @@ pub fn time_limit(ending: V, run: Mk, k_new: V, c: &Coeffs) -> V {
 
 /// Mark the running lanes with an ending code as done; returns how many ended.
 #[inline(always)]
-pub fn mark_ended(b: &mut Block, run: Mk, ending: V) -> usize {
+pub(crate) fn mark_ended(b: &mut Block, run: Mk, ending: V) -> usize {
     let ended = V::and(run, ending.gt(V::splat(0.0)));
     let mut count = 0;
     if ended.any() {

@@ -18,7 +18,7 @@ pub const K_S: Real = 1.0;
 /// piece formula on all lanes ([`crate::path::piece_at`], shared with the scalar path code).
 /// `s` is already wrapped on closed paths (at reset and after every update).
 #[inline(always)]
-pub fn path_pass(b: &mut Block, recs: &[EnvRecord], active: Mk, smp: &mut Sample) {
+pub(crate) fn path_pass(b: &mut Block, recs: &[EnvRecord], active: Mk, smp: &mut Sample) {
     let s = v(&b.s);
     let stale = V::and(active, !V::and(s.ge(v(&b.pc[0])), s.lt(v(&b.pc_end))));
     if stale.any() {
@@ -52,7 +52,7 @@ fn refresh_pieces(b: &mut Block, recs: &[EnvRecord], stale: Mk) {
 }
 
 /// Make piece `i` of `path` lane `l`'s piece (index and cached fields).
-pub fn set_piece(b: &mut Block, l: usize, path: &Path, i: usize) {
+pub(crate) fn set_piece(b: &mut Block, l: usize, path: &Path, i: usize) {
     b.piece[l] = i as u32;
     for (j, f) in path.pieces[i].fields().into_iter().enumerate() {
         b.pc[j][l] = f;
@@ -88,7 +88,7 @@ pub fn velocity_angle(xd: V, yd: V, (sp, cp): (V, V), smp: &Sample) -> (V, V, V)
 /// Along-track and cross-track errors `(l_t, l_n)`: the vehicle's position relative to the
 /// virtual target, in the path frame.
 #[inline(always)]
-pub fn track_errors(b: &Block, smp: &Sample) -> (V, V) {
+pub(crate) fn track_errors(b: &Block, smp: &Sample) -> (V, V) {
     let (ss, cs) = (v(&smp.sin_sf), v(&smp.cos_sf));
     let dx = v(&b.x) - v(&smp.px);
     let dy = v(&b.y) - v(&smp.py);

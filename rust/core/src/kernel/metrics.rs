@@ -40,7 +40,7 @@ fn acc_add(acc: &mut Lane, inc: V, rec: Mk) {
 /// Add the sample `smp` at `t_now` (saturated on the lanes of `sat`) to the episode metrics and
 /// the decision-interval sums of the `rec` lanes; `tv` is the control period.
 #[inline(always)]
-pub fn record(b: &mut Block, c: &Coeffs, smp: &Sample, rec: Mk, sat: Mk, t_now: V, tv: V) {
+pub(crate) fn record(b: &mut Block, c: &Coeffs, smp: &Sample, rec: Mk, sat: Mk, t_now: V, tv: V) {
     let zero = V::splat(0.0);
     let one = V::splat(1.0);
     let l_n = v(&smp.l_n);
@@ -67,7 +67,7 @@ pub fn record(b: &mut Block, c: &Coeffs, smp: &Sample, rec: Mk, sat: Mk, t_now: 
 }
 
 /// Metrics of the episode so far in lane `l`, in [`METRIC_NAMES`] order.
-pub fn metrics_of(b: &Block, l: usize, t_per: Real) -> [Real; NUM_METRICS] {
+pub(crate) fn metrics_of(b: &Block, l: usize, t_per: Real) -> [Real; NUM_METRICS] {
     let n = b.k[l].max(1.0);
     let diverged = b.end_reason[l] == END_CORRIDOR || b.end_reason[l] == END_NON_FINITE;
     let last_bad = b.m_last_bad[l];
@@ -98,7 +98,7 @@ pub fn metrics_of(b: &Block, l: usize, t_per: Real) -> [Real; NUM_METRICS] {
 
 /// Metrics of the last ended episode of lane `l` (NaN before any ended): the lane's own
 /// accumulators while it is done, else those its record saved when the next episode began.
-pub fn last_metrics(b: &Block, l: usize, rec: &EnvRecord, t_per: Real) -> [Real; NUM_METRICS] {
+pub(crate) fn last_metrics(b: &Block, l: usize, rec: &EnvRecord, t_per: Real) -> [Real; NUM_METRICS] {
     if b.done[l] && b.k[l] > 0.0 {
         metrics_of(b, l, t_per)
     } else {

@@ -40,11 +40,14 @@ pub mod state;
 pub use coeffs::Coeffs;
 pub use controller::FuzzyGains;
 pub use ends::{END_CORRIDOR, END_NON_FINITE, END_REASONS, END_RUNNING, END_TIME, EXPLODING_SPEED, EXPLODING_YAW_RATE};
-pub use guidance::{path_pass, set_piece, K_S};
-pub use metrics::{last_metrics, metrics_of, CONVERGED, METRIC_NAMES, NUM_METRICS};
+pub(crate) use guidance::{path_pass, set_piece};
+pub use guidance::K_S;
+pub(crate) use metrics::{last_metrics, metrics_of};
+pub use metrics::{CONVERGED, METRIC_NAMES, NUM_METRICS};
 pub use record::{EnvRecord, EpisodeConsts};
-pub use reset::reset_lane;
-pub use state::{Block, Sample};
+pub(crate) use reset::{invalidate_ahead, reset_lane};
+pub(crate) use state::Block;
+pub use state::Sample;
 
 use crate::control::Controller;
 use crate::math::{sincos, wrap};
@@ -87,7 +90,7 @@ impl Ctx {
 /// `smp` (after [`path_pass`]) and returns the integrator sum the controller keeps and the
 /// saturation mask.
 #[inline(always)]
-pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, Mk) {
+pub(crate) fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, Mk) {
     let sc_psi = (v(&b.sc_psi[0]), v(&b.sc_psi[1]));
     let (vcx, vcy) = disturbance::current_velocity(b);
     let (xd, yd) = dynamics::ned_velocity(sc_psi, v(&b.u), v(&b.v), vcx, vcy);
@@ -120,7 +123,7 @@ pub fn guidance_pass(b: &Block, c: &Coeffs, ctx: &Ctx, smp: &mut Sample) -> (V, 
 ///
 /// `running[l]` selects the lanes that advance; the others are left exactly as they are.
 #[inline(always)]
-pub fn period(b: &mut Block, recs: &[EnvRecord], c: &Coeffs, ctx: &Ctx, running: &[bool; W], smp: &mut Sample) -> usize {
+pub(crate) fn period(b: &mut Block, recs: &[EnvRecord], c: &Coeffs, ctx: &Ctx, running: &[bool; W], smp: &mut Sample) -> usize {
     let tv = V::splat(ctx.t);
     let zero = V::splat(0.0);
     let run = Mk::from_bools(running);

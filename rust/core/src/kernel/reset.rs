@@ -14,7 +14,7 @@ use super::{Block, EnvRecord, EpisodeConsts, END_RUNNING};
 
 /// Put lane `l` at the start of the episode of `rec.scenario` and set `rec.consts`; `rng`
 /// (already advanced past the scenario draws) seeds the lane's noise generator.
-pub fn reset_lane(b: &mut Block, l: usize, rec: &mut EnvRecord, suite: &Suite, vehicle: u16, mut rng: Xoshiro256PlusPlus) {
+pub(crate) fn reset_lane(b: &mut Block, l: usize, rec: &mut EnvRecord, suite: &Suite, vehicle: u16, mut rng: Xoshiro256PlusPlus) {
     let sc = &rec.scenario;
     let mut hint = 0;
     let p0 = sc.path.eval(0.0, &mut hint);
@@ -68,6 +68,7 @@ pub fn reset_lane(b: &mut Block, l: usize, rec: &mut EnvRecord, suite: &Suite, v
     b.done[l] = false;
     b.end_reason[l] = END_RUNNING;
     b.decision[l] = 0;
+    invalidate_ahead(b, l);
     b.rng.set_lane(l, [rng.next_u64(), rng.next_u64(), rng.next_u64(), rng.next_u64()]);
 }
 
@@ -93,5 +94,15 @@ fn episode_consts(suite: &Suite, sc: &Scenario, rf_rot: [[Real; 2]; 6]) -> Episo
         rf_on: if sc.random_force > 0.0 { 1.0 } else { 0.0 },
         rf_rot,
         corridor: suite.corridor,
+    }
+}
+
+/// Empty the look-ahead cache of lane `l` ([`Block::ahead_lo`]): the next observation searches
+/// the path from the target's piece.
+pub(crate) fn invalidate_ahead(b: &mut Block, l: usize) {
+    for j in 0..2 {
+        b.ahead[j][l] = b.piece[l];
+        b.ahead_lo[j][l] = Real::INFINITY;
+        b.ahead_hi[j][l] = Real::NEG_INFINITY;
     }
 }

@@ -10,7 +10,7 @@ use super::{Lane, END_RUNNING, W};
 /// The state of [`W`] environments.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[allow(missing_docs)]
-pub struct Block {
+pub(crate) struct Block {
     // vehicle state
     pub x: Lane,
     pub y: Lane,
@@ -31,6 +31,20 @@ pub struct Block {
     pub pc: [Lane; 7],
     /// End of the cached piece's arc-length range: the next piece's `s0` (+inf for the last).
     pub pc_end: Lane,
+    /// The pieces 10 m and 25 m ahead of the virtual target at the last observation (the
+    /// observation's look-ahead curvatures): their indices, where a search starts (any value
+    /// gives the same piece), and the arc-length range `[lo, hi)` in which each stays the
+    /// piece found, with its curvature, so an observation reads the path only when the
+    /// look-ahead point left its piece (an empty range after a reset). A cache, so not part of
+    /// a snapshot (restore empties it).
+    #[serde(skip)]
+    pub ahead: [[u32; W]; 2],
+    #[serde(skip)]
+    pub ahead_lo: [Lane; 2],
+    #[serde(skip)]
+    pub ahead_hi: [Lane; 2],
+    #[serde(skip)]
+    pub ahead_kappa: [Lane; 2],
     /// Index of the next sample (an integer stored as f64).
     pub k: Lane,
     // controller memory
@@ -99,6 +113,10 @@ impl Default for Block {
             piece: [0; W],
             pc: Piece::ORIGIN.fields().map(|f| [f; W]),
             pc_end: [Real::INFINITY; W],
+            ahead: [[0; W]; 2],
+            ahead_lo: [[Real::INFINITY; W]; 2],
+            ahead_hi: [[Real::NEG_INFINITY; W]; 2],
+            ahead_kappa: [[0.0; W]; 2],
             k: z,
             e_prev: z,
             integ: z,
