@@ -58,7 +58,8 @@ class RovtuneVecEnv(VecEnv):
 
     Arguments: ``suite``, ``num_envs`` and the engine arguments of
     :class:`rovtune.envs.FuzzyPidTuningVectorEnv` (``decision_periods``, ``action_mode``,
-    ``gain_ranges``, ``residual_scale``, ``controller``, ``reward_weights``, ``threads``), plus
+    ``gain_ranges``, ``residual_scale``, ``controller``, ``reward_weights``,
+    ``project_certified``, ``threads``), plus
     ``seed`` (applied at the first reset), ``monitor`` and ``render_mode``.
 
     ``get_attr``/``set_attr``/``env_method`` act on light per-environment views: shared
@@ -79,6 +80,7 @@ class RovtuneVecEnv(VecEnv):
         residual_scale: float = 0.5,
         controller: str = "fuzzy",
         reward_weights: Mapping[str, float] | None = None,
+        project_certified: bool = False,
         threads: int | None = None,
         monitor: bool = True,
         render_mode: str | None = None,
@@ -95,6 +97,7 @@ class RovtuneVecEnv(VecEnv):
             residual_scale=residual_scale,
             controller=controller,
             reward_weights=reward_weights,
+            project_certified=project_certified,
         )
         self.suite_name = suite_label(suite)
         self.num_envs = int(num_envs)  # needed by get_attr inside super().__init__

@@ -152,6 +152,7 @@ def build_engine(
     residual_scale: float,
     controller: str,
     reward_weights: Mapping[str, float] | None,
+    project_certified: bool = False,
 ) -> EngineSetup:
     """Resolve ``suite`` and create the :class:`rovtune.Engine` of a rovtune environment.
 
@@ -168,6 +169,7 @@ def build_engine(
         "residual_scale": residual_scale,
         "controller": controller,
         "reward_weights": None if reward_weights is None else dict(reward_weights),
+        "project_certified": project_certified,
     }
     engine = rovtune.Engine(base, int(num_envs), threads=threads, autoreset=autoreset, **kwargs)
     return EngineSetup(base, kwargs, engine)
@@ -276,6 +278,7 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     | `residual_scale` | **float** | `0.5` | largest move of a normalised gain in residual mode, (0, 2] |
     | `controller` | **str** | `"fuzzy"` | `"fuzzy"` (hybrid fuzzy P+ID) or `"pid"` (eq. 8) |
     | `reward_weights` | **dict \\| None** | `None` | overrides of the reward weights |
+    | `project_certified` | **bool** | `False` | move every uncertified action towards the paper's gains until the stability certificate accepts it (docs/stability.md, "Projection") |
     | `render_mode` | **str \\| None** | `None` | `"rgb_array"` or `None` |
 
     Reset options: `options={"scenario": {dotted suite key: value}}` overrides the suite for
@@ -308,6 +311,7 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         residual_scale: float = 0.5,
         controller: str = "fuzzy",
         reward_weights: Mapping[str, float] | None = None,
+        project_certified: bool = False,
         render_mode: str | None = None,
     ) -> None:
         check_render_mode(render_mode)
@@ -322,6 +326,7 @@ class FuzzyPidTuningEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             residual_scale=residual_scale,
             controller=controller,
             reward_weights=reward_weights,
+            project_certified=project_certified,
         )
         self.suite_name = suite_label(suite)
         self.render_mode = render_mode

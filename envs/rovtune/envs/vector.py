@@ -142,6 +142,7 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
         residual_scale: float = 0.5,
         controller: str = "fuzzy",
         reward_weights: Mapping[str, float] | None = None,
+        project_certified: bool = False,
         threads: int | None = None,
         render_mode: str | None = None,
         step_info: bool = False,
@@ -158,6 +159,7 @@ class FuzzyPidTuningVectorEnv(VectorEnv):
             residual_scale=residual_scale,
             controller=controller,
             reward_weights=reward_weights,
+            project_certified=project_certified,
         )
         self.num_envs = int(num_envs)
         self.suite_name = suite_label(suite)
