@@ -62,3 +62,23 @@ def test_single_env_and_sb3_env_take_the_option():
     venv.close()
     with pytest.raises(rt.ConfigError):
         FuzzyPidTuningEnv(suite="test", project_certified="yes")
+
+
+def test_train_flag_records_the_projection(tmp_path):
+    """``rovtune train --project-certified`` trains on projected actions and records it in the
+    model's ``config.yaml``, so that evaluating the model projects too."""
+    import yaml
+
+    from rovtune import train
+
+    out = tmp_path / "run"
+    argv = ["--seed", "1", "--timesteps", "3200", "--num-envs", "32", "--suite", "test", "--eval-episodes", "0",
+            "--checkpoint-every", "0", "--no-progress", "--no-tensorboard", "--threads", "1",
+            "--project-certified", "--out", str(out)]
+    assert train.main(argv) == 0
+    cfg = yaml.safe_load((out / "config.yaml").read_text())
+    assert cfg["env"]["project_certified"] is True
+    from rovtune.policies import SB3Policy
+
+    pol = SB3Policy(out)
+    assert pol._config["env"]["project_certified"] is True

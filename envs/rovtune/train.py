@@ -155,6 +155,10 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="action mapping (default: env_kwargs of the YAML)")
     parser.add_argument("--decision-periods", type=positive_int, default=None,
                         help="control periods per decision step (default: env_kwargs of the YAML)")
+    parser.add_argument("--project-certified", action="store_true",
+                        help="train with the certificate projection: every uncertified action is moved "
+                        "towards the paper's gains until the stability certificate holds (default: "
+                        "env_kwargs of the YAML; docs/stability.md)")
     parser.add_argument("--out", default=None, type=output_dir, help="output folder (default: logs/{algo}_s{seed})")
     parser.add_argument("--resume", default=None, metavar="CHECKPOINT",
                         help="continue training from a model folder (a run's output folder or one "
@@ -242,6 +246,8 @@ def run(args: argparse.Namespace) -> int:
         env_kwargs["action_mode"] = args.action_mode
     if args.decision_periods is not None:
         env_kwargs["decision_periods"] = args.decision_periods
+    if getattr(args, "project_certified", False):
+        env_kwargs["project_certified"] = True
     num_envs = int(args.num_envs if args.num_envs is not None else section.get("n_envs", 16))
     timesteps = int(float(args.timesteps if args.timesteps is not None else section.get("n_timesteps", 100000)))
     if timesteps < 1:  # --timesteps is checked by argparse; this is the YAML's n_timesteps
