@@ -210,7 +210,10 @@ def any_array(draw, good_shapes, values=ANY_FLOAT, base=None):
 @st.composite
 def good_array(draw, shapes, values=st.one_of(FINITE, st.floats(-1e30, 1e30))):
     """A float32/float64 array of a right shape and finite values, in an accepted layout."""
-    a = draw(hnp.arrays(st.sampled_from(FLOAT_DTYPES), st.sampled_from(shapes), elements=values.map(float)))
+    # drawn as float64 and then rounded to the dtype (hypothesis rejects elements the dtype
+    # cannot hold exactly, such as 16777217.0 for float32)
+    dtype = draw(st.sampled_from(FLOAT_DTYPES))
+    a = draw(hnp.arrays(np.float64, st.sampled_from(shapes), elements=values.map(float))).astype(dtype)
     kind = draw(st.sampled_from(["plain", "plain", "readonly", "masked"]))
     if kind == "readonly":
         a.flags.writeable = False
