@@ -41,8 +41,9 @@ fn main() {
     }
     let dt = t0.elapsed().as_secs_f64();
     println!(
-        "{:.3} M control steps/s ({} B state/env, {} B scenario record/env)",
+        "{:.3} M control steps/s ({} control steps; {} B state/env, {} B scenario record/env)",
         (e.control_steps() - s0) as f64 / dt / 1e6,
+        e.control_steps() - s0,
         Engine::state_bytes_per_env(),
         Engine::scenario_bytes_per_env()
     );

@@ -30,6 +30,9 @@ pub const SIGMA_MAX: Real = 0.2;
 /// Frequencies checked, log-spaced in [1e-3, 1e3] rad/s.
 pub const FREQS: usize = 48;
 
+/// Frequencies checked between two tests for an early end of the grid.
+const FREQ_GROUP: usize = 8;
+
 type M4<F> = [[F; 4]; 4];
 
 #[inline(always)]
@@ -87,6 +90,52 @@ fn transfer<F: Flt>(a: &M4<F>, b: &[F; 4], c: &[F; 4]) -> ([F; 5], [F; 4]) {
     (d, n)
 }
 
+/// [`transfer`] for the yaw loop's structure (the only one [`certified_plant`] builds):
+/// `A = [[p, q, 0, r], [s, u, 0, w], [0, 1, 0, 0], [0, 0, -1, 0]]`, `b = [b0, b1, 0, 0]`,
+/// `c = [0, c1, c2, 0]`. It performs the same operations on the same values as [`transfer`]
+/// minus the products with the structural zeros and ones (and the sums of those zeros), so
+/// while every value stays finite each coefficient equals [`transfer`]'s up to the sign of a
+/// zero, which no later step of [`certified_plant`] can tell apart (no division follows and
+/// comparisons treat both zeros alike). `None` when some input is not finite or exceeds
+/// 1e30 in magnitude (then [`transfer`] itself runs): below that no product of the four
+/// steps comes near overflow (entries stay below ~1e160).
+#[inline(always)]
+fn transfer_yaw<F: Flt>(a: &M4<F>, b: &[F; 4], c: &[F; 4]) -> Option<([F; 5], [F; 4])> {
+    let (p, q, r, s, u, w) = (a[0][0], a[0][1], a[0][3], a[1][0], a[1][1], a[1][3]);
+    let (b0, b1, c1, c2) = (b[0], b[1], c[1], c[2]);
+    let big = F::splat(1e30);
+    let mut ok = p.abs().le(big);
+    for x in [q, r, s, u, w, b0, b1, c1, c2] {
+        ok = F::and(ok, x.abs().le(big));
+    }
+    // `le` is false for NaN; an infinity fails the bound
+    let (zero, one) = (F::splat(0.0), F::splat(1.0));
+    if F::any(F::select(ok, zero, one).gt(zero)) {
+        return None;
+    }
+    let mut m: M4<F> = [[one, zero, zero, zero], [zero, one, zero, zero], [zero, zero, one, zero], [zero, zero, zero, one]];
+    let mut d = [zero; 5];
+    d[4] = one;
+    let mut n = [zero; 4];
+    for k in 1..=4 {
+        // C M B: rows 1 and 2 of M, columns 0 and 1
+        n[4 - k] = c1 * (m[1][0] * b0 + m[1][1] * b1) + c2 * (m[2][0] * b0 + m[2][1] * b1);
+        // A M, row by row (rows 2 and 3 of A pick rows 1 and -2 of M)
+        let r0: [F; 4] = std::array::from_fn(|j| (p * m[0][j] + q * m[1][j]) + r * m[3][j]);
+        let r1: [F; 4] = std::array::from_fn(|j| (s * m[0][j] + u * m[1][j]) + w * m[3][j]);
+        let r2 = m[1];
+        let r3: [F; 4] = std::array::from_fn(|j| -m[2][j]);
+        let tr = ((r0[0] + r1[1]) + r2[2]) + r3[3];
+        let ck = -tr / F::splat(k as Real);
+        d[4 - k] = ck;
+        m = [r0, r1, r2, r3];
+        for (i, row) in m.iter_mut().enumerate() {
+            row[i] = row[i] + ck;
+        }
+    }
+    Some((d, n))
+}
+
 /// Routh-Hurwitz for a quartic `p0 + p1 s + p2 s^2 + p3 s^3 + p4 s^4` with `p4 > 0`.
 #[inline(always)]
 fn hurwitz4<F: Flt>(p: &[F; 5]) -> F::Mask {
@@ -96,21 +145,23 @@ fn hurwitz4<F: Flt>(p: &[F; 5]) -> F::Mask {
     F::and(signs, F::and((a3 * a2).gt(a4 * a1), (a3 * a2 * a1).gt(a4 * a1 * a1 + a3 * a3 * a0)))
 }
 
-/// The squared frequencies `w^2` checked, `w` log-spaced in [1e-3, 1e3] rad/s.
-fn freq_grid() -> &'static [Real; FREQS] {
-    static GRID: std::sync::OnceLock<[Real; FREQS]> = std::sync::OnceLock::new();
+/// The squared frequencies `x = w^2` checked, `w` log-spaced in [1e-3, 1e3] rad/s, each with
+/// `x * x`.
+fn freq_grid() -> &'static [(Real, Real); FREQS] {
+    static GRID: std::sync::OnceLock<[(Real, Real); FREQS]> = std::sync::OnceLock::new();
     GRID.get_or_init(|| {
         std::array::from_fn(|i| {
             let w = crate::math::exp((-3.0 + 6.0 * i as Real / (FREQS - 1) as Real) * std::f64::consts::LN_10);
-            w * w
+            (w * w, (w * w) * (w * w))
         })
     })
 }
 
-/// Real part and imaginary part over `w` of a quartic `d` at `s = jw`, `x = w^2`.
+/// Real part and imaginary part over `w` of a monic quartic `d` at `s = jw`, `x = w^2`,
+/// `xx = x * x` (`d[4] x x` with `d[4] = 1` is `x * x` exactly).
 #[inline(always)]
-fn at_freq<F: Flt>(d: &[F; 5], x: F) -> (F, F) {
-    (d[0] - d[2] * x + d[4] * x * x, d[1] - d[3] * x)
+fn at_freq<F: Flt>(d: &[F; 5], x: F, xx: F) -> (F, F) {
+    (d[0] - d[2] * x + xx, d[1] - d[3] * x)
 }
 
 /// The vehicle's part of the linearised yaw loop at one forward speed: the sway-yaw matrix
@@ -174,7 +225,7 @@ pub fn certified_plant<F: Flt>(p: &Plant<F>, gains: &[F; NUM_GAINS], controller:
     };
     let c = [zero, one - lam, lam, zero];
     let finite = F::and(k1.finite(), k2.finite());
-    let (d, n) = transfer(&a, &b, &c);
+    let (d, n) = transfer_yaw(&a, &b, &c).unwrap_or_else(|| transfer(&a, &b, &c));
     let d1: [F; 5] = [d[0] + k1 * n[0], d[1] + k1 * n[1], d[2] + k1 * n[2], d[3] + k1 * n[3], d[4]];
     let stable = F::and(finite, hurwitz4(&d1));
     // a linear P term (sector of zero width) needs the Hurwitz test only
@@ -185,11 +236,18 @@ pub fn certified_plant<F: Flt>(p: &Plant<F>, gains: &[F; NUM_GAINS], controller:
     // Re[D2(jw) conj(D1(jw))] = A2 A1 + x B2 B1 with x = w^2, A = d0 - d2 x + d4 x^2 (real part),
     // B = d1 - d3 x (imaginary part over w): a quartic in x, checked on the grid (a NaN value
     // does not fail a frequency, as `<= 0` is false for it)
-    for &x in freq_grid() {
-        let x = F::splat(x);
-        let (a2r, b2r) = at_freq(&d2, x);
-        let (a1r, b1r) = at_freq(&d1, x);
-        failed = F::select((a2r * a1r + x * b2r * b1r).le(zero), one, failed);
+    // (the grid is checked in groups; once no lane's verdict can change, the rest is skipped)
+    let open = |failed: F| F::any(F::and(F::and(stable, failed.eq(zero)), F::select(linear, one, zero).eq(zero)));
+    for group in freq_grid().chunks(FREQ_GROUP) {
+        if !open(failed) {
+            break;
+        }
+        for &(x, xx) in group {
+            let (x, xx) = (F::splat(x), F::splat(xx));
+            let (a2r, b2r) = at_freq(&d2, x, xx);
+            let (a1r, b1r) = at_freq(&d1, x, xx);
+            failed = F::select((a2r * a1r + x * b2r * b1r).le(zero), one, failed);
+        }
     }
     F::and(stable, F::or(linear, failed.eq(zero)))
 }
@@ -207,6 +265,25 @@ mod tests {
         assert_eq!(n, [24.0, 26.0, 9.0, 1.0]);
         assert!(hurwitz4(&d));
         assert!(!hurwitz4(&[24.0, -50.0, 35.0, 10.0, 1.0]));
+    }
+
+    #[test]
+    fn yaw_structured_transfer_equals_the_general_one() {
+        // random yaw-loop systems over many magnitudes; `==` treats 0 and -0 alike
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut draw = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let unit = (state >> 11) as Real / (1u64 << 53) as Real * 2.0 - 1.0;
+            unit * crate::math::exp(((state >> 3) % 24) as Real - 12.0)
+        };
+        for _ in 0..20_000 {
+            let v: [Real; 10] = std::array::from_fn(|_| draw());
+            let a: M4<Real> = [[v[0], v[1], 0.0, v[2]], [v[3], v[4], 0.0, v[5]], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0]];
+            let (b, c) = ([v[6], v[7], 0.0, 0.0], [0.0, v[8], v[9], 0.0]);
+            assert_eq!(transfer_yaw(&a, &b, &c), Some(transfer(&a, &b, &c)), "{v:?}");
+        }
+        let a: M4<Real> = [[Real::NAN, 0.0, 0.0, 0.0], [0.0; 4], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0]];
+        assert_eq!(transfer_yaw(&a, &[1.0, 0.0, 0.0, 0.0], &[0.0, 1.0, 0.0, 0.0]), None);
     }
 
     #[test]
