@@ -121,10 +121,10 @@ fn transfer_yaw<F: Flt>(a: &M4<F>, b: &[F; 4], c: &[F; 4]) -> Option<([F; 5], [F
         // C M B: rows 1 and 2 of M, columns 0 and 1
         n[4 - k] = c1 * (m[1][0] * b0 + m[1][1] * b1) + c2 * (m[2][0] * b0 + m[2][1] * b1);
         // A M, row by row (rows 2 and 3 of A pick rows 1 and -2 of M)
-        let r0: [F; 4] = std::array::from_fn(|j| (p * m[0][j] + q * m[1][j]) + r * m[3][j]);
-        let r1: [F; 4] = std::array::from_fn(|j| (s * m[0][j] + u * m[1][j]) + w * m[3][j]);
+        let r0 = row3(p, q, r, &m[0], &m[1], &m[3]);
+        let r1 = row3(s, u, w, &m[0], &m[1], &m[3]);
         let r2 = m[1];
-        let r3: [F; 4] = std::array::from_fn(|j| -m[2][j]);
+        let r3 = [-m[2][0], -m[2][1], -m[2][2], -m[2][3]];
         let tr = ((r0[0] + r1[1]) + r2[2]) + r3[3];
         let ck = -tr / F::splat(k as Real);
         d[4 - k] = ck;
@@ -134,6 +134,18 @@ fn transfer_yaw<F: Flt>(a: &M4<F>, b: &[F; 4], c: &[F; 4]) -> Option<([F; 5], [F
         }
     }
     Some((d, n))
+}
+
+/// `(x a_j + y b_j) + z c_j` for `j = 0..4`, written out (closures over lanes, as in
+/// `from_fn`, were not inlined and cost a call per row).
+#[inline(always)]
+fn row3<F: Flt>(x: F, y: F, z: F, a: &[F; 4], b: &[F; 4], c: &[F; 4]) -> [F; 4] {
+    [
+        (x * a[0] + y * b[0]) + z * c[0],
+        (x * a[1] + y * b[1]) + z * c[1],
+        (x * a[2] + y * b[2]) + z * c[2],
+        (x * a[3] + y * b[3]) + z * c[3],
+    ]
 }
 
 /// Routh-Hurwitz for a quartic `p0 + p1 s + p2 s^2 + p3 s^3 + p4 s^4` with `p4 > 0`.
@@ -237,9 +249,9 @@ pub fn certified_plant<F: Flt>(p: &Plant<F>, gains: &[F; NUM_GAINS], controller:
     // B = d1 - d3 x (imaginary part over w): a quartic in x, checked on the grid (a NaN value
     // does not fail a frequency, as `<= 0` is false for it)
     // (the grid is checked in groups; once no lane's verdict can change, the rest is skipped)
-    let open = |failed: F| F::any(F::and(F::and(stable, failed.eq(zero)), F::select(linear, one, zero).eq(zero)));
+    let undecided = F::and(stable, F::select(linear, one, zero).eq(zero));
     for group in freq_grid().chunks(FREQ_GROUP) {
-        if !open(failed) {
+        if !F::any(F::and(undecided, failed.eq(zero))) {
             break;
         }
         for &(x, xx) in group {
