@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use super::observe::observe_block;
-use super::step::{certify_lanes, periods_since, reset_one, run_block, set_gains, step_block};
+use super::step::{certify_lanes, periods_since, reset_one, run_block, set_gains, step_block, SIDES_BOTH};
 use super::*;
 use crate::kernel::Coeffs;
 
@@ -69,7 +69,7 @@ impl Engine {
             let obs = obs_ptr;
             for (bi, b) in blocks.iter_mut().enumerate() {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
-                let mut need = [false; W];
+                let mut need = [0u8; W];
                 for l in 0..W {
                     let i = base + l;
                     if i >= sh.n || !mask.is_none_or(|m| m[i]) {
@@ -245,11 +245,12 @@ impl Engine {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
                 let sc = &mut scen[bi * W..bi * W + W];
                 let mut running = [false; W];
-                let mut need = [false; W];
+                let mut need = [0u8; W];
                 for l in 0..W {
                     let i = base + l;
                     if i < sh.n && !b.done[l] {
-                        need[l] = set_gains(b, l, &mut sc[l], &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS]);
+                        // to the end of the episode: both speeds may come
+                        need[l] = set_gains(b, l, &mut sc[l], &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], SIDES_BOTH);
                         running[l] = true;
                     }
                 }

@@ -27,9 +27,32 @@ pub(super) fn periods_since(b: &Block, k0: &kernel::Lane) -> u64 {
     (0..W).map(|l| (b.k[l] - k0[l]).max(0.0) as u64).sum()
 }
 
-/// Set lane `l`'s gains (episode `sc`). Returns whether their certificate must be computed
-/// ([`certify_lanes`]): false when the gains, speeds and vehicle are those of the last one.
-pub(super) fn set_gains(b: &Block, l: usize, sc: &mut EnvRecord, g: &[Real]) -> bool {
+/// The certificate at the speed before the speed step ([`Block::certified`]).
+pub(super) const SIDE_BEFORE: u8 = 1;
+/// The certificate at the speed after the speed step ([`Block::certified_after`]).
+pub(super) const SIDE_AFTER: u8 = 2;
+/// Both certificates.
+pub(super) const SIDES_BOTH: u8 = SIDE_BEFORE | SIDE_AFTER;
+
+/// The certificates lane `l` (episode `sc`, control period `t`) reads over its next
+/// `periods` control periods and at their end: the one in force at its current sample, and
+/// the one in force `periods` samples later (the samples' times only grow).
+#[inline(always)]
+pub(super) fn sides_for(b: &Block, l: usize, sc: &EnvRecord, t: Real, periods: u32) -> u8 {
+    let st = sc.consts.step_time;
+    let now = if b.k[l] * t >= st { SIDE_AFTER } else { SIDE_BEFORE };
+    let end = if (b.k[l] + periods as Real) * t >= st { SIDE_AFTER } else { SIDE_BEFORE };
+    now | end
+}
+
+/// Set lane `l`'s gains (episode `sc`) for a stretch that reads the certificates `sides`
+/// ([`sides_for`]). Returns the certificates that must be computed ([`certify_lanes`]): those
+/// of `sides` not already computed for the same gains, speeds and vehicle.
+///
+/// [`EnvRecord::cert_key`] holds a hash of those inputs with its two low bits replaced by the
+/// certificates computed for them (0 for none yet). When both speeds are equal one
+/// computation gives both.
+pub(super) fn set_gains(b: &Block, l: usize, sc: &mut EnvRecord, g: &[Real], sides: u8) -> u8 {
     let mut gv = [0.0; NUM_GAINS];
     gv.copy_from_slice(&g[..NUM_GAINS]);
     sc.gains = gv;
@@ -39,42 +62,59 @@ pub(super) fn set_gains(b: &Block, l: usize, sc: &mut EnvRecord, g: &[Real]) -> 
     for x in gv.iter().chain([u_cmd, u_after, b.vehicle[l] as Real].iter()) {
         key = (key ^ x.to_bits()).wrapping_mul(0x0000_0100_0000_01b3);
     }
-    let key = key | 1; // 0 means "none yet"
-    if sc.cert_key == key {
-        return false;
+    let key = key & !(SIDES_BOTH as u64);
+    let done = if sc.cert_key & !(SIDES_BOTH as u64) == key { (sc.cert_key & SIDES_BOTH as u64) as u8 } else { 0 };
+    let mut missing = sides & !done;
+    if missing != 0 && u_cmd == u_after {
+        missing = SIDES_BOTH;
     }
-    sc.cert_key = key;
-    true
+    sc.cert_key = key | (done | missing) as u64;
+    missing
 }
 
-/// Certify the gains of the lanes in `need` at their commanded speeds before and after the
-/// speed step, all lanes of the block at once ([`certify::certified_plant`] on lanes).
+/// Compute the certificates `sides[l]` of each lane's gains (at the commanded speed before
+/// and after the speed step), all lanes of the block at once ([`certify::certified_plant`]
+/// on lanes): one pass at the speed each lane needs first, a second one only for the lanes
+/// that need both.
 #[inline(always)]
-pub(super) fn certify_lanes(b: &mut Block, sc: &[EnvRecord], sh: &Shared, need: &[bool; W]) {
-    if !need.iter().any(|x| *x) {
+pub(super) fn certify_lanes(b: &mut Block, sc: &[EnvRecord], sh: &Shared, sides: &[u8; W]) {
+    if !sides.iter().any(|x| *x != 0) {
         return;
     }
     let gains: [V; NUM_GAINS] = std::array::from_fn(|i| V(std::array::from_fn(|l| sc[l].gains[i])));
     let c = sh.cfg.controller;
-    let before = certify::certified_plant(&plant_lanes(b, sc, sh, false), &gains, c, certify::SIGMA_MAX);
-    let stepped = (0..W).any(|l| need[l] && sc[l].consts.u_cmd_after != sc[l].consts.u_cmd);
-    let after = if stepped { certify::certified_plant(&plant_lanes(b, sc, sh, true), &gains, c, certify::SIGMA_MAX) } else { before };
+    let stepped: [bool; W] = std::array::from_fn(|l| sc[l].consts.u_cmd_after != sc[l].consts.u_cmd);
+    let first_after: [bool; W] = std::array::from_fn(|l| stepped[l] && sides[l] == SIDE_AFTER);
+    let first = certify::certified_plant(&plant_lanes(b, sc, sh, &first_after), &gains, c, certify::SIGMA_MAX);
+    let second = (0..W).any(|l| stepped[l] && sides[l] == SIDES_BOTH);
+    let after = if second { certify::certified_plant(&plant_lanes(b, sc, sh, &[true; W]), &gains, c, certify::SIGMA_MAX) } else { first };
+    let flag = |m: crate::simd::Mk, l: usize| if m.get(l) { 1.0 } else { 0.0 };
     for l in 0..W {
-        if need[l] {
-            b.certified[l] = if before.get(l) { 1.0 } else { 0.0 };
-            b.certified_after[l] = if sc[l].consts.u_cmd_after == sc[l].consts.u_cmd { b.certified[l] } else if after.get(l) { 1.0 } else { 0.0 };
+        if sides[l] == 0 {
+            continue;
+        }
+        if !stepped[l] {
+            b.certified[l] = flag(first, l);
+            b.certified_after[l] = b.certified[l];
+        } else if first_after[l] {
+            b.certified_after[l] = flag(first, l);
+        } else {
+            b.certified[l] = flag(first, l);
+            if sides[l] == SIDES_BOTH {
+                b.certified_after[l] = flag(after, l);
+            }
         }
     }
 }
 
-/// The lanes' plants ([`certify::Plant`]) at the commanded speed before (`after` false) or
-/// after the speed step.
+/// The lanes' plants ([`certify::Plant`]) at the commanded speed before the speed step, or
+/// after it for the lanes of `after`.
 #[inline(always)]
-fn plant_lanes(b: &Block, sc: &[EnvRecord], sh: &Shared, after: bool) -> certify::Plant<V> {
+fn plant_lanes(b: &Block, sc: &[EnvRecord], sh: &Shared, after: &[bool; W]) -> certify::Plant<V> {
     let mut p = certify::Plant::<V>::default();
     for l in 0..W {
         let k = &sc[l].consts;
-        let one = certify::Plant::at(&sh.vehicles[b.vehicle[l] as usize], if after { k.u_cmd_after } else { k.u_cmd });
+        let one = certify::Plant::at(&sh.vehicles[b.vehicle[l] as usize], if after[l] { k.u_cmd_after } else { k.u_cmd });
         for i in 0..2 {
             for j in 0..2 {
                 p.a2[i][j].0[l] = one.a2[i][j];
@@ -108,16 +148,17 @@ pub(super) fn project(g: &mut [Real; NUM_GAINS], veh: &Vehicle, u: Real, sh: &Sh
     *g = if lo == 0.0 { PAPER_GAINS } else { at(lo) };
 }
 
-/// Start episode `episode` of stream `seed` in lane `l`, with the paper gains; returns whether
-/// their certificate must be computed ([`set_gains`]).
-pub(super) fn reset_one(b: &mut Block, l: usize, sc: &mut EnvRecord, sh: &Shared, seed: u64, episode: u64) -> bool {
+/// Start episode `episode` of stream `seed` in lane `l`, with the paper gains; returns the
+/// certificates to compute ([`set_gains`]: the one in force at the start).
+pub(super) fn reset_one(b: &mut Block, l: usize, sc: &mut EnvRecord, sh: &Shared, seed: u64, episode: u64) -> u8 {
     sc.last_metrics = kernel::last_metrics(b, l, sc, sh.ctx.t);
     let mut rng = crate::suite::episode_rng(seed, episode);
     sh.suite.sample_into(&mut rng, &mut sc.scenario);
     kernel::reset_lane(b, l, sc, sh.suite, sh.suite_vehicle, rng);
     sc.seed = seed;
     sc.episode = episode;
-    set_gains(b, l, sc, &PAPER_GAINS)
+    let sides = sides_for(b, l, sc, sh.ctx.t, 0);
+    set_gains(b, l, sc, &PAPER_GAINS, sides)
 }
 
 dispatch!(
@@ -172,7 +213,7 @@ pub(super) fn step_block_impl(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, 
 #[inline(always)]
 fn start_decision(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize, input: Input, act_dim: usize, res: &mut BlockResult) -> [bool; W] {
     let mut running = [false; W];
-    let mut need = [false; W];
+    let mut need = [0u8; W];
     for l in 0..W {
         let i = base + l;
         if i >= sh.n {
@@ -204,7 +245,8 @@ fn start_decision(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize,
             }
             Input::Gains(gs) => g.copy_from_slice(&gs[i * NUM_GAINS..(i + 1) * NUM_GAINS]),
         }
-        need[l] = set_gains(b, l, &mut sc[l], &g);
+        let sides = sides_for(b, l, &sc[l], sh.ctx.t, sh.cfg.decision_periods);
+        need[l] = set_gains(b, l, &mut sc[l], &g, sides);
         b.i_ct[l] = 0.0;
         b.i_e2[l] = 0.0;
         b.i_d2[l] = 0.0;
@@ -266,7 +308,7 @@ fn rewards(b: &mut Block, sc: &[EnvRecord], sh: &Shared, stepped: &[bool; W], re
 #[inline(always)]
 fn reset_ended(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, stepped: &[bool; W], res: &mut BlockResult) {
     let mut any = false;
-    let mut need = [false; W];
+    let mut need = [0u8; W];
     for l in 0..W {
         if stepped[l] && b.done[l] {
             res.final_obs[l] = res.obs[l];

@@ -1,6 +1,6 @@
 //! Per-period records of one env's episode with fixed gains.
 
-use super::step::{certify_lanes, set_gains};
+use super::step::{certify_lanes, set_gains, SIDES_BOTH};
 use super::*;
 use crate::kernel::{Coeffs, Sample};
 use crate::math;
@@ -31,8 +31,8 @@ impl Engine {
         rows.try_reserve_exact(left as usize).map_err(|e| Error::Memory { needed: left * (TRACE_DIM * 8) as u64, msg: format!("the trace: {e}") })?;
         let (sh, _, blocks, scen) = self.parts();
         let b = &mut blocks[bi];
-        let mut need = [false; W];
-        need[l] = set_gains(b, l, &mut scen[bi * W + l], gains);
+        let mut need = [0u8; W];
+        need[l] = set_gains(b, l, &mut scen[bi * W + l], gains, SIDES_BOTH);
         let sc = &scen[bi * W..bi * W + W];
         certify_lanes(b, sc, &sh, &need);
         let c = Coeffs::gather(sh.vehicles, b, sc);
