@@ -7,6 +7,7 @@
 
 use crate::error::{Error, Result};
 use crate::math;
+use crate::simd::Flt;
 use crate::Real;
 
 /// Number of gains in a gain vector.
@@ -182,6 +183,38 @@ impl GainRange {
         };
         (2.0 * f - 1.0).clamp(-1.0, 1.0)
     }
+
+    /// [`GainRange::gain_at`] on lanes: each lane gets exactly the scalar result (the same
+    /// operations in the same order; `z` finite).
+    #[inline(always)]
+    pub fn gain_at_lanes<F: Flt>(&self, z: F, span: Real) -> F {
+        let f = F::splat(0.5) * (z.clamp_to(F::splat(-1.0), F::splat(1.0)) + F::splat(1.0));
+        if self.log {
+            F::splat(self.lo) * math::exp(f * F::splat(span))
+        } else {
+            F::splat(self.lo) + F::splat(self.hi - self.lo) * f
+        }
+    }
+
+    /// [`GainRange::unit_at`] on lanes: each lane gets exactly the scalar result (the same
+    /// operations; `max` with the smallest normal as a select, [`math::ln`]'s domain check
+    /// by a select; `g` finite).
+    #[inline(always)]
+    pub fn unit_at_lanes<F: Flt>(&self, g: F, span: Real) -> F {
+        let f = if self.hi > self.lo {
+            if self.log {
+                let mp = F::splat(Real::MIN_POSITIVE);
+                let x = F::select(g.gt(mp), g, mp) / F::splat(self.lo);
+                let ok = F::and(x.finite(), x.ge(mp));
+                F::select(ok, math::ln_pos(x), F::splat(Real::NAN)) / F::splat(span)
+            } else {
+                (g - F::splat(self.lo)) / F::splat(self.hi - self.lo)
+            }
+        } else {
+            F::splat(0.5)
+        };
+        (F::splat(2.0) * f - F::splat(1.0)).clamp_to(F::splat(-1.0), F::splat(1.0))
+    }
 }
 
 /// Validate a range (names the gain in errors).
@@ -266,6 +299,33 @@ impl ActionMap {
     #[inline]
     pub fn to_unit(&self, i: usize, g: Real) -> Real {
         self.ranges[i].unit_at(g, self.spans[i])
+    }
+
+    /// [`ActionMap::to_unit`] on lanes (each lane gets exactly the scalar result).
+    #[inline(always)]
+    pub fn to_unit_lanes<F: Flt>(&self, i: usize, g: F) -> F {
+        self.ranges[i].unit_at_lanes(g, self.spans[i])
+    }
+
+    /// [`ActionMap::map`] on lanes: `a[j]` holds action `j` of every lane (validated, finite;
+    /// entries from [`ActionMode::dim`] on are not read). Each lane gets exactly the scalar
+    /// result.
+    #[inline(always)]
+    pub fn map_lanes<F: Flt>(&self, a: &[F; NUM_GAINS]) -> [F; NUM_GAINS] {
+        let mut out = [F::splat(0.0); NUM_GAINS];
+        for i in 0..NUM_GAINS {
+            out[i] = if i < self.mode.dim() {
+                let ai = a[i].clamp_to(F::splat(-1.0), F::splat(1.0));
+                let z = match self.mode {
+                    ActionMode::Residual => (F::splat(self.paper_unit[i]) + F::splat(self.residual_scale) * ai).clamp_to(F::splat(-1.0), F::splat(1.0)),
+                    _ => ai,
+                };
+                self.ranges[i].gain_at_lanes(z, self.spans[i])
+            } else {
+                F::splat(PAPER_GAINS[i])
+            };
+        }
+        out
     }
 
     /// Map one env's (already validated, finite) actions to gains.

@@ -4,7 +4,7 @@
 use super::*;
 use crate::kernel::{Coeffs, Sample};
 use crate::math;
-use crate::simd::Mk;
+use crate::simd::{Mk, V};
 
 /// Observation entries (names; see the environment docs for scales).
 pub const OBS_NAMES: [&str; 28] = [
@@ -168,10 +168,19 @@ pub(super) fn observe_block(b: &mut Block, sc: &[EnvRecord], sh: &Shared, gather
         }
     };
     let smp = guidance_now(b, sc, c, &sh.ctx);
+    // the gains in use, normalised, on all lanes at once
+    let mut units = [V([0.0; W]); NUM_GAINS];
+    for (i, u) in units.iter_mut().enumerate() {
+        let mut g = V([0.0; W]);
+        for l in 0..W {
+            g.0[l] = sc[l].gains[i];
+        }
+        *u = sh.map.to_unit_lanes(i, g);
+    }
     let mut rows = [[0.0f32; OBS_DIM]; W];
     for l in 0..W {
         let ahead = look_ahead(b, l, &sc[l]);
-        let vals = values(b, l, &sc[l], sh, c, &smp, ahead);
+        let vals = values(b, l, &sc[l], sh, c, &smp, ahead, &units);
         for (j, v) in vals.iter().enumerate() {
             rows[l][j] = entry(j, *v);
         }
@@ -201,14 +210,16 @@ fn look_ahead(b: &mut Block, l: usize, sc: &EnvRecord) -> [Real; 2] {
 }
 
 /// The unscaled observation values of lane `l` (see [`OBS_NAMES`], [`OBS_UNITS`]), with its
-/// look-ahead curvatures `ahead`.
+/// look-ahead curvatures `ahead` and the block's normalised gains `units`
+/// ([`crate::control::ActionMap::to_unit_lanes`]).
 #[inline(always)]
-fn values(b: &Block, l: usize, sc: &EnvRecord, sh: &Shared, c: &Coeffs, smp: &Sample, ahead: [Real; 2]) -> [Real; OBS_DIM] {
+#[allow(clippy::too_many_arguments)]
+fn values(b: &Block, l: usize, sc: &EnvRecord, sh: &Shared, c: &Coeffs, smp: &Sample, ahead: [Real; 2], units: &[V; NUM_GAINS]) -> [Real; OBS_DIM] {
     let t = sh.ctx.t;
     let (ss, cs) = (smp.sin_sf[l], smp.cos_sf[l]);
     let n_i = b.i_n[l];
     let g = &sc.gains;
-    let unit = |i: usize| sh.map.to_unit(i, g[i]);
+    let unit = |i: usize| units[i].0[l];
     [
         smp.l_n[l],
         smp.l_t[l],

@@ -233,17 +233,36 @@ fn start_decision(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize,
             }
             continue;
         }
+        running[l] = true;
+    }
+    // the actions of the block's running lanes mapped to gains all at once (lanes that do
+    // not run map zeros, which nobody reads)
+    let mut mapped = [V([0.0; W]); NUM_GAINS];
+    if let Input::Actions(a) = input {
+        let mut acts = [V([0.0; W]); NUM_GAINS];
+        for l in (0..W).filter(|l| running[*l]) {
+            let i = base + l;
+            for (j, x) in a[i * act_dim..(i + 1) * act_dim].iter().enumerate() {
+                acts[j].0[l] = *x;
+            }
+        }
+        mapped = sh.map.map_lanes(&acts);
+    }
+    for l in (0..W).filter(|l| running[*l]) {
+        let i = base + l;
         let mut g = [0.0; NUM_GAINS];
         match input {
-            Input::Actions(a) => {
-                sh.map.map(&a[i * act_dim..(i + 1) * act_dim], &mut g);
+            Input::Gains(gs) => g.copy_from_slice(&gs[i * NUM_GAINS..(i + 1) * NUM_GAINS]),
+            Input::Actions(_) => {
+                for (j, x) in g.iter_mut().enumerate() {
+                    *x = mapped[j].0[l];
+                }
                 if sh.cfg.project_certified {
                     let k = &sc[l].consts;
                     let u = if after_speed_step(b, l, &sc[l], sh.ctx.t) { k.u_cmd_after } else { k.u_cmd };
                     project(&mut g, &sh.vehicles[b.vehicle[l] as usize], u, sh);
                 }
             }
-            Input::Gains(gs) => g.copy_from_slice(&gs[i * NUM_GAINS..(i + 1) * NUM_GAINS]),
         }
         let sides = sides_for(b, l, &sc[l], sh.ctx.t, sh.cfg.decision_periods);
         need[l] = set_gains(b, l, &mut sc[l], &g, sides);
@@ -252,7 +271,6 @@ fn start_decision(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize,
         b.i_d2[l] = 0.0;
         b.i_sat[l] = 0.0;
         b.i_n[l] = 0.0;
-        running[l] = true;
     }
     certify_lanes(b, sc, sh, &need);
     running
