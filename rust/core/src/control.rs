@@ -353,6 +353,41 @@ impl ActionMap {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::simd::{V, W};
+
+    #[test]
+    fn lane_mapping_equals_the_scalar_one_bit_for_bit() {
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut draw = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as Real / (1u64 << 53) as Real * 2.4 - 1.2 // beyond [-1, 1] too
+        };
+        for mode in [ActionMode::Absolute, ActionMode::Residual, ActionMode::Extended] {
+            let m = ActionMap::new(mode, DEFAULT_RANGES, 0.5).unwrap();
+            for _ in 0..200 {
+                let mut a = [V([0.0; W]); NUM_GAINS];
+                for row in a.iter_mut() {
+                    for x in row.0.iter_mut() {
+                        *x = draw();
+                    }
+                }
+                let lanes = m.map_lanes(&a);
+                for l in 0..W {
+                    let one: Vec<Real> = (0..mode.dim()).map(|i| a[i].0[l]).collect();
+                    let mut g = [0.0; NUM_GAINS];
+                    m.map(&one, &mut g);
+                    for i in 0..NUM_GAINS {
+                        assert_eq!(lanes[i].0[l].to_bits(), g[i].to_bits(), "{mode:?} gain {i}");
+                        let mut gl = V([0.0; W]);
+                        gl.0[l] = g[i];
+                        assert_eq!(m.to_unit_lanes(i, gl).0[l].to_bits(), m.to_unit(i, g[i]).to_bits(), "{mode:?} unit {i}");
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn mapping_hits_range_ends_and_inverts() {

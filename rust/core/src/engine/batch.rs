@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use super::observe::observe_block;
-use super::step::{certify_lanes, periods_since, reset_one, run_block, set_gains, step_block, SIDES_BOTH};
+use super::step::{certify_lanes, periods_since, reset_one, run_block, set_gains, step_block, BlockResult, SIDES_BOTH};
 use super::*;
 use crate::kernel::Coeffs;
 
@@ -161,16 +161,17 @@ impl Engine {
             trunc: SyncPtr(out.truncated.as_mut_ptr()),
             final_obs: SyncPtr(out.final_obs.as_mut_ptr()),
         };
-        let act_dim = self.act_dim();
         let periods = AtomicU64::new(0);
         let (sh, pool, blocks, scen) = self.parts();
         let complete = for_chunks_polled(pool, blocks, scen, group, poll, |ci, blocks, scen| {
             let p = &ptrs;
             let mut done = 0;
+            let (mut res, mut coeffs) = (BlockResult::new(), Coeffs::default());
             for (bi, b) in blocks.iter_mut().enumerate() {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
                 let sc = &mut scen[bi * W..bi * W + W];
-                let res = step_block(b, sc, &sh, base, input, act_dim);
+                step_block(b, sc, &sh, base, input, &mut res, &mut coeffs);
+                let res = &res;
                 done += res.periods;
                 for l in 0..W {
                     let i = base + l;

@@ -167,6 +167,15 @@ pub(super) fn observe_block(b: &mut Block, sc: &[EnvRecord], sh: &Shared, gather
             &own
         }
     };
+    let mut rows = [[0.0f32; OBS_DIM]; W];
+    observe_into(b, sc, sh, c, &mut rows);
+    rows
+}
+
+/// [`observe_block`] with the block's coefficients `c`, written into `rows` (every entry of
+/// every lane).
+#[inline(always)]
+pub(super) fn observe_into(b: &mut Block, sc: &[EnvRecord], sh: &Shared, c: &Coeffs, rows: &mut [[f32; OBS_DIM]; W]) {
     let smp = guidance_now(b, sc, c, &sh.ctx);
     // the gains in use, normalised, on all lanes at once
     let mut units = [V([0.0; W]); NUM_GAINS];
@@ -177,7 +186,6 @@ pub(super) fn observe_block(b: &mut Block, sc: &[EnvRecord], sh: &Shared, gather
         }
         *u = sh.map.to_unit_lanes(i, g);
     }
-    let mut rows = [[0.0f32; OBS_DIM]; W];
     for l in 0..W {
         let ahead = look_ahead(b, l, &sc[l]);
         let vals = values(b, l, &sc[l], sh, c, &smp, ahead, &units);
@@ -185,7 +193,6 @@ pub(super) fn observe_block(b: &mut Block, sc: &[EnvRecord], sh: &Shared, gather
             rows[l][j] = entry(j, *v);
         }
     }
-    rows
 }
 
 /// The path curvatures 10 m and 25 m ahead of lane `l`'s virtual target: the cached piece

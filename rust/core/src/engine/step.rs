@@ -2,7 +2,7 @@
 //! control periods run, the rewards, end flags and autoreset.
 
 use super::dispatch::dispatch;
-use super::observe::{after_speed_step, observe_block};
+use super::observe::{after_speed_step, observe_block, observe_into};
 use super::*;
 use crate::certify;
 use crate::kernel::{Coeffs, Sample};
@@ -19,6 +19,22 @@ pub(super) struct BlockResult {
     pub(super) started: [bool; W],
     /// Control periods the block's running lanes simulated.
     pub(super) periods: u64,
+}
+
+impl BlockResult {
+    /// A result to reuse across the blocks of a chunk ([`step_block`] overwrites it).
+    pub(super) fn new() -> BlockResult {
+        BlockResult {
+            obs: [[0.0; OBS_DIM]; W],
+            final_obs: [[0.0; OBS_DIM]; W],
+            reward: [0.0; W],
+            term: [false; W],
+            trunc: [false; W],
+            reset_now: [false; W],
+            started: [false; W],
+            periods: 0,
+        }
+    }
 }
 
 /// Periods simulated by the lanes of `b` since their sample indices were `k0` (a period
@@ -162,8 +178,11 @@ pub(super) fn reset_one(b: &mut Block, l: usize, sc: &mut EnvRecord, sh: &Shared
 }
 
 dispatch!(
-    /// One decision step of a block.
-    pub(super) fn step_block / step_block_impl(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize, input: Input, act_dim: usize) -> BlockResult
+    /// One decision step of a block, written into `res` (every lane's observation, reward and
+    /// flags; `final_obs` of the lanes of `reset_now` only). `c` is scratch space for the
+    /// block's coefficients (overwritten; reused across blocks so it is not zero-filled for
+    /// each).
+    pub(super) fn step_block / step_block_impl(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize, input: Input, res: &mut BlockResult, c: &mut Coeffs) -> ()
 );
 
 dispatch!(
@@ -185,27 +204,25 @@ pub(super) fn run_block_impl(b: &mut Block, sc: &[EnvRecord], c: &Coeffs, ctx: &
 }
 
 #[inline(always)]
-pub(super) fn step_block_impl(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize, input: Input, act_dim: usize) -> BlockResult {
-    let mut res = BlockResult {
-        obs: [[0.0; OBS_DIM]; W],
-        final_obs: [[0.0; OBS_DIM]; W],
-        reward: [0.0; W],
-        term: [false; W],
-        trunc: [false; W],
-        reset_now: [false; W],
-        started: [false; W],
-        periods: 0,
-    };
-    let stepped = start_decision(b, sc, sh, base, input, act_dim, &mut res);
+pub(super) fn step_block_impl(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize, input: Input, res: &mut BlockResult, c: &mut Coeffs) {
+    let act_dim = sh.cfg.action_mode.dim();
+    res.reward = [0.0; W];
+    res.term = [false; W];
+    res.trunc = [false; W];
+    res.reset_now = [false; W];
+    res.started = [false; W];
+    let stepped = start_decision(b, sc, sh, base, input, act_dim, res);
     let k0 = b.k;
-    let coeffs = if stepped.iter().any(|r| *r) { Some(run_decision(b, sc, sh, stepped)) } else { None };
-    rewards(b, sc, sh, &stepped, &mut res);
-    res.periods = periods_since(b, &k0);
-    res.obs = observe_block(b, sc, sh, coeffs.as_ref());
-    if sh.cfg.autoreset == Autoreset::SameStep {
-        reset_ended(b, sc, sh, &stepped, &mut res);
+    c.gather_into(sh.vehicles, b, sc);
+    if stepped.iter().any(|r| *r) {
+        run_decision(b, sc, sh, c, stepped);
     }
-    res
+    rewards(b, sc, sh, &stepped, res);
+    res.periods = periods_since(b, &k0);
+    observe_into(b, sc, sh, c, &mut res.obs);
+    if sh.cfg.autoreset == Autoreset::SameStep {
+        reset_ended(b, sc, sh, &stepped, res);
+    }
 }
 
 /// The start of a decision: lanes that ended are reset (next-step autoreset) or report their
@@ -276,14 +293,13 @@ fn start_decision(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize,
     running
 }
 
-/// Run the `running` lanes for up to `decision_periods` control periods (fewer when they all
-/// end); returns the block's coefficients, which the observations reuse.
+/// Run the `running` lanes, with the block's coefficients `c`, for up to `decision_periods`
+/// control periods (fewer when they all end).
 #[inline(always)]
-fn run_decision(b: &mut Block, sc: &[EnvRecord], sh: &Shared, mut running: [bool; W]) -> Coeffs {
-    let c = Coeffs::gather(sh.vehicles, b, sc);
+fn run_decision(b: &mut Block, sc: &[EnvRecord], sh: &Shared, c: &Coeffs, mut running: [bool; W]) {
     let mut smp = Sample::default();
     for _ in 0..sh.cfg.decision_periods {
-        kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
+        kernel::period(b, sc, c, &sh.ctx, &running, &mut smp);
         for l in 0..W {
             running[l] = running[l] && !b.done[l];
         }
@@ -291,7 +307,6 @@ fn run_decision(b: &mut Block, sc: &[EnvRecord], sh: &Shared, mut running: [bool
             break;
         }
     }
-    c
 }
 
 /// Rewards and end flags of the lanes that ran this decision (see [`RewardWeights`]).

@@ -68,13 +68,25 @@ impl Coeffs {
     /// (`recs`: the block's [`W`] env records).
     #[inline(always)]
     pub(crate) fn gather(vehicles: &[Vehicle], b: &Block, recs: &[EnvRecord]) -> Coeffs {
-        let gains: [Lane; NUM_GAINS] = std::array::from_fn(|i| std::array::from_fn(|l| recs[l].gains[i]));
-        let mut c = Coeffs { gains, fuzzy: FuzzyGains::of_lanes(&gains), ..Coeffs::default() };
-        for l in 0..W {
-            dynamics::gather_vehicle(&mut c, l, &vehicles[b.vehicle[l] as usize]);
-            c.set_episode(l, &recs[l].consts);
-        }
+        let mut c = Coeffs::default();
+        c.gather_into(vehicles, b, recs);
         c
+    }
+
+    /// [`Coeffs::gather`] into `self`: every field of every lane is overwritten, so a
+    /// `Coeffs` can be reused across blocks without being cleared.
+    #[inline(always)]
+    pub(crate) fn gather_into(&mut self, vehicles: &[Vehicle], b: &Block, recs: &[EnvRecord]) {
+        for i in 0..NUM_GAINS {
+            for l in 0..W {
+                self.gains[i][l] = recs[l].gains[i];
+            }
+        }
+        self.fuzzy = FuzzyGains::of_lanes(&self.gains);
+        for l in 0..W {
+            dynamics::gather_vehicle(self, l, &vehicles[b.vehicle[l] as usize]);
+            self.set_episode(l, &recs[l].consts);
+        }
     }
 
     /// Write lane `l`'s episode constants.
