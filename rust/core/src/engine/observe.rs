@@ -4,7 +4,7 @@
 use super::*;
 use crate::kernel::{Coeffs, Sample};
 use crate::math;
-use crate::simd::{Mk, V};
+use crate::simd::{Flt, Mk, V};
 
 /// Observation entries (names; see the environment docs for scales).
 pub const OBS_NAMES: [&str; 28] = [
@@ -104,14 +104,15 @@ pub const OBS_SCALES: [Real; OBS_DIM] = {
     s
 };
 
-/// Observation entry `j` of value `v`: scaled, finite and of order one whatever the state.
+/// Observation entry `j` of the values `v` of a block's lanes: scaled, finite and of order
+/// one whatever the state.
 #[inline(always)]
-fn entry(j: usize, v: Real) -> f32 {
+fn entry_lanes(j: usize, v: V) -> V {
     let v = match SCALING[j] {
-        Scale::Div(d) => v / d,
-        Scale::Mul(m) => m * v,
+        Scale::Div(d) => v / V::splat(d),
+        Scale::Mul(m) => V::splat(m) * v,
     };
-    (if v.is_finite() { v.clamp(-10.0, 10.0) } else { 0.0 }) as f32
+    V::select(v.finite(), v.clamp_to(V::splat(-10.0), V::splat(10.0)), V::splat(0.0))
 }
 /// What each observation entry is.
 pub const OBS_DESCRIPTIONS: [&str; OBS_DIM] = [
@@ -186,11 +187,17 @@ pub(super) fn observe_into(b: &mut Block, sc: &[EnvRecord], sh: &Shared, c: &Coe
         }
         *u = sh.map.to_unit_lanes(i, g);
     }
+    let mut ahead = [V([0.0; W]); 2];
     for l in 0..W {
-        let ahead = look_ahead(b, l, &sc[l]);
-        let vals = values(b, l, &sc[l], sh, c, &smp, ahead, &units);
-        for (j, v) in vals.iter().enumerate() {
-            rows[l][j] = entry(j, *v);
+        let a = look_ahead(b, l, &sc[l]);
+        ahead[0].0[l] = a[0];
+        ahead[1].0[l] = a[1];
+    }
+    let vals = values(b, sc, sh, c, &smp, &ahead, &units);
+    for (j, v) in vals.into_iter().enumerate() {
+        let x = entry_lanes(j, v);
+        for l in 0..W {
+            rows[l][j] = x.0[l] as f32;
         }
     }
 }
@@ -216,46 +223,55 @@ fn look_ahead(b: &mut Block, l: usize, sc: &EnvRecord) -> [Real; 2] {
     [b.ahead_kappa[0][l], b.ahead_kappa[1][l]]
 }
 
-/// The unscaled observation values of lane `l` (see [`OBS_NAMES`], [`OBS_UNITS`]), with its
-/// look-ahead curvatures `ahead` and the block's normalised gains `units`
-/// ([`crate::control::ActionMap::to_unit_lanes`]).
+/// The unscaled observation values of a block's lanes (see [`OBS_NAMES`], [`OBS_UNITS`]),
+/// with their look-ahead curvatures `ahead` and normalised gains `units`
+/// ([`crate::control::ActionMap::to_unit_lanes`]): the scalar operations of each entry on
+/// all lanes at once.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn values(b: &Block, l: usize, sc: &EnvRecord, sh: &Shared, c: &Coeffs, smp: &Sample, ahead: [Real; 2], units: &[V; NUM_GAINS]) -> [Real; OBS_DIM] {
-    let t = sh.ctx.t;
-    let (ss, cs) = (smp.sin_sf[l], smp.cos_sf[l]);
-    let n_i = b.i_n[l];
-    let g = &sc.gains;
-    let unit = |i: usize| units[i].0[l];
+fn values(b: &Block, sc: &[EnvRecord], sh: &Shared, c: &Coeffs, smp: &Sample, ahead: &[V; 2], units: &[V; NUM_GAINS]) -> [V; OBS_DIM] {
+    let t = V::splat(sh.ctx.t);
+    let zero = V::splat(0.0);
+    let (ss, cs) = (V(smp.sin_sf), V(smp.cos_sf));
+    let (vcx, vcy) = (V(smp.vcx), V(smp.vcy));
+    let n_i = V(b.i_n);
+    let some = n_i.gt(zero);
+    let mut n_total = V([0.0; W]);
+    let mut ki = V([0.0; W]);
+    for l in 0..W {
+        n_total.0[l] = sc[l].consts.n_total;
+        ki.0[l] = sc[l].gains[G_KI];
+    }
+    let k = V(b.k);
+    let after = (k * t).ge(V(c.step_time));
     [
-        smp.l_n[l],
-        smp.l_t[l],
-        smp.e[l],
-        smp.psi_ws[l],
-        b.r[l],
-        smp.u_cmd[l] - b.u[l],
-        smp.u_cmd[l],
-        b.v[l],
-        smp.vt[l],
-        smp.kappa[l],
+        V(smp.l_n),
+        V(smp.l_t),
+        V(smp.e),
+        V(smp.psi_ws),
+        V(b.r),
+        V(smp.u_cmd) - V(b.u),
+        V(smp.u_cmd),
+        V(b.v),
+        V(smp.vt),
+        V(smp.kappa),
         ahead[0],
         ahead[1],
-        smp.vcx[l] * cs + smp.vcy[l] * ss,
-        -smp.vcx[l] * ss + smp.vcy[l] * cs,
-        if n_i > 0.0 { b.i_ct[l] / (n_i * t) } else { 0.0 },
-        if n_i > 0.0 { b.i_sat[l] / n_i } else { 0.0 },
-        g[G_KI] * b.integ[l] / c.dmax[l],
-        b.k[l] / sc.consts.n_total.max(1.0),
-        unit(0),
-        unit(1),
-        unit(2),
-        unit(3),
-        unit(4),
-        unit(5),
-        unit(6),
-        unit(7),
-        unit(8),
-        certified_now(b, l, sc, t),
+        vcx * cs + vcy * ss,
+        -vcx * ss + vcy * cs,
+        V::select(some, V(b.i_ct) / (n_i * t), zero),
+        V::select(some, V(b.i_sat) / n_i, zero),
+        ki * V(b.integ) / V(c.dmax),
+        k / n_total.max(V::splat(1.0)),
+        units[0],
+        units[1],
+        units[2],
+        units[3],
+        units[4],
+        units[5],
+        units[6],
+        units[7],
+        units[8],
+        V::select(after, V(b.certified_after), V(b.certified)),
     ]
 }
 
