@@ -294,19 +294,13 @@ fn start_decision(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize,
 }
 
 /// Run the `running` lanes, with the block's coefficients `c`, for up to `decision_periods`
-/// control periods (fewer when they all end).
+/// control periods (fewer when they all end): the period loop of batch evaluation
+/// ([`run_block`]), called rather than inlined into the decision step, so the loop is compiled
+/// on its own as for batch evaluation (inlined, it ran about 10 % more instructions per
+/// period).
 #[inline(always)]
 fn run_decision(b: &mut Block, sc: &[EnvRecord], sh: &Shared, c: &Coeffs, mut running: [bool; W]) {
-    let mut smp = Sample::default();
-    for _ in 0..sh.cfg.decision_periods {
-        kernel::period(b, sc, c, &sh.ctx, &running, &mut smp);
-        for l in 0..W {
-            running[l] = running[l] && !b.done[l];
-        }
-        if !running.iter().any(|r| *r) {
-            break;
-        }
-    }
+    run_block(b, sc, c, &sh.ctx, &mut running, sh.cfg.decision_periods as u64);
 }
 
 /// Rewards and end flags of the lanes that ran this decision (see [`RewardWeights`]).
