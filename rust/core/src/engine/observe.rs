@@ -1,6 +1,7 @@
 //! The observation vector: its names, units, scales and descriptions, and its computation for
 //! the lanes of a block.
 
+use super::dispatch::dispatch;
 use super::*;
 use crate::kernel::{Coeffs, Sample};
 use crate::math;
@@ -173,10 +174,16 @@ pub(super) fn observe_block(b: &mut Block, sc: &[EnvRecord], sh: &Shared, gather
     rows
 }
 
+dispatch!(
+    /// [`observe_into_impl`], compiled for the best instruction set and called, not inlined,
+    /// from the decision step.
+    pub(super) fn observe_into / observe_into_impl(b: &mut Block, sc: &[EnvRecord], sh: &Shared, c: &Coeffs, rows: &mut [[f32; OBS_DIM]; W]) -> ()
+);
+
 /// [`observe_block`] with the block's coefficients `c`, written into `rows` (every entry of
 /// every lane).
 #[inline(always)]
-pub(super) fn observe_into(b: &mut Block, sc: &[EnvRecord], sh: &Shared, c: &Coeffs, rows: &mut [[f32; OBS_DIM]; W]) {
+fn observe_into_impl(b: &mut Block, sc: &[EnvRecord], sh: &Shared, c: &Coeffs, rows: &mut [[f32; OBS_DIM]; W]) {
     let smp = guidance_now(b, sc, c, &sh.ctx);
     // the gains in use, normalised, on all lanes at once
     let mut units = [V([0.0; W]); NUM_GAINS];

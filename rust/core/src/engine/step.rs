@@ -88,12 +88,18 @@ pub(super) fn set_gains(b: &Block, l: usize, sc: &mut EnvRecord, g: &[Real], sid
     missing
 }
 
+dispatch!(
+    /// [`certify_lanes_impl`], compiled for the best instruction set and called, not inlined,
+    /// from the decision step (compiled on its own it runs fewer instructions).
+    pub(super) fn certify_lanes / certify_lanes_impl(b: &mut Block, sc: &[EnvRecord], sh: &Shared, sides: &[u8; W]) -> ()
+);
+
 /// Compute the certificates `sides[l]` of each lane's gains (at the commanded speed before
 /// and after the speed step), all lanes of the block at once ([`certify::certified_plant`]
 /// on lanes): one pass at the speed each lane needs first, a second one only for the lanes
 /// that need both.
 #[inline(always)]
-pub(super) fn certify_lanes(b: &mut Block, sc: &[EnvRecord], sh: &Shared, sides: &[u8; W]) {
+fn certify_lanes_impl(b: &mut Block, sc: &[EnvRecord], sh: &Shared, sides: &[u8; W]) {
     if !sides.iter().any(|x| *x != 0) {
         return;
     }
