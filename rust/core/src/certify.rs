@@ -244,24 +244,24 @@ pub fn certified_plant<F: Flt>(p: &Plant<F>, gains: &[F; NUM_GAINS], controller:
     let linear = (k2 - k1).le(F::splat(1e-12) * k2.abs().max(one));
     let d2: [F; 5] = [d[0] + k2 * n[0], d[1] + k2 * n[1], d[2] + k2 * n[2], d[3] + k2 * n[3], d[4]];
     // w -> 0: ratio d2(0) / d1(0) > 0; w -> inf: both monic quartics, ratio -> 1 > 0
-    let mut failed = F::select((d2[0] * d1[0]).le(zero), one, zero);
+    let mut failed = (d2[0] * d1[0]).le(zero);
     // Re[D2(jw) conj(D1(jw))] = A2 A1 + x B2 B1 with x = w^2, A = d0 - d2 x + d4 x^2 (real part),
     // B = d1 - d3 x (imaginary part over w): a quartic in x, checked on the grid (a NaN value
     // does not fail a frequency, as `<= 0` is false for it)
     // (the grid is checked in groups; once no lane's verdict can change, the rest is skipped)
-    let undecided = F::and(stable, F::select(linear, one, zero).eq(zero));
+    let undecided = F::and(stable, !linear);
     for group in freq_grid().chunks(FREQ_GROUP) {
-        if !F::any(F::and(undecided, failed.eq(zero))) {
+        if !F::any(F::and(undecided, !failed)) {
             break;
         }
         for &(x, xx) in group {
             let (x, xx) = (F::splat(x), F::splat(xx));
             let (a2r, b2r) = at_freq(&d2, x, xx);
             let (a1r, b1r) = at_freq(&d1, x, xx);
-            failed = F::select((a2r * a1r + x * b2r * b1r).le(zero), one, failed);
+            failed = F::or(failed, (a2r * a1r + x * b2r * b1r).le(zero));
         }
     }
-    F::and(stable, F::or(linear, failed.eq(zero)))
+    F::and(stable, F::or(linear, !failed))
 }
 
 #[cfg(test)]

@@ -18,7 +18,7 @@ pub const W: usize = 16;
 /// A floating-point value with one or more lanes.
 pub trait Flt: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self> + Neg<Output = Self> {
     /// Comparison result.
-    type Mask: Copy;
+    type Mask: Copy + std::ops::Not<Output = Self::Mask>;
     /// All lanes equal to `x`.
     fn splat(x: f64) -> Self;
     /// |x|.
