@@ -249,7 +249,6 @@ fn values(b: &Block, sc: &[EnvRecord], sh: &Shared, c: &Coeffs, smp: &Sample, ah
         ki.0[l] = sc[l].gains[G_KI];
     }
     let k = V(b.k);
-    let after = (k * t).ge(V(c.step_time));
     [
         V(smp.l_n),
         V(smp.l_t),
@@ -278,7 +277,7 @@ fn values(b: &Block, sc: &[EnvRecord], sh: &Shared, c: &Coeffs, smp: &Sample, ah
         units[6],
         units[7],
         units[8],
-        V::select(after, V(b.certified_after), V(b.certified)),
+        kernel::certified_at(b, c, k * t),
     ]
 }
 

@@ -57,13 +57,21 @@ pub(crate) fn record(b: &mut Block, c: &Coeffs, smp: &Sample, rec: Mk, sat: Mk, 
     acc_add(&mut b.m_effort, d * d * tv, rec);
     acc_add(&mut b.m_var, V::select(k.eq(zero), zero, (d - v(&b.d_prev)).abs()), rec);
     acc_add(&mut b.m_sat, satf, rec);
-    acc_add(&mut b.m_cert, V::select(after_speed_step(c, t_now), v(&b.certified_after), v(&b.certified)), rec);
+    let cert = certified_at(b, c, t_now);
+    acc_add(&mut b.m_cert, cert, rec);
     b.m_last_bad = V::select(V::and(rec, ln_abs.ge(V::splat(CONVERGED))), k, v(&b.m_last_bad)).0;
     acc_add(&mut b.i_ct, ln_abs * tv, rec);
     acc_add(&mut b.i_e2, e * e * tv, rec);
     acc_add(&mut b.i_d2, d * d * tv, rec);
     acc_add(&mut b.i_sat, satf, rec);
     acc_add(&mut b.i_n, one, rec);
+}
+
+/// 1.0 on the lanes whose gains are certified at the speed in force at `t_now` (before or
+/// after the episode's speed step), else 0.0.
+#[inline(always)]
+pub(crate) fn certified_at(b: &Block, c: &Coeffs, t_now: V) -> V {
+    V::select(after_speed_step(c, t_now), v(&b.certified_after), v(&b.certified))
 }
 
 /// Metrics of the episode so far in lane `l`, in [`METRIC_NAMES`] order.

@@ -42,7 +42,7 @@ pub use controller::FuzzyGains;
 pub use ends::{END_CORRIDOR, END_NON_FINITE, END_REASONS, END_RUNNING, END_TIME, EXPLODING_SPEED, EXPLODING_YAW_RATE};
 pub(crate) use guidance::{path_pass, set_piece};
 pub use guidance::K_S;
-pub(crate) use metrics::{last_metrics, metrics_of};
+pub(crate) use metrics::{certified_at, last_metrics, metrics_of};
 pub use metrics::{CONVERGED, METRIC_NAMES, NUM_METRICS};
 pub use record::{EnvRecord, EpisodeConsts};
 pub(crate) use reset::{invalidate_ahead, reset_lane};
