@@ -157,23 +157,28 @@ fn hurwitz4<F: Flt>(p: &[F; 5]) -> F::Mask {
     F::and(signs, F::and((a3 * a2).gt(a4 * a1), (a3 * a2 * a1).gt(a4 * a1 * a1 + a3 * a3 * a0)))
 }
 
-/// The squared frequencies `x = w^2` checked, `w` log-spaced in [1e-3, 1e3] rad/s, each with
-/// `x * x`.
-fn freq_grid() -> &'static [(Real, Real); FREQS] {
-    static GRID: std::sync::OnceLock<[(Real, Real); FREQS]> = std::sync::OnceLock::new();
+/// The squared frequencies `x = w^2` checked, `w` log-spaced in [1e-3, 1e3] rad/s.
+fn freq_grid() -> &'static [Real; FREQS] {
+    static GRID: std::sync::OnceLock<[Real; FREQS]> = std::sync::OnceLock::new();
     GRID.get_or_init(|| {
         std::array::from_fn(|i| {
             let w = crate::math::exp((-3.0 + 6.0 * i as Real / (FREQS - 1) as Real) * std::f64::consts::LN_10);
-            (w * w, (w * w) * (w * w))
+            w * w
         })
     })
 }
 
-/// Real part and imaginary part over `w` of a monic quartic `d` at `s = jw`, `x = w^2`,
-/// `xx = x * x` (`d[4] x x` with `d[4] = 1` is `x * x` exactly).
+/// `[q0, q1, q2, q3]` of `Re[D2(jw) conj(D1(jw))] = x^4 + q3 x^3 + q2 x^2 + q1 x + q0`,
+/// `x = w^2`, for monic quartics `D1`, `D2` (coefficients `d[0..5]`, `d[4] = 1`): with
+/// `A = d0 - d2 x + x^2` and `B = d1 - d3 x` it is `A2 A1 + x B2 B1`.
 #[inline(always)]
-fn at_freq<F: Flt>(d: &[F; 5], x: F, xx: F) -> (F, F) {
-    (d[0] - d[2] * x + xx, d[1] - d[3] * x)
+fn re_product<F: Flt>(d2: &[F; 5], d1: &[F; 5]) -> [F; 4] {
+    [
+        d2[0] * d1[0],
+        d2[1] * d1[1] - d2[0] * d1[2] - d2[2] * d1[0],
+        d2[0] + d1[0] + d2[2] * d1[2] - d2[1] * d1[3] - d2[3] * d1[1],
+        d2[3] * d1[3] - d2[2] - d1[2],
+    ]
 }
 
 /// The vehicle's part of the linearised yaw loop at one forward speed: the sway-yaw matrix
@@ -245,20 +250,21 @@ pub fn certified_plant<F: Flt>(p: &Plant<F>, gains: &[F; NUM_GAINS], controller:
     let d2: [F; 5] = [d[0] + k2 * n[0], d[1] + k2 * n[1], d[2] + k2 * n[2], d[3] + k2 * n[3], d[4]];
     // w -> 0: ratio d2(0) / d1(0) > 0; w -> inf: both monic quartics, ratio -> 1 > 0
     let mut failed = (d2[0] * d1[0]).le(zero);
-    // Re[D2(jw) conj(D1(jw))] = A2 A1 + x B2 B1 with x = w^2, A = d0 - d2 x + d4 x^2 (real part),
-    // B = d1 - d3 x (imaginary part over w): a quartic in x, checked on the grid (a NaN value
-    // does not fail a frequency, as `<= 0` is false for it)
-    // (the grid is checked in groups; once no lane's verdict can change, the rest is skipped)
+    // Re[D2(jw) conj(D1(jw))] = A2 A1 + x B2 B1 with x = w^2, A = d0 - d2 x + x^2 (real part,
+    // d4 = 1), B = d1 - d3 x (imaginary part over w): the monic quartic
+    // q(x) = x^4 + q3 x^3 + q2 x^2 + q1 x + q0, whose coefficients are formed once and which is
+    // evaluated on the grid by Horner's rule (a NaN value does not fail a frequency, as `<= 0`
+    // is false for it); the grid is checked in groups, and once no lane's verdict can change
+    // the rest is skipped
+    let q = re_product(&d2, &d1);
     let undecided = F::and(stable, !linear);
     for group in freq_grid().chunks(FREQ_GROUP) {
         if !F::any(F::and(undecided, !failed)) {
             break;
         }
-        for &(x, xx) in group {
-            let (x, xx) = (F::splat(x), F::splat(xx));
-            let (a2r, b2r) = at_freq(&d2, x, xx);
-            let (a1r, b1r) = at_freq(&d1, x, xx);
-            failed = F::or(failed, (a2r * a1r + x * b2r * b1r).le(zero));
+        for &x in group {
+            let x = F::splat(x);
+            failed = F::or(failed, ((((x + q[3]) * x + q[2]) * x + q[1]) * x + q[0]).le(zero));
         }
     }
     F::and(stable, F::or(linear, !failed))
@@ -296,6 +302,31 @@ mod tests {
         }
         let a: M4<Real> = [[Real::NAN, 0.0, 0.0, 0.0], [0.0; 4], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0]];
         assert_eq!(transfer_yaw(&a, &[1.0, 0.0, 0.0, 0.0], &[0.0, 1.0, 0.0, 0.0]), None);
+    }
+
+    #[test]
+    fn re_product_expands_the_factored_form() {
+        // A2 A1 + x B2 B1 evaluated as written and as the expanded quartic, by Horner's rule
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut draw = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let unit = (state >> 11) as Real / (1u64 << 53) as Real * 2.0 - 1.0;
+            unit * crate::math::exp(((state >> 3) % 12) as Real - 6.0)
+        };
+        for _ in 0..20_000 {
+            let d2 = [draw(), draw(), draw(), draw(), 1.0];
+            let d1 = [draw(), draw(), draw(), draw(), 1.0];
+            let q = re_product(&d2, &d1);
+            for &x in freq_grid() {
+                let (a2, b2, a1, b1) = (d2[0] - d2[2] * x + x * x, d2[1] - d2[3] * x, d1[0] - d1[2] * x + x * x, d1[1] - d1[3] * x);
+                let direct = a2 * a1 + x * b2 * b1;
+                let horner = (((x + q[3]) * x + q[2]) * x + q[1]) * x + q[0];
+                // both round terms of magnitude up to the sum of the monomials' magnitudes
+                let m = |d: &[Real; 5]| d[0].abs() + d[2].abs() * x + x * x + d[1].abs() * x.sqrt() + d[3].abs() * x * x.sqrt();
+                let scale = m(&d2) * m(&d1);
+                assert!((direct - horner).abs() <= 1e-13 * scale, "{d2:?} {d1:?} {x}: {direct} vs {horner}");
+            }
+        }
     }
 
     #[test]
