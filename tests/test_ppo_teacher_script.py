@@ -1,0 +1,56 @@
+"""``agents/scripts/ppo_teacher.py`` at a tiny budget: PPO on observations plus the privileged
+block, the best validated policy saved as a safe folder whose inputs are the privileged ones,
+and the harness evaluates that folder (``sb3:FOLDER``) on fresh episodes."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import rovtune as rt  # noqa: E402
+from rovtune.privileged import PRIVILEGED_DIM  # noqa: E402
+
+SCRIPT = Path(__file__).resolve().parents[1] / "agents" / "scripts" / "ppo_teacher.py"
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    spec = importlib.util.spec_from_file_location("ppo_teacher_script", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path_factory.mktemp("ppo_teacher")
+    assert mod.main(["--out", str(out), "--timesteps", "3200", "--num-envs", "16", "--val-every", "1600",
+                     "--val-episodes", "4"]) == 0
+    return out
+
+
+def test_the_best_validated_policy_is_saved_with_privileged_inputs(run):
+    log = json.loads((run / "log.json").read_text())
+    values = [v for _, v in log["history"]]
+    assert len(values) >= 3  # at the start, during training and at the end
+    assert all(np.isfinite(values))
+    assert log["best_validation"] == min(values)
+    assert log["best_step"] in [s for s, _ in log["history"]]
+    model = json.loads((run / "best" / "model.json").read_text())
+    assert model["features"] == {"window": 1, "privileged": True}
+    obs_dim = rt.Engine(rt.Suite.builtin("train"), 1).obs_dim
+    stats = json.loads((run / "best" / "normalization.json").read_text())
+    assert len(stats["obs_rms"]["mean"]) == obs_dim + PRIVILEGED_DIM
+
+
+def test_the_harness_runs_the_saved_teacher(run, tmp_path):
+    from rovtune.harness import evaluate, read_episodes
+    from rovtune.policies import make_policy
+
+    spec = f"sb3:{run / 'best'}"
+    assert make_policy(spec).describe()["features"]["privileged"] is True
+    suite = rt.Suite.builtin("test").with_overrides({"episodes": 3})
+    evaluate(suite, spec, tmp_path / "eval", batch_size=3, threads=1, progress=False, plots=False)
+    iae = read_episodes(tmp_path / "eval" / "episodes.csv")["iae_cross_track"]
+    assert len(iae) == 3 and np.isfinite(iae).all()
