@@ -1,0 +1,191 @@
+"""Variants of the shipped 4-gain PPO recipe (``ppo.yml``: 256 envs, gamma 0.99,
+``log_std_init`` -2, warm start at the CMA-ES constant ``ppo_init_gains.json``), validated every
+``--val-every`` steps on ``--val-episodes`` episodes of the ``train`` ranges with base seed
+``--val-seed`` (the ``rovtune train`` defaults; disjoint from training and ``test``); the best
+validated policy is saved as a safe model folder (``OUT/best``) that the harness evaluates as
+``sb3:FOLDER`` (docs/agents.md):
+
+* ``--privileged``: a teacher trained with RL: the observations plus the privileged block
+  (``rovtune.imitation.privileged_vec_env``; ``"features": {"privileged": true}``).
+* ``--paired-baseline``: common random numbers. A shadow engine runs every training episode
+  (same seed and episode of the stream, so the same scenario, current and forces) with the
+  warm start's constant gains, decision by decision beside the policy, and the policy is
+  rewarded with the difference of the two rewards. The shadow's rewards do not depend on the
+  policy's actions, so the expected policy gradient is unchanged (while both episodes run),
+  but the part of the return that the scenario and its noise decide is removed from it.
+
+    PYTHONPATH=envs python agents/scripts/ppo_recipe.py --out runs/ppt_s0 --privileged
+    PYTHONPATH=envs python agents/scripts/ppo_recipe.py --out runs/paired_s0 --paired-baseline
+    rovtune compare --suite test --episodes 500 --threads 2 --out results/recipes \\
+        --policies paper,optimized,shipped=sb3:ppo_fuzzy_tuner,teacher=sb3:runs/ppt_s0/best,paired=sb3:runs/paired_s0/best
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--timesteps", type=int, default=12_000_000)
+    p.add_argument("--num-envs", type=int, default=256)
+    p.add_argument("--val-every", type=int, default=1_000_000)
+    p.add_argument("--val-episodes", type=int, default=200)
+    p.add_argument("--val-seed", type=int, default=5_000_000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1, help="engine threads")
+    p.add_argument("--privileged", action="store_true", help="observations plus the privileged block (a teacher)")
+    p.add_argument("--paired-baseline", action="store_true",
+                   help="reward minus the reward of the warm start's constant gains on the same episode")
+    args = p.parse_args(argv)
+
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    import rovtune as rt
+    from rovtune import imitation as im
+    from rovtune import zoo
+    from rovtune.features import FeatureSpec
+    from rovtune.harness import engine_build_id
+    from rovtune.model_io import RunningStats
+    from rovtune.sb3 import RovtuneVecEnv
+    from rovtune.train import actions_for_gains, init_policy_mean, load_hyperparams, prepare_hyperparams, read_gains
+
+    torch.set_num_threads(1)
+    t_all = time.perf_counter()
+
+    def say(msg: str) -> None:
+        print(f"[{time.perf_counter() - t_all:7.1f} s] {msg}", flush=True)
+
+    section, source = load_hyperparams("ppo", None)
+    policy, algo_kwargs, norm_kwargs = prepare_hyperparams("ppo", section, 4)
+    # fewer envs than ppo.yml's 256: one minibatch at most the rollout
+    algo_kwargs["batch_size"] = min(int(algo_kwargs["batch_size"]), int(algo_kwargs["n_steps"]) * args.num_envs)
+    suite = rt.Suite.builtin("train")
+    base = RovtuneVecEnv("train", args.num_envs, threads=args.threads, **im.ENGINE_KWARGS)
+    init_gains = read_gains(Path(zoo.hyperparams_file("ppo")).with_name("ppo_init_gains.json"))
+    env = paired_vec_env(base, init_gains, threads=args.threads) if args.paired_baseline else base
+    if args.privileged:
+        env = im.privileged_vec_env(env)
+    venv = VecNormalize(env, **(norm_kwargs or {}))
+    model = PPO(policy, venv, seed=args.seed, verbose=0, device="cpu", **algo_kwargs)
+    init_policy_mean(model, actions_for_gains(base.engine, init_gains))
+    venv.seed(int(suite.base_seed) + args.seed * args.num_envs)
+
+    spec = FeatureSpec(1, args.privileged)
+    val_seeds = [args.val_seed + i for i in range(args.val_episodes)]
+
+    def snapshot() -> im.Learner:
+        norm = im.Normalizer(np.zeros((1, venv.obs_rms.mean.shape[0])))
+        norm.obs_rms = RunningStats(venv.obs_rms.mean.copy(), venv.obs_rms.var.copy(), venv.obs_rms.count)
+        # a fresh policy with the weights (a deepcopy fails on the tensors SB3 caches after an update)
+        pol = type(model.policy)(**model.policy._get_constructor_parameters())
+        pol.load_state_dict(copy.deepcopy(model.policy.state_dict()))
+        pol.set_training_mode(False)
+        return im.Learner(spec, pol, norm, dict(model.policy_kwargs), int(model.num_timesteps))
+
+    def validate(learner: im.Learner) -> float:
+        ro = im.collect(suite, val_seeds, {"x": spec}, learner.actor("x"), threads=args.threads)
+        return float(np.mean(ro.metrics["iae_cross_track"]))
+
+    history: list[list[float]] = []
+    best: list = [np.inf, None, 0]
+
+    class Every(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.next = 0
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next:
+                self.next += args.val_every
+                cand = snapshot()
+                v = validate(cand)
+                history.append([int(self.num_timesteps), v])
+                say(f"{self.num_timesteps} steps: validation {v:.3f}")
+                if v < best[0]:
+                    best[:] = [v, cand, int(self.num_timesteps)]
+            return True
+
+    t0 = time.perf_counter()
+    torch.manual_seed(args.seed)
+    model.learn(total_timesteps=args.timesteps, callback=Every())
+    cand = snapshot()
+    v = validate(cand)
+    history.append([int(model.num_timesteps), v])
+    say(f"{model.num_timesteps} steps (end): validation {v:.3f}")
+    if v < best[0]:
+        best[:] = [v, cand, int(model.num_timesteps)]
+    wall = time.perf_counter() - t0
+    base_engine_s = base.engine_time
+    venv.close()
+    args.out.mkdir(parents=True, exist_ok=True)
+    im.save_policy(best[1], args.out / "best", extra={"recipe": {"privileged": args.privileged, "paired_baseline": args.paired_baseline},
+                                                      "hyperparams_source": source})
+    log = {"args": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
+           "engine_build_id": engine_build_id(), "history": history, "best_validation": best[0],
+           "best_step": best[2], "train_wall_s": wall, "engine_s": base_engine_s}
+    (args.out / "log.json").write_text(json.dumps(log, indent=1))
+    say(f"best validation {best[0]:.3f} at {best[2]} steps; saved {args.out / 'best'}")
+    return 0
+
+
+def paired_vec_env(venv, gains, *, threads=1):
+    """``venv`` (a :class:`rovtune.sb3.RovtuneVecEnv`, same-step autoreset) rewarded with its
+    reward minus that of a shadow engine running the same episodes with the fixed ``gains``
+    (``NUM_GAINS``). The two stay on the same episode of each env's stream: both are seeded
+    alike at ``reset`` and the shadow env moves to its stream's next episode whenever the
+    policy's does (its episode is cut short if the policy's ends first; a shadow episode that
+    ends first rewards 0 until then)."""
+    import rovtune as rt
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    eng = venv.engine
+    shadow = rt.Engine(eng.suite, venv.num_envs,
+                       threads=threads, autoreset="disabled", action_mode="absolute",
+                       decision_periods=eng.decision_periods, controller=eng.config().get("controller", "fuzzy"))
+    g = np.ascontiguousarray(np.broadcast_to(np.asarray(gains, dtype=np.float64), (venv.num_envs, len(gains))))
+
+    class PairedVecEnv(VecEnvWrapper):
+        def __init__(self) -> None:
+            super().__init__(venv)
+            self._seed = None
+
+        def seed(self, seed=None):
+            self._seed = seed
+            return self.venv.seed(seed)
+
+        def reset(self):
+            obs = self.venv.reset()
+            if self._seed is not None:
+                shadow.reset(seeds=np.arange(venv.num_envs, dtype=np.uint64) + np.uint64(self._seed))
+                self._seed = None
+            else:
+                shadow.reset()
+            return obs
+
+        def step_wait(self):
+            obs, rew, done, infos = self.venv.step_wait()
+            _o, r0, _t, _u = shadow.step_gains(g)
+            if done.any():
+                shadow.reset(mask=np.asarray(done, dtype=np.bool_))
+            return obs, rew - r0, done, infos
+
+        def close(self) -> None:
+            shadow.close()
+            self.venv.close()
+
+    return PairedVecEnv()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

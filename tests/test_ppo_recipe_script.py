@@ -1,0 +1,92 @@
+"""``agents/scripts/ppo_recipe.py`` at a tiny budget: PPO variants of the shipped recipe, the best
+validated policy saved as a safe folder (with the privileged inputs for ``--privileged``) that
+the harness evaluates (``sb3:FOLDER``); and the paired-baseline reward: zero when the policy
+plays the shadow's own gains, episode after episode (the two engines stay on the same
+episodes)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import rovtune as rt  # noqa: E402
+from rovtune.privileged import PRIVILEGED_DIM  # noqa: E402
+
+SCRIPT = Path(__file__).resolve().parents[1] / "agents" / "scripts" / "ppo_recipe.py"
+
+
+@pytest.fixture(scope="module")
+def script():
+    spec = importlib.util.spec_from_file_location("ppo_recipe_script", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def run(script, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ppo_recipe")
+    assert script.main(["--out", str(out), "--timesteps", "3200", "--num-envs", "16", "--val-every", "1600",
+                        "--val-episodes", "4", "--privileged", "--paired-baseline"]) == 0
+    return out
+
+
+def test_the_best_validated_policy_is_saved_with_privileged_inputs(run):
+    log = json.loads((run / "log.json").read_text())
+    values = [v for _, v in log["history"]]
+    assert len(values) >= 3  # at the start, during training and at the end
+    assert all(np.isfinite(values))
+    assert log["best_validation"] == min(values)
+    assert log["best_step"] in [s for s, _ in log["history"]]
+    model = json.loads((run / "best" / "model.json").read_text())
+    assert model["features"] == {"window": 1, "privileged": True}
+    obs_dim = rt.Engine(rt.Suite.builtin("train"), 1).obs_dim
+    stats = json.loads((run / "best" / "normalization.json").read_text())
+    assert len(stats["obs_rms"]["mean"]) == obs_dim + PRIVILEGED_DIM
+
+
+def test_the_harness_runs_the_saved_policy(run, tmp_path):
+    from rovtune.harness import evaluate, read_episodes
+    from rovtune.policies import make_policy
+
+    spec = f"sb3:{run / 'best'}"
+    assert make_policy(spec).describe()["features"]["privileged"] is True
+    suite = rt.Suite.builtin("test").with_overrides({"episodes": 3})
+    evaluate(suite, spec, tmp_path / "eval", batch_size=3, threads=1, progress=False, plots=False)
+    iae = read_episodes(tmp_path / "eval" / "episodes.csv")["iae_cross_track"]
+    assert len(iae) == 3 and np.isfinite(iae).all()
+
+
+def test_paired_reward_is_zero_for_the_shadow_gains_across_episodes(script):
+    from rovtune.sb3 import RovtuneVecEnv
+    from rovtune.train import actions_for_gains
+
+    suite = rt.Suite.builtin("train").with_overrides({"duration": 20.0})
+    base = RovtuneVecEnv(suite, 4, threads=1, action_mode="absolute", decision_periods=10, controller="fuzzy")
+    actions = actions_for_gains(base.engine, np.asarray(rt.paper_gains(), dtype=np.float64))
+    venv = script.paired_vec_env(base, np.asarray(rt.paper_gains(), dtype=np.float64))
+    venv.seed(123)
+    venv.reset()
+    plain = RovtuneVecEnv(suite, 4, threads=1, action_mode="absolute", decision_periods=10, controller="fuzzy")
+    plain.seed(123)
+    plain.reset()
+    ends, nonzero = 0, 0
+    for _ in range(3 * base.engine.max_decisions):
+        a = np.tile(actions, (4, 1)).astype(np.float32)
+        venv.step_async(a)
+        _obs, rew, done, _ = venv.step_wait()
+        plain.step_async(a)
+        _obs2, rew_plain, done2, _ = plain.step_wait()
+        assert (done == done2).all()
+        ends += int(done.sum())
+        assert np.abs(rew).max() <= 1e-4 * max(1.0, float(np.abs(rew_plain).max())), rew
+        nonzero += int((rew_plain != 0).sum())
+    assert ends >= 8 and nonzero > 0
+    venv.close()
+    plain.close()
