@@ -1,8 +1,6 @@
 """``agents/scripts/ppo_recipe.py`` at a tiny budget: PPO variants of the shipped recipe, the best
 validated policy saved as a safe folder (with the privileged inputs for ``--privileged``) that
-the harness evaluates (``sb3:FOLDER``); and the paired-baseline reward: zero when the policy
-plays the shadow's own gains, episode after episode (the two engines stay on the same
-episodes)."""
+the harness evaluates (``sb3:FOLDER``)."""
 
 from __future__ import annotations
 
@@ -61,32 +59,3 @@ def test_the_harness_runs_the_saved_policy(run, tmp_path):
     evaluate(suite, spec, tmp_path / "eval", batch_size=3, threads=1, progress=False, plots=False)
     iae = read_episodes(tmp_path / "eval" / "episodes.csv")["iae_cross_track"]
     assert len(iae) == 3 and np.isfinite(iae).all()
-
-
-def test_paired_reward_is_zero_for_the_shadow_gains_across_episodes(script):
-    from rovtune.sb3 import RovtuneVecEnv
-    from rovtune.train import actions_for_gains
-
-    suite = rt.Suite.builtin("train").with_overrides({"duration": 20.0})
-    base = RovtuneVecEnv(suite, 4, threads=1, action_mode="absolute", decision_periods=10, controller="fuzzy")
-    actions = actions_for_gains(base.engine, np.asarray(rt.paper_gains(), dtype=np.float64))
-    venv = script.paired_vec_env(base, np.asarray(rt.paper_gains(), dtype=np.float64))
-    venv.seed(123)
-    venv.reset()
-    plain = RovtuneVecEnv(suite, 4, threads=1, action_mode="absolute", decision_periods=10, controller="fuzzy")
-    plain.seed(123)
-    plain.reset()
-    ends, nonzero = 0, 0
-    for _ in range(3 * base.engine.max_decisions):
-        a = np.tile(actions, (4, 1)).astype(np.float32)
-        venv.step_async(a)
-        _obs, rew, done, _ = venv.step_wait()
-        plain.step_async(a)
-        _obs2, rew_plain, done2, _ = plain.step_wait()
-        assert (done == done2).all()
-        ends += int(done.sum())
-        assert np.abs(rew).max() <= 1e-4 * max(1.0, float(np.abs(rew_plain).max())), rew
-        nonzero += int((rew_plain != 0).sum())
-    assert ends >= 8 and nonzero > 0
-    venv.close()
-    plain.close()

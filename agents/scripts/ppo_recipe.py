@@ -7,12 +7,8 @@ validated policy is saved as a safe model folder (``OUT/best``) that the harness
 
 * ``--privileged``: a teacher trained with RL: the observations plus the privileged block
   (``rovtune.imitation.privileged_vec_env``; ``"features": {"privileged": true}``).
-* ``--paired-baseline``: common random numbers. A shadow engine runs every training episode
-  (same seed and episode of the stream, so the same scenario, current and forces) with the
-  warm start's constant gains, decision by decision beside the policy, and the policy is
-  rewarded with the difference of the two rewards. The shadow's rewards do not depend on the
-  policy's actions, so the expected policy gradient is unchanged (while both episodes run),
-  but the part of the return that the scenario and its noise decide is removed from it.
+* ``--paired-baseline``: the reward minus that of the warm start's constant gains on the same
+  episode (common random numbers, :mod:`rovtune.paired`; ``rovtune train --paired-baseline``).
 
     PYTHONPATH=envs python agents/scripts/ppo_recipe.py --out runs/ppt_s0 --privileged
     PYTHONPATH=envs python agents/scripts/ppo_recipe.py --out runs/paired_s0 --paired-baseline
@@ -57,6 +53,7 @@ def main(argv=None) -> int:
     from rovtune.features import FeatureSpec
     from rovtune.harness import engine_build_id
     from rovtune.model_io import RunningStats
+    from rovtune.paired import paired_vec_env
     from rovtune.sb3 import RovtuneVecEnv
     from rovtune.train import actions_for_gains, init_policy_mean, load_hyperparams, prepare_hyperparams, read_gains
 
@@ -137,54 +134,6 @@ def main(argv=None) -> int:
     (args.out / "log.json").write_text(json.dumps(log, indent=1))
     say(f"best validation {best[0]:.3f} at {best[2]} steps; saved {args.out / 'best'}")
     return 0
-
-
-def paired_vec_env(venv, gains, *, threads=1):
-    """``venv`` (a :class:`rovtune.sb3.RovtuneVecEnv`, same-step autoreset) rewarded with its
-    reward minus that of a shadow engine running the same episodes with the fixed ``gains``
-    (``NUM_GAINS``). The two stay on the same episode of each env's stream: both are seeded
-    alike at ``reset`` and the shadow env moves to its stream's next episode whenever the
-    policy's does (its episode is cut short if the policy's ends first; a shadow episode that
-    ends first rewards 0 until then)."""
-    import rovtune as rt
-    from stable_baselines3.common.vec_env import VecEnvWrapper
-
-    eng = venv.engine
-    shadow = rt.Engine(eng.suite, venv.num_envs,
-                       threads=threads, autoreset="disabled", action_mode="absolute",
-                       decision_periods=eng.decision_periods, controller=eng.config().get("controller", "fuzzy"))
-    g = np.ascontiguousarray(np.broadcast_to(np.asarray(gains, dtype=np.float64), (venv.num_envs, len(gains))))
-
-    class PairedVecEnv(VecEnvWrapper):
-        def __init__(self) -> None:
-            super().__init__(venv)
-            self._seed = None
-
-        def seed(self, seed=None):
-            self._seed = seed
-            return self.venv.seed(seed)
-
-        def reset(self):
-            obs = self.venv.reset()
-            if self._seed is not None:
-                shadow.reset(seeds=np.arange(venv.num_envs, dtype=np.uint64) + np.uint64(self._seed))
-                self._seed = None
-            else:
-                shadow.reset()
-            return obs
-
-        def step_wait(self):
-            obs, rew, done, infos = self.venv.step_wait()
-            _o, r0, _t, _u = shadow.step_gains(g)
-            if done.any():
-                shadow.reset(mask=np.asarray(done, dtype=np.bool_))
-            return obs, rew - r0, done, infos
-
-        def close(self) -> None:
-            shadow.close()
-            self.venv.close()
-
-    return PairedVecEnv()
 
 
 if __name__ == "__main__":

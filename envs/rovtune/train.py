@@ -166,6 +166,10 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trust-model", action="store_true",
                         help="allow --resume from a pickled SB3 model.zip/vecnormalize.pkl (unpickling "
                         "can run code: only for files you trust)")
+    parser.add_argument("--paired-baseline", action="store_true",
+                        help="reward the policy with its reward minus that of fixed gains (the --init-gains, "
+                             "else the paper's) on the same episode, run by a shadow engine: common random "
+                             "numbers, less noise in the returns (rovtune.paired)")
     parser.add_argument("--init-gains", default=None, metavar="paper|JSON",
                         help="PPO only: start the policy's mean action at these gains ('paper' or a "
                         "gains JSON with 'gain_vector', e.g. from rovtune tune)")
@@ -262,6 +266,9 @@ def run(args: argparse.Namespace) -> int:
     env_args = {k: env_kwargs[k] for k in ENV_KWARGS if k != "suite"}
     venv = RovtuneVecEnv(suite, num_envs, threads=args.threads, **env_args)
     policy, algo_kwargs, norm_kwargs = prepare_hyperparams(args.algo, section, venv.engine.act_dim)
+    paired_gains = None
+    if getattr(args, "paired_baseline", False):
+        paired_gains = read_gains(args.init_gains) if args.init_gains else np.asarray(rovtune.paper_gains(), dtype=np.float64)
     config = {
         "algo": args.algo,
         "env_id": ENV_ID,
@@ -276,6 +283,7 @@ def run(args: argparse.Namespace) -> int:
         "suite_toml": suite.to_toml(),
         "eval_suite": args.eval_suite,
         "init_gains": None,
+        "paired_baseline": None if paired_gains is None else {"gains": paired_gains.tolist()},
         "resume": args.resume,
         "command": _command_line(args),
     }
@@ -283,7 +291,12 @@ def run(args: argparse.Namespace) -> int:
         yaml.safe_dump(config, f, sort_keys=False)
     (out / "command.txt").write_text(config["command"] + "\n")
 
-    timed = TimedVecEnv(venv)
+    if paired_gains is not None:
+        from rovtune.paired import paired_vec_env
+
+        timed = TimedVecEnv(paired_vec_env(venv, paired_gains, threads=args.threads))
+    else:
+        timed = TimedVecEnv(venv)
     env: Any = timed
     algo_cls = _algo_class(args.algo)
     tb_dir = None
