@@ -3,11 +3,11 @@ env_id: rovtune/FuzzyPidTuning-v0
 rovtune_version: 0.1.0
 seed: 0
 num_envs: 256
-timesteps: 6000000
-hyperparams_source: agents/hyperparams/ppo_extended.yml
+timesteps: 12000000
+hyperparams_source: envs/rovtune/data/hyperparams/ppo_extended.yml
 hyperparams:
   n_envs: 256
-  n_timesteps: 6000000
+  n_timesteps: 12000000
   policy: MlpPolicy
   normalize: dict(norm_obs=True, norm_reward=True)
   n_steps: 100
@@ -30,6 +30,7 @@ hyperparams:
     residual_scale: 0.5
     controller: fuzzy
     reward_weights: null
+    project_certified: false
 normalize:
   norm_obs: true
   norm_reward: true
@@ -42,14 +43,15 @@ env:
   residual_scale: 0.5
   controller: fuzzy
   reward_weights: null
+  project_certified: false
 suite_toml: 'base_seed = 1000000
 
   control_period = 0.1
 
   corridor = 30.0
 
-  description = "SPEC section 9 ranges: mixed paths, speed steps, drifting current
-  (training seeds)"
+  description = "docs/model.md section 9 ranges: mixed paths, speed steps, drifting
+  current (training seeds)"
 
   duration = 100.0
 
@@ -119,7 +121,7 @@ suite_toml: 'base_seed = 1000000
   '
 eval_suite: test
 init_gains:
-  source: agents/hyperparams/ppo_init_gains.json
+  source: envs/rovtune/data/hyperparams/ppo_init_gains.json
   gains:
   - 5.696042940110182
   - 0.735529319586392
@@ -140,11 +142,23 @@ init_gains:
   - 0.068751759827137
   - 0.053605109453201294
   - 1.0
+  exact: false
+paired_baseline:
+  gains:
+  - 5.696042940110182
+  - 0.735529319586392
+  - 0.5683525432231252
+  - 0.5547460242609668
+  - 2.0
+  - 1.0
+  - 2.2
+  - 0.3
+  - 1.5707963267948966
 resume: null
-command: rovtune train --algo ppo --hyperparams agents/hyperparams/ppo_extended.yml
-  --seed 0 --action-mode extended --out agents/models/ppo_extended_tuner --init-gains
-  agents/hyperparams/ppo_init_gains.json --checkpoint-every 0 --val-every 200000 --val-episodes
-  500 --no-progress --no-tensorboard
+command: rovtune train --algo ppo --hyperparams envs/rovtune/data/hyperparams/ppo_extended.yml
+  --timesteps 12000000 --seed 0 --action-mode extended --out envs/rovtune/data/models/ppo_extended_tuner --paired-baseline
+  --init-gains envs/rovtune/data/hyperparams/ppo_init_gains.json --threads
+  1 --checkpoint-every 0 --val-every 200000 --val-episodes 500 --no-progress --no-tensorboard
 validation:
   suite: train
   base_seed: 5000000

@@ -4,7 +4,7 @@ rovtune_version: 0.1.0
 seed: 0
 num_envs: 256
 timesteps: 12000000
-hyperparams_source: agents/hyperparams/ppo.yml
+hyperparams_source: envs/rovtune/data/hyperparams/ppo.yml
 hyperparams:
   n_envs: 256
   n_timesteps: 12000000
@@ -30,6 +30,7 @@ hyperparams:
     residual_scale: 0.5
     controller: fuzzy
     reward_weights: null
+    project_certified: false
 normalize:
   norm_obs: true
   norm_reward: true
@@ -42,14 +43,15 @@ env:
   residual_scale: 0.5
   controller: fuzzy
   reward_weights: null
+  project_certified: false
 suite_toml: 'base_seed = 1000000
 
   control_period = 0.1
 
   corridor = 30.0
 
-  description = "SPEC section 9 ranges: mixed paths, speed steps, drifting current
-  (training seeds)"
+  description = "docs/model.md section 9 ranges: mixed paths, speed steps, drifting
+  current (training seeds)"
 
   duration = 100.0
 
@@ -119,7 +121,7 @@ suite_toml: 'base_seed = 1000000
   '
 eval_suite: test
 init_gains:
-  source: agents/hyperparams/ppo_init_gains.json
+  source: envs/rovtune/data/hyperparams/ppo_init_gains.json
   gains:
   - 5.696042940110182
   - 0.735529319586392
@@ -135,9 +137,21 @@ init_gains:
   - 0.4710586369037628
   - 0.830061674118042
   - 0.4150824546813965
+  exact: false
+paired_baseline:
+  gains:
+  - 5.696042940110182
+  - 0.735529319586392
+  - 0.5683525432231252
+  - 0.5547460242609668
+  - 2.0
+  - 1.0
+  - 2.2
+  - 0.3
+  - 1.5707963267948966
 resume: null
-command: rovtune train --algo ppo --hyperparams agents/hyperparams/ppo.yml --seed
-  0 --out agents/models/ppo_fuzzy_tuner --init-gains agents/hyperparams/ppo_init_gains.json
+command: rovtune train --algo ppo --hyperparams envs/rovtune/data/hyperparams/ppo.yml
+  --seed 0 --out envs/rovtune/data/models/ppo_fuzzy_tuner --paired-baseline --init-gains envs/rovtune/data/hyperparams/ppo_init_gains.json
   --threads 1 --checkpoint-every 0 --val-every 200000 --val-episodes 2000 --no-progress
   --no-tensorboard
 validation:
