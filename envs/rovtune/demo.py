@@ -74,7 +74,8 @@ def train_argv(out: Path, timesteps: int, init_gains: str | os.PathLike | None, 
                progress: bool = True, val_episodes: int = TRAIN_VAL_EPISODES) -> list[str]:
     """The ``rovtune train`` command line of the demo's training step: PPO with
     :data:`TRAIN_HYPERPARAMS`, seed 0, the policy's initial mean action exactly at
-    ``init_gains`` (a gains JSON such as step 2's, or ``"paper"``), validation every
+    ``init_gains`` (a gains JSON such as step 2's, or ``"paper"``; also the paired baseline of
+    the reward, ``--paired-baseline``), validation every
     :data:`TRAIN_VAL_EVERY` steps on ``val_episodes`` ``train``-suite episodes (the folder's
     model is the best validated policy), the engine on one thread unless ``threads`` is given,
     torch on one, no evaluation on ``test`` (step 4 does that)."""
@@ -83,7 +84,8 @@ def train_argv(out: Path, timesteps: int, init_gains: str | os.PathLike | None, 
             "--val-every", str(min(TRAIN_VAL_EVERY, timesteps)), "--val-episodes", str(val_episodes),
             "--eval-episodes", "0", "--checkpoint-every", "0", "--no-tensorboard"]
     if init_gains is not None:
-        argv += ["--init-gains", str(init_gains), "--exact-start"]
+        # the warm start's gains are also the paired baseline of the reward (rovtune.paired)
+        argv += ["--init-gains", str(init_gains), "--exact-start", "--paired-baseline"]
     # one engine thread unless asked: the rollout waits on SB3 and single-threaded torch anyway,
     # and on a busy 2-core machine a second engine thread costs more than it saves (docs/agents.md)
     argv += ["--threads", str(threads or 1), "--torch-threads", "1"]
