@@ -4,9 +4,7 @@ for the same episode and policy, and it writes the figure and the data."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,15 +14,12 @@ pytest.importorskip("stable_baselines3")
 import rovtune as rt  # noqa: E402
 from rovtune.harness import evaluate, read_episodes  # noqa: E402
 
-SCRIPT = Path(__file__).resolve().parents[1] / "agents" / "scripts" / "gain_trajectory.py"
+import repo_scripts  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def script():
-    spec = importlib.util.spec_from_file_location("gain_trajectory_script", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return repo_scripts.load("agents/scripts/gain_trajectory.py")
 
 
 def test_trajectories_match_the_harness(script, tmp_path):

@@ -5,9 +5,7 @@ files)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,15 +15,12 @@ import rovtune as rt
 from rovtune import zoo
 from rovtune.harness import read_episodes
 
-SCRIPT = Path(__file__).resolve().parents[1] / "agents" / "scripts" / "generalisation.py"
+import repo_scripts
 
 
 @pytest.fixture(scope="module")
 def script():
-    spec = importlib.util.spec_from_file_location("generalisation_script", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return repo_scripts.load("agents/scripts/generalisation.py")
 
 
 @pytest.fixture(scope="module")

@@ -33,16 +33,22 @@ def _rollout(venv, actions, steps):
     return np.array(rewards), np.array(dones)
 
 
+def _seeded(venv, seed):
+    venv.seed(seed)
+    venv.reset()
+    return venv
+
+
+def _actions(venv, gains):
+    return np.tile(actions_for_gains(venv.engine, gains), (N, 1)).astype(np.float32)
+
+
 def test_paired_reward_is_zero_for_the_shadow_gains_across_episodes():
     paper = np.asarray(rt.paper_gains(), dtype=np.float64)
     base = RovtuneVecEnv(_suite(), N, **KW)
-    actions = np.tile(actions_for_gains(base.engine, paper), (N, 1)).astype(np.float32)
-    venv = paired_vec_env(base, paper)
-    venv.seed(123)
-    venv.reset()
-    plain = RovtuneVecEnv(_suite(), N, **KW)
-    plain.seed(123)
-    plain.reset()
+    actions = _actions(base, paper)
+    venv = _seeded(paired_vec_env(base, paper), 123)
+    plain = _seeded(RovtuneVecEnv(_suite(), N, **KW), 123)
     steps = 3 * base.engine.max_decisions
     paired_r, paired_d = _rollout(venv, actions, steps)
     plain_r, plain_d = _rollout(plain, actions, steps)
@@ -59,17 +65,10 @@ def test_paired_reward_is_the_difference_to_other_gains():
     other = paper.copy()
     other[0] *= 2.0  # K
     base = RovtuneVecEnv(_suite(), N, **KW)
-    actions = np.tile(actions_for_gains(base.engine, paper), (N, 1)).astype(np.float32)
-    venv = paired_vec_env(base, other)
-    venv.seed(7)
-    venv.reset()
-    plain = RovtuneVecEnv(_suite(), N, **KW)
-    plain.seed(7)
-    plain.reset()
-    shadow = RovtuneVecEnv(_suite(), N, **KW)
-    shadow.seed(7)
-    shadow.reset()
-    other_actions = np.tile(actions_for_gains(base.engine, other), (N, 1)).astype(np.float32)
+    actions, other_actions = _actions(base, paper), _actions(base, other)
+    venv = _seeded(paired_vec_env(base, other), 7)
+    plain = _seeded(RovtuneVecEnv(_suite(), N, **KW), 7)
+    shadow = _seeded(RovtuneVecEnv(_suite(), N, **KW), 7)
     steps = base.engine.max_decisions  # one episode: both end together
     paired_r, _ = _rollout(venv, actions, steps)
     plain_r, _ = _rollout(plain, actions, steps)

@@ -4,9 +4,7 @@ the harness evaluates (``sb3:FOLDER``)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,15 +14,12 @@ pytest.importorskip("stable_baselines3")
 import rovtune as rt  # noqa: E402
 from rovtune.privileged import PRIVILEGED_DIM  # noqa: E402
 
-SCRIPT = Path(__file__).resolve().parents[1] / "agents" / "scripts" / "ppo_recipe.py"
+import repo_scripts  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def script():
-    spec = importlib.util.spec_from_file_location("ppo_recipe_script", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return repo_scripts.load("agents/scripts/ppo_recipe.py")
 
 
 @pytest.fixture(scope="module")

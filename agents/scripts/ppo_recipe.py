@@ -97,6 +97,15 @@ def main(argv=None) -> int:
     history: list[list[float]] = []
     best: list = [np.inf, None, 0]
 
+    def consider(what: str) -> None:
+        """Validate the current policy; keep it if it is the best so far."""
+        cand, step = snapshot(), int(model.num_timesteps)
+        v = validate(cand)
+        history.append([step, v])
+        say(f"{step} steps{what}: validation {v:.3f}")
+        if v < best[0]:
+            best[:] = [v, cand, step]
+
     class Every(BaseCallback):
         def __init__(self) -> None:
             super().__init__()
@@ -105,23 +114,13 @@ def main(argv=None) -> int:
         def _on_step(self) -> bool:
             if self.num_timesteps >= self.next:
                 self.next += args.val_every
-                cand = snapshot()
-                v = validate(cand)
-                history.append([int(self.num_timesteps), v])
-                say(f"{self.num_timesteps} steps: validation {v:.3f}")
-                if v < best[0]:
-                    best[:] = [v, cand, int(self.num_timesteps)]
+                consider("")
             return True
 
     t0 = time.perf_counter()
     torch.manual_seed(args.seed)
     model.learn(total_timesteps=args.timesteps, callback=Every())
-    cand = snapshot()
-    v = validate(cand)
-    history.append([int(model.num_timesteps), v])
-    say(f"{model.num_timesteps} steps (end): validation {v:.3f}")
-    if v < best[0]:
-        best[:] = [v, cand, int(model.num_timesteps)]
+    consider(" (end)")
     wall = time.perf_counter() - t0
     base_engine_s = base.engine_time
     venv.close()

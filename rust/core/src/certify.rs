@@ -285,15 +285,20 @@ mod tests {
         assert!(!hurwitz4(&[24.0, -50.0, 35.0, 10.0, 1.0]));
     }
 
+    /// A stream of random values, uniform in [-1, 1] times `e^k`, `k` an integer uniform over
+    /// `spread` values centred on 0 (an LCG seeded with `state`).
+    fn draws(mut state: u64, spread: u64) -> impl FnMut() -> Real {
+        move || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let unit = (state >> 11) as Real / (1u64 << 53) as Real * 2.0 - 1.0;
+            unit * crate::math::exp(((state >> 3) % spread) as Real - (spread / 2) as Real)
+        }
+    }
+
     #[test]
     fn yaw_structured_transfer_equals_the_general_one() {
         // random yaw-loop systems over many magnitudes; `==` treats 0 and -0 alike
-        let mut state = 0x9e37_79b9_7f4a_7c15u64;
-        let mut draw = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            let unit = (state >> 11) as Real / (1u64 << 53) as Real * 2.0 - 1.0;
-            unit * crate::math::exp(((state >> 3) % 24) as Real - 12.0)
-        };
+        let mut draw = draws(0x9e37_79b9_7f4a_7c15, 24);
         for _ in 0..20_000 {
             let v: [Real; 10] = std::array::from_fn(|_| draw());
             let a: M4<Real> = [[v[0], v[1], 0.0, v[2]], [v[3], v[4], 0.0, v[5]], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0]];
@@ -307,12 +312,7 @@ mod tests {
     #[test]
     fn re_product_expands_the_factored_form() {
         // A2 A1 + x B2 B1 evaluated as written and as the expanded quartic, by Horner's rule
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut draw = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            let unit = (state >> 11) as Real / (1u64 << 53) as Real * 2.0 - 1.0;
-            unit * crate::math::exp(((state >> 3) % 12) as Real - 6.0)
-        };
+        let mut draw = draws(0x2545_f491_4f6c_dd1d, 12);
         for _ in 0..20_000 {
             let d2 = [draw(), draw(), draw(), draw(), 1.0];
             let d1 = [draw(), draw(), draw(), draw(), 1.0];
