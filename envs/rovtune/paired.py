@@ -36,12 +36,12 @@ def paired_vec_env(venv: Any, gains: Any, *, threads: int | None = 1) -> Any:
 
     eng = venv.engine
     n = venv.num_envs
+    k = len(rovtune.GAIN_NAMES)
     g = np.asarray(gains, dtype=np.float64)
     if g.ndim == 1:
         g = np.tile(g, (n, 1))
-    if g.shape != (n, len(rovtune.paper_gains())):
-        raise rovtune.ConfigError(f"paired baseline: gains: expected shape ({len(rovtune.paper_gains())},) or "
-                                  f"({n}, {len(rovtune.paper_gains())}), got {np.shape(gains)}")
+    if g.shape != (n, k):
+        raise rovtune.ConfigError(f"paired baseline: gains: expected shape ({k},) or ({n}, {k}), got {np.shape(gains)}")
     g = np.ascontiguousarray(g)
     cfg = eng.config()
     kwargs = {k: cfg[k] for k in ("controller", "reward_weights", "project_certified") if k in cfg}

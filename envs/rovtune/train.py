@@ -47,6 +47,7 @@ from rovtune.argtypes import non_negative_int, output_dir, positive_int
 from rovtune.engine_options import ENGINE_DEFAULTS, env_engine_kwargs
 from rovtune.stats import paired as paired_interval
 from rovtune.outputs import jsonable, write_json
+from rovtune.paired import paired_vec_env
 from rovtune.progress import is_terminal
 from rovtune.envs.options import resolve_suite, suite_label
 from rovtune.hyperparams import ENV_ID
@@ -266,9 +267,7 @@ def run(args: argparse.Namespace) -> int:
     env_args = {k: env_kwargs[k] for k in ENV_KWARGS if k != "suite"}
     venv = RovtuneVecEnv(suite, num_envs, threads=args.threads, **env_args)
     policy, algo_kwargs, norm_kwargs = prepare_hyperparams(args.algo, section, venv.engine.act_dim)
-    paired_gains = None
-    if getattr(args, "paired_baseline", False):
-        paired_gains = read_gains(args.init_gains) if args.init_gains else np.asarray(rovtune.paper_gains(), dtype=np.float64)
+    paired_gains = read_gains(args.init_gains or "paper") if getattr(args, "paired_baseline", False) else None
     config = {
         "algo": args.algo,
         "env_id": ENV_ID,
@@ -291,12 +290,7 @@ def run(args: argparse.Namespace) -> int:
         yaml.safe_dump(config, f, sort_keys=False)
     (out / "command.txt").write_text(config["command"] + "\n")
 
-    if paired_gains is not None:
-        from rovtune.paired import paired_vec_env
-
-        timed = TimedVecEnv(paired_vec_env(venv, paired_gains, threads=args.threads))
-    else:
-        timed = TimedVecEnv(venv)
+    timed = TimedVecEnv(venv if paired_gains is None else paired_vec_env(venv, paired_gains, threads=args.threads))
     env: Any = timed
     algo_cls = _algo_class(args.algo)
     tb_dir = None
