@@ -192,16 +192,20 @@ pub struct Plant<F> {
     pub b2: [F; 2],
 }
 
-impl Plant<Real> {
-    /// The plant of `vehicle` at forward speed `u0` (m/s; at least 0.05).
-    pub fn at(vehicle: &Vehicle, u0: Real) -> Plant<Real> {
+impl<F: Flt> Plant<F> {
+    /// The plant of `vehicle` at forward speed `u0` (m/s; at least 0.05), for one speed or
+    /// for the speeds of a block's lanes (each lane gets exactly the scalar result).
+    #[inline(always)]
+    pub fn at(vehicle: &Vehicle, u0: F) -> Plant<F> {
         let v = vehicle;
-        let u0 = u0.max(0.05);
-        let s = v.rudder_sign;
-        let im = v.inv_m2;
-        let f = [[v.Y_uv * u0 + v.Y_v, (v.Y_ur - v.m) * u0], [v.N_uv * u0, v.N_ur * u0 + v.N_r]];
+        let k = F::splat;
+        // (a NaN speed stays NaN: no certificate)
+        let u0 = u0.max(k(0.05));
+        let s = k(v.rudder_sign);
+        let im = v.inv_m2.map(k);
+        let f = [[k(v.Y_uv) * u0 + k(v.Y_v), k(v.Y_ur - v.m) * u0], [k(v.N_uv) * u0, k(v.N_ur) * u0 + k(v.N_r)]];
         let a2 = [[im[0] * f[0][0] + im[1] * f[1][0], im[0] * f[0][1] + im[1] * f[1][1]], [im[2] * f[0][0] + im[3] * f[1][0], im[2] * f[0][1] + im[3] * f[1][1]]];
-        let g = [v.Y_uudr * u0 * u0 + v.Y_d, v.N_uudr * u0 * u0 + v.N_d];
+        let g = [k(v.Y_uudr) * u0 * u0 + k(v.Y_d), k(v.N_uudr) * u0 * u0 + k(v.N_d)];
         Plant { a2, b2: [s * (im[0] * g[0] + im[1] * g[1]), s * (im[2] * g[0] + im[3] * g[1])] }
     }
 }

@@ -65,7 +65,7 @@ impl Engine {
         self.seeded = true;
         let obs_ptr = SyncPtr(obs.as_mut_ptr());
         let (sh, pool, blocks, scen) = self.parts();
-        let complete = for_chunks_polled(pool, blocks, scen, group, poll, |ci, blocks, scen| {
+        let complete = for_chunks_polled(pool, blocks, scen, group, poll, || (), |_, ci, blocks, scen| {
             let obs = obs_ptr;
             for (bi, b) in blocks.iter_mut().enumerate() {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
@@ -163,15 +163,16 @@ impl Engine {
         };
         let periods = AtomicU64::new(0);
         let (sh, pool, blocks, scen) = self.parts();
-        let complete = for_chunks_polled(pool, blocks, scen, group, poll, |ci, blocks, scen| {
+        // each block's result and coefficients are written into scratch reused across chunks
+        let scratch = || (BlockResult::new(), Coeffs::default());
+        let complete = for_chunks_polled(pool, blocks, scen, group, poll, scratch, |(res, coeffs), ci, blocks, scen| {
             let p = &ptrs;
             let mut done = 0;
-            let (mut res, mut coeffs) = (BlockResult::new(), Coeffs::default());
             for (bi, b) in blocks.iter_mut().enumerate() {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
                 let sc = &mut scen[bi * W..bi * W + W];
-                step_block(b, sc, &sh, base, input, &mut res, &mut coeffs);
-                let res = &res;
+                step_block(b, sc, &sh, base, input, res, coeffs);
+                let res = &*res;
                 done += res.periods;
                 for l in 0..W {
                     let i = base + l;
@@ -240,7 +241,7 @@ impl Engine {
         let periods = AtomicU64::new(0);
         let left = std::sync::atomic::AtomicBool::new(false);
         let (sh, pool, blocks, scen) = self.parts();
-        let complete = for_chunks_polled(pool, blocks, scen, group, poll, |ci, blocks, scen| {
+        let complete = for_chunks_polled(pool, blocks, scen, group, poll, || (), |_, ci, blocks, scen| {
             let mut done = 0;
             for (bi, b) in blocks.iter_mut().enumerate() {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
@@ -274,40 +275,47 @@ impl Engine {
     }
 }
 
-/// Run `f(chunk index, blocks, scenarios)` on every chunk, on the pool when there is one,
-/// serially otherwise: one code path for both.
-pub(super) fn for_chunks<F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [EnvRecord], f: F)
+/// Run `f(scratch, chunk index, blocks, scenarios)` on every chunk, on the pool when there is
+/// one, serially otherwise: one code path for both. `scratch` comes from `init()`, once per
+/// piece of work the pool splits off (once in all when serial) and reused across that piece's
+/// chunks, so `f` must overwrite what it reads of it.
+pub(super) fn for_chunks<T, I, F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [EnvRecord], init: I, f: F)
 where
-    F: Fn(usize, &mut [Block], &mut [EnvRecord]) + Sync + Send,
+    I: Fn() -> T + Sync + Send,
+    F: Fn(&mut T, usize, &mut [Block], &mut [EnvRecord]) + Sync + Send,
 {
     match pool {
         Some(p) => p.install(|| {
-            blocks.par_chunks_mut(CHUNK_BLOCKS).zip(scen.par_chunks_mut(CHUNK_BLOCKS * W)).enumerate().for_each(|(i, (b, s))| f(i, b, s))
+            blocks.par_chunks_mut(CHUNK_BLOCKS).zip(scen.par_chunks_mut(CHUNK_BLOCKS * W)).enumerate().for_each_init(&init, |t, (i, (b, s))| f(t, i, b, s))
         }),
-        None => blocks.chunks_mut(CHUNK_BLOCKS).zip(scen.chunks_mut(CHUNK_BLOCKS * W)).enumerate().for_each(|(i, (b, s))| f(i, b, s)),
+        None => {
+            let mut t = init();
+            blocks.chunks_mut(CHUNK_BLOCKS).zip(scen.chunks_mut(CHUNK_BLOCKS * W)).enumerate().for_each(|(i, (b, s))| f(&mut t, i, b, s))
+        }
     }
 }
 
 /// [`for_chunks`] in groups of `group` chunks with `poll()` asked between groups (never with
 /// a single group); `false` when `poll` stopped it. Chunk indices are global, so the work of
 /// each chunk does not depend on the grouping.
-pub(super) fn for_chunks_polled<F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [EnvRecord], group: usize, poll: &mut dyn FnMut() -> bool, f: F) -> bool
+pub(super) fn for_chunks_polled<T, I, F>(pool: Option<&rayon::ThreadPool>, blocks: &mut [Block], scen: &mut [EnvRecord], group: usize, poll: &mut dyn FnMut() -> bool, init: I, f: F) -> bool
 where
-    F: Fn(usize, &mut [Block], &mut [EnvRecord]) + Sync + Send,
+    I: Fn() -> T + Sync + Send,
+    F: Fn(&mut T, usize, &mut [Block], &mut [EnvRecord]) + Sync + Send,
 {
     let nchunks = blocks.len().div_ceil(CHUNK_BLOCKS);
     if group >= nchunks {
-        for_chunks(pool, blocks, scen, f);
+        for_chunks(pool, blocks, scen, init, f);
         return true;
     }
-    let f = &f;
+    let (init, f) = (&init, &f);
     let mut first = 0;
     for (bg, sg) in blocks.chunks_mut(group * CHUNK_BLOCKS).zip(scen.chunks_mut(group * CHUNK_BLOCKS * W)) {
         if first > 0 && poll() {
             return false;
         }
         let off = first;
-        for_chunks(pool, bg, sg, move |ci, b, s| f(off + ci, b, s));
+        for_chunks(pool, bg, sg, init, move |t, ci, b, s| f(t, off + ci, b, s));
         first += group;
     }
     true

@@ -185,14 +185,16 @@ dispatch!(
 #[inline(always)]
 fn observe_into_impl(b: &mut Block, sc: &[EnvRecord], sh: &Shared, c: &Coeffs, rows: &mut [[f32; OBS_DIM]; W]) {
     let smp = guidance_now(b, sc, c, &sh.ctx);
-    // the gains in use, normalised, on all lanes at once
+    // the gains in use, normalised, on all lanes at once; a gain at the paper's value on
+    // every lane (those the action mode leaves alone) has the known coordinate `paper_unit`
+    // (`to_unit_lanes` gives every lane exactly the scalar `to_unit`)
     let mut units = [V([0.0; W]); NUM_GAINS];
     for (i, u) in units.iter_mut().enumerate() {
         let mut g = V([0.0; W]);
         for l in 0..W {
             g.0[l] = sc[l].gains[i];
         }
-        *u = sh.map.to_unit_lanes(i, g);
+        *u = if g.0.iter().all(|x| *x == PAPER_GAINS[i]) { V::splat(sh.map.paper_unit[i]) } else { sh.map.to_unit_lanes(i, g) };
     }
     let mut ahead = [V([0.0; W]); 2];
     for l in 0..W {

@@ -133,10 +133,14 @@ fn certify_lanes_impl(b: &mut Block, sc: &[EnvRecord], sh: &Shared, sides: &[u8;
 /// after it for the lanes of `after`.
 #[inline(always)]
 fn plant_lanes(b: &Block, sc: &[EnvRecord], sh: &Shared, after: &[bool; W]) -> certify::Plant<V> {
+    let speed = |l: usize| if after[l] { sc[l].consts.u_cmd_after } else { sc[l].consts.u_cmd };
+    if b.vehicle.iter().all(|v| *v == b.vehicle[0]) {
+        let u = V(std::array::from_fn(speed));
+        return certify::Plant::at(&sh.vehicles[b.vehicle[0] as usize], u);
+    }
     let mut p = certify::Plant::<V>::default();
     for l in 0..W {
-        let k = &sc[l].consts;
-        let one = certify::Plant::at(&sh.vehicles[b.vehicle[l] as usize], if after[l] { k.u_cmd_after } else { k.u_cmd });
+        let one = certify::Plant::at(&sh.vehicles[b.vehicle[l] as usize], speed(l));
         for i in 0..2 {
             for j in 0..2 {
                 p.a2[i][j].0[l] = one.a2[i][j];

@@ -83,8 +83,15 @@ impl Coeffs {
             }
         }
         self.fuzzy = FuzzyGains::of_lanes(&self.gains);
+        // each run of lanes with the same vehicle at once (a block has one run in most suites)
+        let mut l = 0;
+        while l < W {
+            let v = b.vehicle[l];
+            let end = (l..W).find(|j| b.vehicle[*j] != v).unwrap_or(W);
+            dynamics::gather_vehicle(self, l..end, &vehicles[v as usize]);
+            l = end;
+        }
         for l in 0..W {
-            dynamics::gather_vehicle(self, l, &vehicles[b.vehicle[l] as usize]);
             self.set_episode(l, &recs[l].consts);
         }
     }

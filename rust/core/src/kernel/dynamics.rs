@@ -5,39 +5,41 @@
 
 use crate::simd::{Flt, V};
 use crate::vehicle::Vehicle;
+use crate::Real;
 
-use super::{v, Coeffs};
+use super::{v, Coeffs, Lane};
 
-/// Write lane `l`'s coefficients of `veh` into `c`: `cu`, `cv`, `cr` (the rows of `M^-1`
+/// Write the coefficients of `veh` into the lanes `lanes` of `c`: `cu`, `cv`, `cr` (the rows of `M^-1`
 /// times the coefficients of the monomials `[v|v|, v, r, r|r|, u v, u r, u^2 delta]`, surge
 /// `[u|u|, u, v r, r^2]`), the sway-yaw block of `M^-1`, the yaw-input coefficients and what
 /// the surge controller and the yaw-input limit read.
 #[inline(always)]
-pub fn gather_vehicle(c: &mut Coeffs, l: usize, veh: &Vehicle) {
+pub fn gather_vehicle(c: &mut Coeffs, lanes: std::ops::Range<usize>, veh: &Vehicle) {
     let [a11, a12, a21, a22] = veh.inv_m2;
     let im = veh.inv_m11;
-    c.inv_m11[l] = im;
+    let set = |lane: &mut Lane, x: Real| lane[lanes.clone()].fill(x);
+    set(&mut c.inv_m11, im);
     for (j, x) in [veh.X_uu, veh.X_u, veh.X_vr + veh.m, veh.X_rr].into_iter().enumerate() {
-        c.cu[j][l] = im * x;
+        set(&mut c.cu[j], im * x);
     }
     let ys = [veh.Y_vv, veh.Y_v, 0.0, veh.Y_rr, veh.Y_uv, veh.Y_ur - veh.m, veh.Y_uudr];
     let ns = [veh.N_vv, 0.0, veh.N_r, veh.N_rr, veh.N_uv, veh.N_ur, veh.N_uudr];
     for j in 0..7 {
-        c.cv[j][l] = a11 * ys[j] + a12 * ns[j];
-        c.cr[j][l] = a21 * ys[j] + a22 * ns[j];
+        set(&mut c.cv[j], a11 * ys[j] + a12 * ns[j]);
+        set(&mut c.cr[j], a21 * ys[j] + a22 * ns[j]);
     }
-    c.a11[l] = a11;
-    c.a12[l] = a12;
-    c.a21[l] = a21;
-    c.a22[l] = a22;
-    c.yd[l] = veh.Y_d;
-    c.nd[l] = veh.N_d;
-    c.m11[l] = veh.m - veh.X_udot;
-    c.xuu[l] = veh.X_uu;
-    c.xu[l] = veh.X_u;
-    c.dmax[l] = veh.yaw_input_limit;
-    c.sign[l] = veh.rudder_sign;
-    c.taumax[l] = veh.surge_force_limit;
+    set(&mut c.a11, a11);
+    set(&mut c.a12, a12);
+    set(&mut c.a21, a21);
+    set(&mut c.a22, a22);
+    set(&mut c.yd, veh.Y_d);
+    set(&mut c.nd, veh.N_d);
+    set(&mut c.m11, veh.m - veh.X_udot);
+    set(&mut c.xuu, veh.X_uu);
+    set(&mut c.xu, veh.X_u);
+    set(&mut c.dmax, veh.yaw_input_limit);
+    set(&mut c.sign, veh.rudder_sign);
+    set(&mut c.taumax, veh.surge_force_limit);
 }
 
 /// The velocity over ground `(x_dot, y_dot) = R(psi) (u, v) + (vcx, vcy)`.
