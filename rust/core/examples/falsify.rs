@@ -6,7 +6,13 @@
 //! the bound: no certificate for that model can cover them), and loop certificates per second.
 //!
 //! `cargo run --release -p rovtune-core --example falsify -- [--n 8192] [--seed 2]
-//!  [--start LATERAL HEADING] [--bound METRES] [--families line,line+force,circle,circle+force]`
+//!  [--start LATERAL HEADING] [--bound METRES] [--families line,line+force,circle,circle+force]
+//!  [--refute-grid N]`
+//!
+//! `--refute-grid N` also counts the settling cases the model refutes from an `N x N` grid of
+//! starts over the box (`search::refuted_on_grid`): the refutation's five starts give a lower
+//! bound of that count, the grid a tighter one, and one minus its share of the settling cases
+//! bounds the coverage any sound certificate of this model can reach.
 //!
 //! `FALSIFY_DUMP=1` lists the false-safe cases, `FALSIFY_TAIL=1` prints a histogram of the
 //! tail peaks split by local linear stability.
@@ -15,7 +21,7 @@ use std::time::Instant;
 use rovtune_core::certify;
 use rovtune_core::control::{Controller, PAPER_GAINS};
 use rovtune_core::falsification::{run, Case, Confusion, Family, Outcome};
-use rovtune_core::loop_certificate::search::shapes;
+use rovtune_core::loop_certificate::search::{refuted_on_grid, shapes};
 use rovtune_core::loop_certificate::{loop_model, loop_verdict, spectral_radius, transform, Envelope, StartRegion, Verdict, DEFAULT_SETTLE_BOUND, DEFAULT_START};
 use rovtune_core::Vehicle;
 
@@ -33,6 +39,7 @@ fn main() -> Result<(), rovtune_core::Error> {
     let mut start = DEFAULT_START;
     let mut bound = DEFAULT_SETTLE_BOUND;
     let mut families = "line,line+force,circle,circle+force".to_string();
+    let mut grid = 0usize;
     let mut i = 1;
     let num = |s: &str| -> f64 { s.parse().unwrap_or_else(|_| panic!("not a number: {s}")) };
     while i < args.len() {
@@ -45,6 +52,7 @@ fn main() -> Result<(), rovtune_core::Error> {
             }
             "--bound" => bound = num(&args[i + 1]),
             "--families" => families = args[i + 1].clone(),
+            "--refute-grid" => grid = num(&args[i + 1]) as usize,
             other => panic!("unknown argument {other}"),
         }
         i += 2;
@@ -58,7 +66,7 @@ fn main() -> Result<(), rovtune_core::Error> {
         }
     }
     let (mut all_old, mut all_new) = (Confusion::default(), Confusion::default());
-    let (mut n_cert, mut t_cert, mut n_refuted, mut n_settles) = (0usize, 0.0f64, 0usize, 0usize);
+    let (mut n_cert, mut t_cert, mut n_refuted, mut n_settles, mut n_grid) = (0usize, 0.0f64, 0usize, 0usize, 0usize);
     for fam in families.split(',') {
         let (family, force) = match fam {
             "line" => (Family::Line, false),
@@ -83,6 +91,11 @@ fn main() -> Result<(), rovtune_core::Error> {
         let mut it = flags.iter();
         let new = Confusion::of(&cases, |_| *it.next().unwrap());
         println!("\n## {fam} (simulated in {t_sim:.1} s)\nheading-loop certificate:\n{old}\nloop certificate:\n{new}\nsettling cases refuted by the model: {refuted}/{settles}");
+        if grid > 0 {
+            let on_grid = cases.iter().filter(|c| c.outcome == Outcome::Settles && refuted_on_grid(&veh, &c.gains, Controller::Fuzzy, &env_of(c.u0, c.kappa, force), c.u0, c.kappa.abs(), grid)).count();
+            n_grid += on_grid;
+            println!("settling cases refuted by the model on a {grid} x {grid} grid of starts: {on_grid}/{settles} (coverage of a sound certificate of this model at most {:.1} %)", 100.0 * (1.0 - on_grid as f64 / settles.max(1) as f64));
+        }
         all_old.add(&old);
         all_new.add(&new);
         if std::env::var("FALSIFY_TAIL").is_ok() {
@@ -101,6 +114,9 @@ fn main() -> Result<(), rovtune_core::Error> {
     }
     println!("\n## all families\nheading-loop certificate:\n{all_old}\nloop certificate:\n{all_new}");
     println!("settling cases refuted by the model: {n_refuted}/{n_settles}");
+    if grid > 0 {
+        println!("on the {grid} x {grid} grid: {n_grid}/{n_settles} (coverage at most {:.1} %)", 100.0 * (1.0 - n_grid as f64 / n_settles.max(1) as f64));
+    }
     println!("\nloop certificates per second (one core): {:.0}", n_cert as f64 / t_cert);
     Ok(())
 }

@@ -75,11 +75,10 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
     let new_leaf = |mid: [Real; 2], half: [Real; 2]| Leaf { mid, half, reach: Reach::start(&m, ch, mid, half, env.paper_force, t, MAX_GENERATORS) };
     let root = new_leaf([0.0; 2], half);
     // refutation: a corner or the centre of the start box whose trajectory breaks the bound
-    let end = settle_step + (REFUTE_AFTER / t).round() as usize;
     for p in [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]] {
-        let tail = root.reach.point_tail([p[0] * half[0], p[1] * half[1]], settle_step, end, BLOW_UP);
-        if !(tail <= env.settle_bound) {
-            return Verdict::Refuted { u0, kappa, point: [p[0] * half[0], p[1] * half[1]] };
+        let point = [p[0] * half[0], p[1] * half[1]];
+        if breaks_bound(&root.reach, point, env, settle_step) {
+            return Verdict::Refuted { u0, kappa, point };
         }
     }
     let mut best = Real::INFINITY;
@@ -106,6 +105,31 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
     } else {
         Verdict::Unbounded { u0, kappa }
     }
+}
+
+/// Whether the Lur'e system's trajectory from the start `point` (`(l_n, theta)` offsets from
+/// the start of `reach`) breaks the settling bound in the [`REFUTE_AFTER`] seconds after the
+/// settling step (or blows up).
+fn breaks_bound(reach: &Reach, point: [Real; 2], env: &Envelope, settle_step: usize) -> bool {
+    let end = settle_step + (REFUTE_AFTER / env.control_period).round() as usize;
+    !(reach.point_tail(point, settle_step, end, BLOW_UP) <= env.settle_bound)
+}
+
+/// Whether the certificate's own model breaks the settling bound from some start of an
+/// `n x n` grid over the start box (`n >= 2`: corners included), simulated as the
+/// refutation of [`point_verdict`] does; `false` without an equilibrium. A design diagnostic
+/// (`falsify --refute-grid N`): no sound certificate of this model covers a case it refutes,
+/// so the settling cases it refutes bound the coverage any such certificate can reach.
+pub fn refuted_on_grid(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, n: usize) -> bool {
+    let t = env.control_period;
+    let Some(m) = loop_model(veh, g, controller, t, u0, kappa) else {
+        return false;
+    };
+    let settle_step = (env.settle_time / t - 1e-9).ceil().max(0.0) as usize;
+    let half = [env.start.lateral, env.start.heading];
+    let root = Reach::start(&m, channels(veh, g, controller, m.d0), [0.0; 2], half, env.paper_force, t, MAX_GENERATORS);
+    let at = |i: usize, h: Real| (-1.0 + 2.0 * i as Real / (n.max(2) - 1) as Real) * h;
+    (0..n.max(2)).any(|i| (0..n.max(2)).any(|j| breaks_bound(&root, [at(i, half[0]), at(j, half[1])], env, settle_step)))
 }
 
 /// Propagate every leaf to step `k0`, bisecting a leaf (along its wider side relative to the

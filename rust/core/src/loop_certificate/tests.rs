@@ -128,6 +128,30 @@ fn certified_gains_settle_in_a_direct_simulation() {
 }
 
 #[test]
+fn grid_refutation_agrees_with_the_verdicts() {
+    // a certified case has no start on a dense grid that breaks the bound (the certificate
+    // covers the whole box); a refuted one is refuted on the 3 x 3 grid, which holds the
+    // centre and the corners the verdict tries
+    let v = remus();
+    let env = Envelope::point(0.1, 1.5, 0.0);
+    let (mut certified, mut refuted) = (0, 0);
+    for g in crate::falsification::random_gains(300, 5) {
+        match loop_verdict(&v, &g, Controller::Fuzzy, &env) {
+            Verdict::Certified => {
+                assert!(!search::refuted_on_grid(&v, &g, Controller::Fuzzy, &env, 1.5, 0.0, 11), "{g:?}");
+                certified += 1;
+            }
+            Verdict::Refuted { .. } => {
+                assert!(search::refuted_on_grid(&v, &g, Controller::Fuzzy, &env, 1.5, 0.0, 3), "{g:?}");
+                refuted += 1;
+            }
+            _ => {}
+        }
+    }
+    assert!(certified >= 3 && refuted >= 10, "{certified} {refuted}");
+}
+
+#[test]
 fn the_paper_settings() {
     // documented in docs/stability.md ("The paper's settings")
     let v = remus();
