@@ -21,7 +21,7 @@ const LEVELS: usize = 7;
 /// Ends of the transient phase tried (s).
 pub const CHECKPOINTS: [Real; 4] = [10.0, 20.0, 40.0, 70.0];
 /// Largest number of dense generators of the reached zonotopes.
-pub const MAX_GENERATORS: usize = 40;
+pub const MAX_GENERATORS: usize = 200;
 /// A reached set whose cross-track or rudder-demand hull exceeds this (m, rad) is not followed.
 const BLOW_UP: Real = 1e3;
 
