@@ -14,6 +14,8 @@
 //! bound of that count, the grid a tighter one, and one minus its share of the settling cases
 //! bounds the coverage any sound certificate of this model can reach.
 //!
+//! Per family it also prints the verdicts of the settling cases by kind.
+//!
 //! `FALSIFY_DUMP=1` lists the false-safe cases, `FALSIFY_TAIL=1` prints a histogram of the
 //! tail peaks split by local linear stability.
 use std::time::Instant;
@@ -84,13 +86,26 @@ fn main() -> Result<(), rovtune_core::Error> {
         t_cert += t1.elapsed().as_secs_f64();
         let flags: Vec<bool> = verdicts.iter().map(Verdict::is_certified).collect();
         let refuted = cases.iter().zip(&verdicts).filter(|(c, v)| c.outcome == Outcome::Settles && matches!(v, Verdict::Refuted { .. })).count();
+        // why the settling cases are not certified
+        let mut why = std::collections::BTreeMap::<&str, usize>::new();
+        for (_, v) in cases.iter().zip(&verdicts).filter(|(c, _)| c.outcome == Outcome::Settles) {
+            let kind = match v {
+                Verdict::Certified => "certified",
+                Verdict::Refuted { .. } => "refuted",
+                Verdict::NotSettled { .. } => "not settled",
+                Verdict::Unbounded { .. } => "unbounded",
+                Verdict::NoEquilibrium { .. } => "no equilibrium",
+                Verdict::InvalidInput(_) => "invalid input",
+            };
+            *why.entry(kind).or_default() += 1;
+        }
         let settles = cases.iter().filter(|c| c.outcome == Outcome::Settles).count();
         n_refuted += refuted;
         n_settles += settles;
         n_cert += cases.len();
         let mut it = flags.iter();
         let new = Confusion::of(&cases, |_| *it.next().unwrap());
-        println!("\n## {fam} (simulated in {t_sim:.1} s)\nheading-loop certificate:\n{old}\nloop certificate:\n{new}\nsettling cases refuted by the model: {refuted}/{settles}");
+        println!("\n## {fam} (simulated in {t_sim:.1} s)\nheading-loop certificate:\n{old}\nloop certificate:\n{new}\nsettling cases refuted by the model: {refuted}/{settles}\nverdicts of the settling cases: {why:?}");
         if grid > 0 {
             let on_grid = cases.iter().filter(|c| c.outcome == Outcome::Settles && refuted_on_grid(&veh, &c.gains, Controller::Fuzzy, &env_of(c.u0, c.kappa, force), c.u0, c.kappa.abs(), grid)).count();
             n_grid += on_grid;
