@@ -85,10 +85,11 @@ fn main() -> Result<(), rovtune_core::Error> {
         let verdicts: Vec<Verdict> = cases.iter().map(|c| loop_verdict(&veh, &c.gains, Controller::Fuzzy, &env_of(c.u0, c.kappa, force))).collect();
         t_cert += t1.elapsed().as_secs_f64();
         let flags: Vec<bool> = verdicts.iter().map(Verdict::is_certified).collect();
-        let refuted = cases.iter().zip(&verdicts).filter(|(c, v)| c.outcome == Outcome::Settles && matches!(v, Verdict::Refuted { .. })).count();
+        let settling: Vec<(&Case, &Verdict)> = cases.iter().zip(&verdicts).filter(|(c, _)| c.outcome == Outcome::Settles).collect();
+        let refuted = settling.iter().filter(|(_, v)| matches!(v, Verdict::Refuted { .. })).count();
         // why the settling cases are not certified
         let mut why = std::collections::BTreeMap::<&str, usize>::new();
-        for (_, v) in cases.iter().zip(&verdicts).filter(|(c, _)| c.outcome == Outcome::Settles) {
+        for (_, v) in &settling {
             let kind = match v {
                 Verdict::Certified => "certified",
                 Verdict::Refuted { .. } => "refuted",
@@ -99,7 +100,7 @@ fn main() -> Result<(), rovtune_core::Error> {
             };
             *why.entry(kind).or_default() += 1;
         }
-        let settles = cases.iter().filter(|c| c.outcome == Outcome::Settles).count();
+        let settles = settling.len();
         n_refuted += refuted;
         n_settles += settles;
         n_cert += cases.len();
@@ -107,7 +108,7 @@ fn main() -> Result<(), rovtune_core::Error> {
         let new = Confusion::of(&cases, |_| *it.next().unwrap());
         println!("\n## {fam} (simulated in {t_sim:.1} s)\nheading-loop certificate:\n{old}\nloop certificate:\n{new}\nsettling cases refuted by the model: {refuted}/{settles}\nverdicts of the settling cases: {why:?}");
         if grid > 0 {
-            let on_grid = cases.iter().filter(|c| c.outcome == Outcome::Settles && refuted_on_grid(&veh, &c.gains, Controller::Fuzzy, &env_of(c.u0, c.kappa, force), c.u0, c.kappa.abs(), grid)).count();
+            let on_grid = settling.iter().filter(|(c, _)| refuted_on_grid(&veh, &c.gains, Controller::Fuzzy, &env_of(c.u0, c.kappa, force), c.u0, c.kappa.abs(), grid)).count();
             n_grid += on_grid;
             println!("settling cases refuted by the model on a {grid} x {grid} grid of starts: {on_grid}/{settles} (coverage of a sound certificate of this model at most {:.1} %)", 100.0 * (1.0 - on_grid as f64 / settles.max(1) as f64));
         }

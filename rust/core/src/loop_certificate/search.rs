@@ -69,7 +69,7 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
     };
     let sh = shapes(veh, g, controller, m.d0);
     let ch = channels(veh, g, controller, m.d0);
-    let settle_step = (env.settle_time / t - 1e-9).ceil().max(0.0) as usize;
+    let settle_step = settle_step(env);
     let lag = (settle_step / LEVELS).max(1);
     let half = [env.start.lateral, env.start.heading];
     let new_leaf = |mid: [Real; 2], half: [Real; 2]| Leaf { mid, half, reach: Reach::start(&m, ch, mid, half, env.paper_force, t, MAX_GENERATORS) };
@@ -77,7 +77,7 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
     // refutation: a corner or the centre of the start box whose trajectory breaks the bound
     for p in [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]] {
         let point = [p[0] * half[0], p[1] * half[1]];
-        if breaks_bound(&root.reach, point, env, settle_step) {
+        if breaks_bound(&root.reach, point, env) {
             return Verdict::Refuted { u0, kappa, point };
         }
     }
@@ -107,12 +107,18 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
     }
 }
 
+/// The first control step at or after the settling time.
+fn settle_step(env: &Envelope) -> usize {
+    (env.settle_time / env.control_period - 1e-9).ceil().max(0.0) as usize
+}
+
 /// Whether the Lur'e system's trajectory from the start `point` (`(l_n, theta)` offsets from
 /// the start of `reach`) breaks the settling bound in the [`REFUTE_AFTER`] seconds after the
 /// settling step (or blows up).
-fn breaks_bound(reach: &Reach, point: [Real; 2], env: &Envelope, settle_step: usize) -> bool {
-    let end = settle_step + (REFUTE_AFTER / env.control_period).round() as usize;
-    !(reach.point_tail(point, settle_step, end, BLOW_UP) <= env.settle_bound)
+fn breaks_bound(reach: &Reach, point: [Real; 2], env: &Envelope) -> bool {
+    let from = settle_step(env);
+    let end = from + (REFUTE_AFTER / env.control_period).round() as usize;
+    !(reach.point_tail(point, from, end, BLOW_UP) <= env.settle_bound)
 }
 
 /// Whether the certificate's own model breaks the settling bound from some start of an
@@ -125,11 +131,11 @@ pub fn refuted_on_grid(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Control
     let Some(m) = loop_model(veh, g, controller, t, u0, kappa) else {
         return false;
     };
-    let settle_step = (env.settle_time / t - 1e-9).ceil().max(0.0) as usize;
     let half = [env.start.lateral, env.start.heading];
     let root = Reach::start(&m, channels(veh, g, controller, m.d0), [0.0; 2], half, env.paper_force, t, MAX_GENERATORS);
-    let at = |i: usize, h: Real| (-1.0 + 2.0 * i as Real / (n.max(2) - 1) as Real) * h;
-    (0..n.max(2)).any(|i| (0..n.max(2)).any(|j| breaks_bound(&root, [at(i, half[0]), at(j, half[1])], env, settle_step)))
+    let n = n.max(2);
+    let at = |i: usize, h: Real| (-1.0 + 2.0 * i as Real / (n - 1) as Real) * h;
+    (0..n).any(|i| (0..n).any(|j| breaks_bound(&root, [at(i, half[0]), at(j, half[1])], env)))
 }
 
 /// Propagate every leaf to step `k0`, bisecting a leaf (along its wider side relative to the
