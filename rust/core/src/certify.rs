@@ -32,6 +32,7 @@ pub const FREQS: usize = 48;
 
 /// Frequencies checked between two tests for an early end of the grid.
 const FREQ_GROUP: usize = 8;
+const _: () = assert!(FREQS.is_multiple_of(FREQ_GROUP));
 
 type M4<F> = [[F; 4]; 4];
 
@@ -157,13 +158,17 @@ fn hurwitz4<F: Flt>(p: &[F; 5]) -> F::Mask {
     F::and(signs, F::and((a3 * a2).gt(a4 * a1), (a3 * a2 * a1).gt(a4 * a1 * a1 + a3 * a3 * a0)))
 }
 
-/// The squared frequencies `x = w^2` checked, `w` log-spaced in [1e-3, 1e3] rad/s.
-fn freq_grid() -> &'static [Real; FREQS] {
-    static GRID: std::sync::OnceLock<[Real; FREQS]> = std::sync::OnceLock::new();
+/// The squared frequencies `x = w^2` checked, `w` log-spaced in [1e-3, 1e3] rad/s, in
+/// groups of [`FREQ_GROUP`] (fixed sizes, so the check of a group unrolls).
+fn freq_grid() -> &'static [[Real; FREQ_GROUP]; FREQS / FREQ_GROUP] {
+    static GRID: std::sync::OnceLock<[[Real; FREQ_GROUP]; FREQS / FREQ_GROUP]> = std::sync::OnceLock::new();
     GRID.get_or_init(|| {
-        std::array::from_fn(|i| {
-            let w = crate::math::exp((-3.0 + 6.0 * i as Real / (FREQS - 1) as Real) * std::f64::consts::LN_10);
-            w * w
+        std::array::from_fn(|g| {
+            std::array::from_fn(|j| {
+                let i = g * FREQ_GROUP + j;
+                let w = crate::math::exp((-3.0 + 6.0 * i as Real / (FREQS - 1) as Real) * std::f64::consts::LN_10);
+                w * w
+            })
         })
     })
 }
@@ -262,11 +267,11 @@ pub fn certified_plant<F: Flt>(p: &Plant<F>, gains: &[F; NUM_GAINS], controller:
     // the rest is skipped
     let q = re_product(&d2, &d1);
     let undecided = F::and(stable, !linear);
-    for group in freq_grid().chunks(FREQ_GROUP) {
+    for group in freq_grid() {
         if !F::any(F::and(undecided, !failed)) {
             break;
         }
-        for &x in group {
+        for &x in group.iter() {
             let x = F::splat(x);
             failed = F::or(failed, ((((x + q[3]) * x + q[2]) * x + q[1]) * x + q[0]).le(zero));
         }
@@ -321,7 +326,7 @@ mod tests {
             let d2 = [draw(), draw(), draw(), draw(), 1.0];
             let d1 = [draw(), draw(), draw(), draw(), 1.0];
             let q = re_product(&d2, &d1);
-            for &x in freq_grid() {
+            for &x in freq_grid().as_flattened() {
                 let (a2, b2, a1, b1) = (d2[0] - d2[2] * x + x * x, d2[1] - d2[3] * x, d1[0] - d1[2] * x + x * x, d1[1] - d1[3] * x);
                 let direct = a2 * a1 + x * b2 * b1;
                 let horner = (((x + q[3]) * x + q[2]) * x + q[1]) * x + q[0];
@@ -331,6 +336,38 @@ mod tests {
                 assert!((direct - horner).abs() <= 1e-13 * scale, "{d2:?} {d1:?} {x}: {direct} vs {horner}");
             }
         }
+    }
+
+    #[test]
+    fn lanes_of_four_and_of_a_block_give_the_scalar_verdict() {
+        // gains log-uniform over wide ranges (about half certified), random speeds, both
+        // controllers: every lane of a V4 and of a V equals the scalar certificate
+        use crate::simd::{V, V4, W};
+        let v = Vehicle::builtin("remus100").unwrap();
+        let mut draw = draws(0x6a09_e667_f3bc_c908, 8);
+        let (mut yes, mut total) = (0, 0);
+        for controller in [Controller::Fuzzy, Controller::Pid] {
+            for _ in 0..200 {
+                let g: [[Real; NUM_GAINS]; W] = std::array::from_fn(|_| std::array::from_fn(|i| if i == G_LAM { 0.5 + 0.5 * draw() } else { PAPER_GAINS[i] * draw().abs() }));
+                let u: [Real; W] = std::array::from_fn(|_| 1.5 + draw().clamp(-1.4, 1.0));
+                let scalar: [bool; W] = std::array::from_fn(|l| certified_region(&v, u[l], &g[l], controller, SIGMA_MAX));
+                let gv: [V; NUM_GAINS] = std::array::from_fn(|i| V(std::array::from_fn(|l| g[l][i])));
+                let block = certified_plant(&Plant::at(&v, V(u)), &gv, controller, SIGMA_MAX);
+                for q in 0..W / 4 {
+                    let g4: [V4; NUM_GAINS] = std::array::from_fn(|i| V4(std::array::from_fn(|j| g[4 * q + j][i])));
+                    let four = certified_plant(&Plant::at(&v, V4(std::array::from_fn(|j| u[4 * q + j]))), &g4, controller, SIGMA_MAX);
+                    for j in 0..4 {
+                        assert_eq!(four.get(j), scalar[4 * q + j], "{controller:?} {:?} {}", g[4 * q + j], u[4 * q + j]);
+                    }
+                }
+                for l in 0..W {
+                    assert_eq!(block.get(l), scalar[l]);
+                    yes += scalar[l] as usize;
+                    total += 1;
+                }
+            }
+        }
+        assert!(yes > total / 10 && yes < total * 9 / 10, "{yes} of {total} certified");
     }
 
     #[test]

@@ -1,9 +1,11 @@
 //! Lane types for branch-free code that runs identically on one value or on [`W`] lanes.
 //!
-//! [`Flt`] is implemented by `f64` (one lane) and by [`V`] (`W` lanes in an aligned array).
-//! [`V`]'s operations are element-wise loops over fixed-size arrays, always inlined: inside a
-//! function compiled for AVX-512 or AVX2 (see `engine`'s runtime dispatch) the compiler turns
-//! them into vector instructions, elsewhere into SSE2 or scalar code. Every operation is an
+//! [`Flt`] is implemented by `f64` (one lane), by [`V`] (`W` lanes in an aligned array: a
+//! block) and by [`V4`] (4 lanes: for code with many live values, such as the stability
+//! certificate, that would spill a block's 16 lanes out of the registers). Their operations
+//! are element-wise loops over fixed-size arrays, always inlined: inside a function compiled
+//! for AVX-512 or AVX2 (see `engine`'s runtime dispatch) the compiler turns them into vector
+//! instructions, elsewhere into SSE2 or scalar code. Every operation is an
 //! exactly rounded IEEE-754 operation or a bit operation, applied lane by lane, so the result
 //! of a lane never depends on the vector width or on the other lanes.
 
@@ -146,226 +148,234 @@ impl Flt for f64 {
     }
 }
 
-/// `W` lanes of f64.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-#[repr(C, align(64))]
-pub struct V(pub [f64; W]);
-
-/// `W` lane masks (all bits set = true).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-#[repr(C, align(64))]
-pub struct Mk(pub [u64; W]);
-
-impl Mk {
-    /// Lane `l` is set.
-    #[inline(always)]
-    pub fn get(&self, l: usize) -> bool {
-        self.0[l] != 0
-    }
-    /// From booleans.
-    #[inline(always)]
-    pub fn from_bools(b: &[bool; W]) -> Mk {
-        let mut m = [0u64; W];
-        for l in 0..W {
-            m[l] = if b[l] { !0 } else { 0 };
-        }
-        Mk(m)
-    }
-    /// Any lane set.
-    #[inline(always)]
-    pub fn any(self) -> bool {
-        let mut acc = 0u64;
-        for l in 0..W {
-            acc |= self.0[l];
-        }
-        acc != 0
-    }
-}
-
-impl std::ops::Not for Mk {
-    type Output = Mk;
-    /// Lane-wise not.
-    #[inline(always)]
-    fn not(self) -> Mk {
-        let mut m = self.0;
-        for x in m.iter_mut() {
-            *x = !*x;
-        }
-        Mk(m)
-    }
-}
-
 macro_rules! lanewise {
-    ($a:expr, $b:expr, |$x:ident, $y:ident| $e:expr) => {{
+    ($V:ident, $n:expr, $a:expr, $b:expr, |$x:ident, $y:ident| $e:expr) => {{
         let (a, b) = ($a, $b);
-        let mut r = [0.0; W];
-        for l in 0..W {
+        let mut r = [0.0; $n];
+        for l in 0..$n {
             let ($x, $y) = (a.0[l], b.0[l]);
             r[l] = $e;
         }
-        V(r)
+        $V(r)
     }};
 }
 
 macro_rules! cmp {
-    ($a:expr, $b:expr, $op:tt) => {{
+    ($Mk:ident, $n:expr, $a:expr, $b:expr, $op:tt) => {{
         let (a, b) = ($a, $b);
-        let mut r = [0u64; W];
-        for l in 0..W {
+        let mut r = [0u64; $n];
+        for l in 0..$n {
             r[l] = if a.0[l] $op b.0[l] { !0 } else { 0 };
         }
-        Mk(r)
+        $Mk(r)
     }};
 }
 
-impl Add for V {
-    type Output = V;
-    #[inline(always)]
-    fn add(self, o: V) -> V {
-        lanewise!(self, o, |x, y| x + y)
-    }
-}
-impl Sub for V {
-    type Output = V;
-    #[inline(always)]
-    fn sub(self, o: V) -> V {
-        lanewise!(self, o, |x, y| x - y)
-    }
-}
-impl Mul for V {
-    type Output = V;
-    #[inline(always)]
-    fn mul(self, o: V) -> V {
-        lanewise!(self, o, |x, y| x * y)
-    }
-}
-impl Div for V {
-    type Output = V;
-    #[inline(always)]
-    fn div(self, o: V) -> V {
-        lanewise!(self, o, |x, y| x / y)
-    }
-}
-impl Neg for V {
-    type Output = V;
-    #[inline(always)]
-    fn neg(self) -> V {
-        let mut r = self.0;
-        for x in r.iter_mut() {
-            *x = -*x;
+/// A lane type of `$n` f64 lanes (`$V`) and its mask (`$Mk`), with their [`Flt`] operations.
+macro_rules! lanes {
+    ($V:ident, $Mk:ident, $n:expr, $align:literal) => {
+        #[doc = concat!("`", stringify!($n), "` lanes of f64.")]
+        #[derive(Clone, Copy, Debug, Default, PartialEq)]
+        #[repr(C, align($align))]
+        pub struct $V(pub [f64; $n]);
+
+        #[doc = concat!("`", stringify!($n), "` lane masks (all bits set = true).")]
+        #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+        #[repr(C, align($align))]
+        pub struct $Mk(pub [u64; $n]);
+
+        impl $Mk {
+            /// Lane `l` is set.
+            #[inline(always)]
+            pub fn get(&self, l: usize) -> bool {
+                self.0[l] != 0
+            }
+            /// From booleans.
+            #[inline(always)]
+            pub fn from_bools(b: &[bool; $n]) -> $Mk {
+                let mut m = [0u64; $n];
+                for l in 0..$n {
+                    m[l] = if b[l] { !0 } else { 0 };
+                }
+                $Mk(m)
+            }
+            /// Any lane set.
+            #[inline(always)]
+            pub fn any(self) -> bool {
+                let mut acc = 0u64;
+                for l in 0..$n {
+                    acc |= self.0[l];
+                }
+                acc != 0
+            }
         }
-        V(r)
-    }
+
+        impl std::ops::Not for $Mk {
+            type Output = $Mk;
+            /// Lane-wise not.
+            #[inline(always)]
+            fn not(self) -> $Mk {
+                let mut m = self.0;
+                for x in m.iter_mut() {
+                    *x = !*x;
+                }
+                $Mk(m)
+            }
+        }
+
+        impl Add for $V {
+            type Output = $V;
+            #[inline(always)]
+            fn add(self, o: $V) -> $V {
+                lanewise!($V, $n, self, o, |x, y| x + y)
+            }
+        }
+        impl Sub for $V {
+            type Output = $V;
+            #[inline(always)]
+            fn sub(self, o: $V) -> $V {
+                lanewise!($V, $n, self, o, |x, y| x - y)
+            }
+        }
+        impl Mul for $V {
+            type Output = $V;
+            #[inline(always)]
+            fn mul(self, o: $V) -> $V {
+                lanewise!($V, $n, self, o, |x, y| x * y)
+            }
+        }
+        impl Div for $V {
+            type Output = $V;
+            #[inline(always)]
+            fn div(self, o: $V) -> $V {
+                lanewise!($V, $n, self, o, |x, y| x / y)
+            }
+        }
+        impl Neg for $V {
+            type Output = $V;
+            #[inline(always)]
+            fn neg(self) -> $V {
+                let mut r = self.0;
+                for x in r.iter_mut() {
+                    *x = -*x;
+                }
+                $V(r)
+            }
+        }
+
+        impl Flt for $V {
+            type Mask = $Mk;
+            #[inline(always)]
+            fn splat(x: f64) -> $V {
+                $V([x; $n])
+            }
+            #[inline(always)]
+            fn abs(self) -> $V {
+                let mut r = self.0;
+                for x in r.iter_mut() {
+                    *x = f64::from_bits(x.to_bits() & !(1u64 << 63));
+                }
+                $V(r)
+            }
+            #[inline(always)]
+            fn sqrt(self) -> $V {
+                let mut r = self.0;
+                for x in r.iter_mut() {
+                    *x = x.sqrt();
+                }
+                $V(r)
+            }
+            #[inline(always)]
+            fn min(self, o: $V) -> $V {
+                lanewise!($V, $n, self, o, |x, y| if y < x { y } else { x })
+            }
+            #[inline(always)]
+            fn max(self, o: $V) -> $V {
+                lanewise!($V, $n, self, o, |x, y| if y > x { y } else { x })
+            }
+            #[inline(always)]
+            fn lt(self, o: $V) -> $Mk {
+                cmp!($Mk, $n, self, o, <)
+            }
+            #[inline(always)]
+            fn le(self, o: $V) -> $Mk {
+                cmp!($Mk, $n, self, o, <=)
+            }
+            #[inline(always)]
+            fn gt(self, o: $V) -> $Mk {
+                cmp!($Mk, $n, self, o, >)
+            }
+            #[inline(always)]
+            fn ge(self, o: $V) -> $Mk {
+                cmp!($Mk, $n, self, o, >=)
+            }
+            #[inline(always)]
+            fn eq(self, o: $V) -> $Mk {
+                cmp!($Mk, $n, self, o, ==)
+            }
+            #[inline(always)]
+            fn select(m: $Mk, a: $V, b: $V) -> $V {
+                let mut r = [0.0; $n];
+                for l in 0..$n {
+                    r[l] = f64::from_bits((a.0[l].to_bits() & m.0[l]) | (b.0[l].to_bits() & !m.0[l]));
+                }
+                $V(r)
+            }
+            #[inline(always)]
+            fn and(a: $Mk, b: $Mk) -> $Mk {
+                let mut r = a.0;
+                for l in 0..$n {
+                    r[l] &= b.0[l];
+                }
+                $Mk(r)
+            }
+            #[inline(always)]
+            fn or(a: $Mk, b: $Mk) -> $Mk {
+                let mut r = a.0;
+                for l in 0..$n {
+                    r[l] |= b.0[l];
+                }
+                $Mk(r)
+            }
+            #[inline(always)]
+            fn pow2_from_magic(m: $V) -> $V {
+                let mut r = [0.0; $n];
+                for l in 0..$n {
+                    r[l] = f64::from_bits(m.0[l].to_bits().wrapping_add(1023) << 52);
+                }
+                $V(r)
+            }
+            #[inline(always)]
+            fn frexp1(self) -> ($V, $V) {
+                let mut k = [0.0; $n];
+                let mut m = [0.0; $n];
+                for l in 0..$n {
+                    let bits = self.0[l].to_bits();
+                    // exponent as a float without an int conversion: (bits >> 52) as the mantissa of 2^52
+                    let e = f64::from_bits(((bits >> 52) & 0x7ff) | (1075u64 << 52)) - 4_503_599_627_370_496.0;
+                    k[l] = e - 1023.0;
+                    m[l] = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | (1023u64 << 52));
+                }
+                ($V(k), $V(m))
+            }
+            #[inline(always)]
+            fn finite(self) -> $Mk {
+                let mut r = [0u64; $n];
+                for l in 0..$n {
+                    r[l] = if (self.0[l].to_bits() & 0x7ff0_0000_0000_0000) != 0x7ff0_0000_0000_0000 { !0 } else { 0 };
+                }
+                $Mk(r)
+            }
+            #[inline(always)]
+            fn any(m: $Mk) -> bool {
+                m.any()
+            }
+        }
+    };
 }
 
-impl Flt for V {
-    type Mask = Mk;
-    #[inline(always)]
-    fn splat(x: f64) -> V {
-        V([x; W])
-    }
-    #[inline(always)]
-    fn abs(self) -> V {
-        let mut r = self.0;
-        for x in r.iter_mut() {
-            *x = f64::from_bits(x.to_bits() & !(1u64 << 63));
-        }
-        V(r)
-    }
-    #[inline(always)]
-    fn sqrt(self) -> V {
-        let mut r = self.0;
-        for x in r.iter_mut() {
-            *x = x.sqrt();
-        }
-        V(r)
-    }
-    #[inline(always)]
-    fn min(self, o: V) -> V {
-        lanewise!(self, o, |x, y| if y < x { y } else { x })
-    }
-    #[inline(always)]
-    fn max(self, o: V) -> V {
-        lanewise!(self, o, |x, y| if y > x { y } else { x })
-    }
-    #[inline(always)]
-    fn lt(self, o: V) -> Mk {
-        cmp!(self, o, <)
-    }
-    #[inline(always)]
-    fn le(self, o: V) -> Mk {
-        cmp!(self, o, <=)
-    }
-    #[inline(always)]
-    fn gt(self, o: V) -> Mk {
-        cmp!(self, o, >)
-    }
-    #[inline(always)]
-    fn ge(self, o: V) -> Mk {
-        cmp!(self, o, >=)
-    }
-    #[inline(always)]
-    fn eq(self, o: V) -> Mk {
-        cmp!(self, o, ==)
-    }
-    #[inline(always)]
-    fn select(m: Mk, a: V, b: V) -> V {
-        let mut r = [0.0; W];
-        for l in 0..W {
-            r[l] = f64::from_bits((a.0[l].to_bits() & m.0[l]) | (b.0[l].to_bits() & !m.0[l]));
-        }
-        V(r)
-    }
-    #[inline(always)]
-    fn and(a: Mk, b: Mk) -> Mk {
-        let mut r = a.0;
-        for l in 0..W {
-            r[l] &= b.0[l];
-        }
-        Mk(r)
-    }
-    #[inline(always)]
-    fn or(a: Mk, b: Mk) -> Mk {
-        let mut r = a.0;
-        for l in 0..W {
-            r[l] |= b.0[l];
-        }
-        Mk(r)
-    }
-    #[inline(always)]
-    fn pow2_from_magic(m: V) -> V {
-        let mut r = [0.0; W];
-        for l in 0..W {
-            r[l] = f64::from_bits(m.0[l].to_bits().wrapping_add(1023) << 52);
-        }
-        V(r)
-    }
-    #[inline(always)]
-    fn frexp1(self) -> (V, V) {
-        let mut k = [0.0; W];
-        let mut m = [0.0; W];
-        for l in 0..W {
-            let bits = self.0[l].to_bits();
-            // exponent as a float without an int conversion: (bits >> 52) as the mantissa of 2^52
-            let e = f64::from_bits(((bits >> 52) & 0x7ff) | (1075u64 << 52)) - 4_503_599_627_370_496.0;
-            k[l] = e - 1023.0;
-            m[l] = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | (1023u64 << 52));
-        }
-        (V(k), V(m))
-    }
-    #[inline(always)]
-    fn finite(self) -> Mk {
-        let mut r = [0u64; W];
-        for l in 0..W {
-            r[l] = if (self.0[l].to_bits() & 0x7ff0_0000_0000_0000) != 0x7ff0_0000_0000_0000 { !0 } else { 0 };
-        }
-        Mk(r)
-    }
-    #[inline(always)]
-    fn any(m: Mk) -> bool {
-        m.any()
-    }
-}
+lanes!(V, Mk, W, 64);
+lanes!(V4, Mk4, 4, 32);
 
 /// Per-lane xoshiro256++ generators in struct-of-arrays form (state word `j` of lane `l` is
 /// `s[j][l]`), so that all lanes advance in one vector step. The sequence of each lane is the

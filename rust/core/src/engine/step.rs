@@ -6,7 +6,7 @@ use super::observe::{after_speed_step, observe_block, observe_into};
 use super::*;
 use crate::certify;
 use crate::kernel::{Coeffs, Sample};
-use crate::simd::V;
+use crate::simd::{V, V4};
 
 pub(super) struct BlockResult {
     pub(super) obs: [[f32; OBS_DIM]; W],
@@ -95,57 +95,74 @@ dispatch!(
 );
 
 /// Compute the certificates `sides[l]` of each lane's gains (at the commanded speed before
-/// and after the speed step), all lanes of the block at once ([`certify::certified_plant`]
-/// on lanes): one pass at the speed each lane needs first, a second one only for the lanes
-/// that need both.
+/// and after the speed step), four lanes at a time ([`certify::certified_plant`] on
+/// [`V4`]: few enough values to stay in registers; each lane gets exactly the scalar result):
+/// one pass at the speed each lane needs first, a second one only for the lanes that need
+/// both.
 #[inline(always)]
 fn certify_lanes_impl(b: &mut Block, sc: &[EnvRecord], sh: &Shared, sides: &[u8; W]) {
-    if !sides.iter().any(|x| *x != 0) {
-        return;
-    }
-    let gains: [V; NUM_GAINS] = std::array::from_fn(|i| V(std::array::from_fn(|l| sc[l].gains[i])));
-    let c = sh.cfg.controller;
     let stepped: [bool; W] = std::array::from_fn(|l| sc[l].consts.u_cmd_after != sc[l].consts.u_cmd);
     let first_after: [bool; W] = std::array::from_fn(|l| stepped[l] && sides[l] == SIDE_AFTER);
-    let first = certify::certified_plant(&plant_lanes(b, sc, sh, &first_after), &gains, c, certify::SIGMA_MAX);
-    let second = (0..W).any(|l| stepped[l] && sides[l] == SIDES_BOTH);
-    let after = if second { certify::certified_plant(&plant_lanes(b, sc, sh, &[true; W]), &gains, c, certify::SIGMA_MAX) } else { first };
-    let flag = |m: crate::simd::Mk, l: usize| if m.get(l) { 1.0 } else { 0.0 };
+    let second: [bool; W] = std::array::from_fn(|l| stepped[l] && sides[l] == SIDES_BOTH);
+    let first = certify_quarters(b, sc, sh, &std::array::from_fn(|l| sides[l] != 0), &first_after);
+    let after = certify_quarters(b, sc, sh, &second, &[true; W]);
+    let flag = |ok: bool| if ok { 1.0 } else { 0.0 };
     for l in 0..W {
         if sides[l] == 0 {
             continue;
         }
         if !stepped[l] {
-            b.certified[l] = flag(first, l);
+            b.certified[l] = flag(first[l]);
             b.certified_after[l] = b.certified[l];
         } else if first_after[l] {
-            b.certified_after[l] = flag(first, l);
+            b.certified_after[l] = flag(first[l]);
         } else {
-            b.certified[l] = flag(first, l);
+            b.certified[l] = flag(first[l]);
             if sides[l] == SIDES_BOTH {
-                b.certified_after[l] = flag(after, l);
+                b.certified_after[l] = flag(after[l]);
             }
         }
     }
 }
 
-/// The lanes' plants ([`certify::Plant`]) at the commanded speed before the speed step, or
-/// after it for the lanes of `after`.
+/// The certificate of each lane of `need` (false elsewhere), at the commanded speed before the
+/// speed step, or after it for the lanes of `after`: four lanes at a time, skipping the
+/// quarters that need none.
 #[inline(always)]
-fn plant_lanes(b: &Block, sc: &[EnvRecord], sh: &Shared, after: &[bool; W]) -> certify::Plant<V> {
-    let speed = |l: usize| if after[l] { sc[l].consts.u_cmd_after } else { sc[l].consts.u_cmd };
-    if b.vehicle.iter().all(|v| *v == b.vehicle[0]) {
-        let u = V(std::array::from_fn(speed));
-        return certify::Plant::at(&sh.vehicles[b.vehicle[0] as usize], u);
+fn certify_quarters(b: &Block, sc: &[EnvRecord], sh: &Shared, need: &[bool; W], after: &[bool; W]) -> [bool; W] {
+    let mut ok = [false; W];
+    for q in 0..W / 4 {
+        let l0 = 4 * q;
+        if !need[l0..l0 + 4].iter().any(|x| *x) {
+            continue;
+        }
+        let gains: [V4; NUM_GAINS] = std::array::from_fn(|i| V4(std::array::from_fn(|j| sc[l0 + j].gains[i])));
+        let m = certify::certified_plant(&plant_quarter(b, sc, sh, l0, after), &gains, sh.cfg.controller, certify::SIGMA_MAX);
+        for j in 0..4 {
+            ok[l0 + j] = need[l0 + j] && m.get(j);
+        }
     }
-    let mut p = certify::Plant::<V>::default();
-    for l in 0..W {
-        let one = certify::Plant::at(&sh.vehicles[b.vehicle[l] as usize], speed(l));
-        for i in 0..2 {
-            for j in 0..2 {
-                p.a2[i][j].0[l] = one.a2[i][j];
+    ok
+}
+
+/// The plants ([`certify::Plant`]) of lanes `l0..l0 + 4` at the commanded speed before the
+/// speed step, or after it for the lanes of `after`.
+#[inline(always)]
+fn plant_quarter(b: &Block, sc: &[EnvRecord], sh: &Shared, l0: usize, after: &[bool; W]) -> certify::Plant<V4> {
+    let speed = |l: usize| if after[l] { sc[l].consts.u_cmd_after } else { sc[l].consts.u_cmd };
+    let veh = &b.vehicle[l0..l0 + 4];
+    if veh.iter().all(|v| *v == veh[0]) {
+        let u = V4(std::array::from_fn(|j| speed(l0 + j)));
+        return certify::Plant::at(&sh.vehicles[veh[0] as usize], u);
+    }
+    let mut p = certify::Plant::<V4>::default();
+    for j in 0..4 {
+        let one = certify::Plant::at(&sh.vehicles[veh[j] as usize], speed(l0 + j));
+        for r in 0..2 {
+            for c in 0..2 {
+                p.a2[r][c].0[j] = one.a2[r][c];
             }
-            p.b2[i].0[l] = one.b2[i];
+            p.b2[r].0[j] = one.b2[r];
         }
     }
     p
