@@ -252,7 +252,7 @@ impl Engine {
                     let i = base + l;
                     if i < sh.n && !b.done[l] {
                         // to the end of the episode: both speeds may come
-                        need[l] = set_gains(b, l, &mut sc[l], &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], SIDES_BOTH);
+                        need[l] = set_gains(&mut sc[l], &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], SIDES_BOTH);
                         running[l] = true;
                     }
                 }

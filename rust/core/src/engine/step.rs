@@ -61,30 +61,28 @@ pub(super) fn sides_for(b: &Block, l: usize, sc: &EnvRecord, t: Real, periods: u
     now | end
 }
 
-/// Set lane `l`'s gains (episode `sc`) for a stretch that reads the certificates `sides`
+/// Set the gains of a lane (episode `sc`) for a stretch that reads the certificates `sides`
 /// ([`sides_for`]). Returns the certificates that must be computed ([`certify_lanes`]): those
-/// of `sides` not already computed for the same gains, speeds and vehicle.
+/// of `sides` not already computed for the same gains in this episode.
 ///
-/// [`EnvRecord::cert_key`] holds a hash of those inputs with its two low bits replaced by the
-/// certificates computed for them (0 for none yet). When both speeds are equal one
-/// computation gives both.
-pub(super) fn set_gains(b: &Block, l: usize, sc: &mut EnvRecord, g: &[Real], sides: u8) -> u8 {
-    let mut gv = [0.0; NUM_GAINS];
-    gv.copy_from_slice(&g[..NUM_GAINS]);
-    sc.gains = gv;
-    let (u_cmd, u_after) = (sc.consts.u_cmd, sc.consts.u_cmd_after);
-    // FNV-1a over the bits of everything the certificate depends on
-    let mut key: u64 = 0xcbf2_9ce4_8422_2325;
-    for x in gv.iter().chain([u_cmd, u_after, b.vehicle[l] as Real].iter()) {
-        key = (key ^ x.to_bits()).wrapping_mul(0x0000_0100_0000_01b3);
+/// The two low bits of [`EnvRecord::cert_key`] say which certificates (before, after the speed
+/// step) were computed for the gains in [`EnvRecord::gains`]; a new episode (new speeds and
+/// vehicle) clears them ([`reset_one`]), and so do gains that differ in any bit. When both
+/// speeds are equal one computation gives both.
+pub(super) fn set_gains(sc: &mut EnvRecord, g: &[Real], sides: u8) -> u8 {
+    // element by element: the gains were just written as scalars, and a vector load of them
+    // would stall on store forwarding
+    let mut same = true;
+    for i in 0..NUM_GAINS {
+        same &= sc.gains[i].to_bits() == g[i].to_bits();
+        sc.gains[i] = g[i];
     }
-    let key = key & !(SIDES_BOTH as u64);
-    let done = if sc.cert_key & !(SIDES_BOTH as u64) == key { (sc.cert_key & SIDES_BOTH as u64) as u8 } else { 0 };
+    let done = if same { (sc.cert_key & SIDES_BOTH as u64) as u8 } else { 0 };
     let mut missing = sides & !done;
-    if missing != 0 && u_cmd == u_after {
+    if missing != 0 && sc.consts.u_cmd == sc.consts.u_cmd_after {
         missing = SIDES_BOTH;
     }
-    sc.cert_key = key | (done | missing) as u64;
+    sc.cert_key = (done | missing) as u64;
     missing
 }
 
@@ -200,8 +198,9 @@ pub(super) fn reset_one(b: &mut Block, l: usize, sc: &mut EnvRecord, sh: &Shared
     kernel::reset_lane(b, l, sc, sh.suite, sh.suite_vehicle, rng);
     sc.seed = seed;
     sc.episode = episode;
+    sc.cert_key = 0;
     let sides = sides_for(b, l, sc, sh.ctx.t, 0);
-    set_gains(b, l, sc, &PAPER_GAINS, sides)
+    set_gains(sc, &PAPER_GAINS, sides)
 }
 
 dispatch!(
@@ -309,7 +308,7 @@ fn start_decision(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, base: usize,
             }
         }
         let sides = sides_for(b, l, &sc[l], sh.ctx.t, sh.cfg.decision_periods);
-        need[l] = set_gains(b, l, &mut sc[l], &g, sides);
+        need[l] = set_gains(&mut sc[l], &g, sides);
         b.i_ct[l] = 0.0;
         b.i_e2[l] = 0.0;
         b.i_d2[l] = 0.0;

@@ -3,6 +3,7 @@
 
 use super::*;
 use crate::kernel::{END_CORRIDOR, END_NON_FINITE};
+use super::observe::{after_speed_step, certified_now};
 
 /// An engine of `n` envs reset with `seeds`, and its output buffers.
 struct Run(Engine, Vec<f32>, Vec<f32>, Vec<bool>, Vec<bool>, Vec<f32>);
@@ -70,4 +71,43 @@ fn an_exploding_state_ends_as_non_finite_not_as_a_corridor_exit() {
     assert_ne!(reasons[0], END_NON_FINITE);
     let m = r.0.last_metrics();
     assert!(m[1].iter().all(|x| !x.is_infinite()));
+}
+
+#[test]
+fn the_certificate_in_force_is_the_one_of_the_gains_speed_and_vehicle() {
+    // the decision step certifies only gains that changed; a new episode (here of a vehicle
+    // with the rudder reversed, for which the paper gains fail) certifies its gains again,
+    // even when they are the same as before
+    let suite = Suite::builtin("train").unwrap();
+    let mut flipped = suite.clone();
+    flipped.vehicle.rudder_sign = -flipped.vehicle.rudder_sign;
+    assert!(!crate::certify::certified(&flipped.vehicle, 1.5, &PAPER_GAINS, Controller::Fuzzy));
+    let cfg = EngineConfig { threads: Some(1), autoreset: Autoreset::SameStep, decision_periods: 50, ..Default::default() };
+    let n = 20;
+    let seeds: Vec<u64> = (0..n as u64).collect();
+    let mut r = Run::new(suite, n, cfg, &seeds);
+    r.0.set_suite(flipped).unwrap();
+    let low_ki = paper(n);
+    let mut high_ki = paper(n);
+    for g in high_ki.chunks_mut(NUM_GAINS) {
+        g[G_KI] *= 30.0;
+    }
+    let (mut flipped_lanes, mut verdicts) = (0, [0usize; 2]);
+    for k in 0..160 {
+        // the paper gains until the first episodes (of the original vehicle) have ended, then
+        // the same gains for several decisions, others, and back
+        r.step(if k >= 80 && (k / 7) % 3 == 2 { &high_ki } else { &low_ki });
+        let t = r.0.ctx.t;
+        let vehicles = r.0.vehicles.clone();
+        let expected = r.0.visit(|_, b, l, sc| {
+            let u = if after_speed_step(b, l, sc, t) { sc.consts.u_cmd_after } else { sc.consts.u_cmd };
+            (crate::certify::certified(&vehicles[b.vehicle[l] as usize], u, &sc.gains, Controller::Fuzzy), certified_now(b, l, sc, t), b.vehicle[l])
+        });
+        for (i, (want, got, veh)) in expected.into_iter().enumerate() {
+            assert_eq!(got, if want { 1.0 } else { 0.0 }, "decision {k}, env {i}");
+            verdicts[want as usize] += 1;
+            flipped_lanes += (veh != 0) as usize;
+        }
+    }
+    assert!(flipped_lanes > 0 && verdicts[0] > 0 && verdicts[1] > 0, "{flipped_lanes} {verdicts:?}");
 }

@@ -32,7 +32,7 @@ impl Engine {
         let (sh, _, blocks, scen) = self.parts();
         let b = &mut blocks[bi];
         let mut need = [0u8; W];
-        need[l] = set_gains(b, l, &mut scen[bi * W + l], gains, SIDES_BOTH);
+        need[l] = set_gains(&mut scen[bi * W + l], gains, SIDES_BOTH);
         let sc = &scen[bi * W..bi * W + W];
         certify_lanes(b, sc, &sh, &need);
         let c = Coeffs::gather(sh.vehicles, b, sc);

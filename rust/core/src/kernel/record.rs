@@ -85,9 +85,9 @@ pub struct EnvRecord {
     /// The gains in use (set between decision steps, read once per block call; see
     /// [`crate::control::PAPER_GAINS`] for the order).
     pub gains: [Real; NUM_GAINS],
-    /// Hash of the gains, speeds and vehicle the certificates were computed for, its two low
-    /// bits replaced by which of them (before, after the speed step) were computed: unchanged
-    /// inputs are not certified again (0 for none yet).
+    /// Which certificates (bit 0: before, bit 1: after the speed step) were computed for
+    /// [`EnvRecord::gains`] in this episode, so unchanged gains are not certified again (0 for
+    /// none yet; higher bits are ignored).
     pub cert_key: u64,
 }
 
