@@ -11,7 +11,7 @@
 //! an episode leaves the corridor and idles for the rest of its decision; printed, 1.0000 of
 //! it on `train` at N = 4096), and criterion's element count is that. Also prints the bytes of state per environment.
 //!
-//! Before the criterion groups, `step_over_batch` times, in 3 alternating rounds of one run,
+//! Before the criterion groups, `step_over_batch` times, in 7 alternating rounds of one run,
 //! batch evaluation (`reset` + `run_gains`) and the one-call step the vector environment makes
 //! (`step_episodes_polled`: random actions, 10-period decisions, next-step autoreset, the
 //! per-episode outputs written in the same call) on `train`, N = 4096, 2 threads, and prints
@@ -67,7 +67,7 @@ fn step_over_batch(quick: bool) {
     let (mut ep_seed, mut ep_index) = (vec![0u64; n], vec![0u64; n]);
     let calls = if quick { 20 } else { 200 };
     let (mut rb, mut rs, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
-    for round in 0..3 {
+    for round in 0..7 {
         let b = rate(|| {
             let s0 = batch.control_steps();
             batch.reset(Some(&seeds), None, &mut obs).unwrap();
