@@ -299,10 +299,14 @@ def bench_step_gains(rovtune, suite, n, threads, n_calls):
 def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
     """Batch evaluation (``engine.batch``: reset and ``run_gains`` with the paper gains to the end
     of every episode), ``engine.step`` and the ``VectorEnv``'s ``step`` (the same random actions),
-    timed in alternating rounds (one batch pass, then a tenth of ``n_calls`` of each step) until
-    both steps did ``n_calls`` and ``min_time`` s passed. Interleaving keeps the ratios of the
-    three honest when the machine's speed drifts between measurements (it does on shared 2-core
-    VMs: separate runs of a fraction of a second each gave ratios from 0.7 to 1.5)."""
+    timed in alternating rounds until both steps did ``n_calls`` and ``min_time`` s passed. A round
+    is one batch pass, then of each step as many calls as take about as long as the pass (from
+    the warm-up's timing; at least a tenth of ``n_calls``), so the few calls after a pass, which
+    find the caches full of the batch engine's data, do not dominate the step's figure (with 3
+    calls a round at N = 4096 they pulled ``engine.step`` from about 0.75 to 0.61 of batch
+    evaluation). Interleaving keeps the ratios of the three honest when the machine's speed
+    drifts between measurements (it does on shared 2-core VMs: separate runs of a fraction of a
+    second each gave ratios from 0.7 to 1.5)."""
     eng = rovtune.Engine(suite, n, threads=threads)
     bat = rovtune.Engine(suite, n, threads=threads, autoreset="disabled")
     envs = gymnasium.make_vec(ENV_ID, num_envs=n, suite=suite, threads=threads)
@@ -311,6 +315,10 @@ def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
         seeds = np.arange(n, dtype=np.uint64)
         bat.reset(seeds=seeds)
         bat.run_gains(gains)  # warm-up (thread pool, caches)
+        tb = time.perf_counter()
+        bat.reset(seeds=seeds)
+        bat.run_gains(gains)
+        t_pass = time.perf_counter() - tb
         t_bat, s_bat0, passes = 0.0, bat.control_steps, 0
         eng.reset(seeds=np.arange(n, dtype=np.uint64))
         envs.reset(seed=0)
@@ -318,7 +326,10 @@ def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
         pool = [rng.uniform(-1.0, 1.0, (n, eng.act_dim)).astype(np.float32) for _ in range(8)]
         eng.step(pool[0])  # warm-up
         envs.step(pool[0])
-        chunk = max(1, n_calls // 10)
+        ts = time.perf_counter()
+        eng.step(pool[1])
+        t_call = time.perf_counter() - ts
+        chunk = max(1, n_calls // 10, round(t_pass / max(t_call, 1e-9)))
         inner = getattr(envs, "engine", None)
         dp_v = getattr(inner, "decision_periods", eng.decision_periods)
 
