@@ -127,7 +127,9 @@ fn transfer_yaw<F: Flt>(a: &M4<F>, b: &[F; 4], c: &[F; 4]) -> Option<([F; 5], [F
         let r2 = m[1];
         let r3 = [-m[2][0], -m[2][1], -m[2][2], -m[2][3]];
         let tr = ((r0[0] + r1[1]) + r2[2]) + r3[3];
-        let ck = -tr / F::splat(k as Real);
+        // dividing by 1, 2 or 4 is exact as a product with the reciprocal (the same rounded
+        // value), which skips the division's latency in this chain; 3 is divided
+        let ck = if k == 3 { -tr / F::splat(3.0) } else { -tr * F::splat(1.0 / k as Real) };
         d[4 - k] = ck;
         m = [r0, r1, r2, r3];
         for (i, row) in m.iter_mut().enumerate() {
