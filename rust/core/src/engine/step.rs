@@ -70,8 +70,7 @@ pub(super) fn sides_for(b: &Block, l: usize, sc: &EnvRecord, t: Real, periods: u
 /// vehicle) clears them ([`reset_one`]), and so do gains that differ in any bit. When both
 /// speeds are equal one computation gives both.
 pub(super) fn set_gains(sc: &mut EnvRecord, g: &[Real], sides: u8) -> u8 {
-    // element by element: the gains were just written as scalars, and a vector load of them
-    // would stall on store forwarding
+    // the stored gains' bits against the new ones, before they are overwritten
     let mut same = true;
     for i in 0..NUM_GAINS {
         same &= sc.gains[i].to_bits() == g[i].to_bits();
