@@ -98,6 +98,9 @@ dispatch!(
 /// both.
 #[inline(always)]
 fn certify_lanes_impl(b: &mut Block, sc: &[EnvRecord], sh: &Shared, sides: &[u8; W]) {
+    if !sides.iter().any(|x| *x != 0) {
+        return;
+    }
     let stepped: [bool; W] = std::array::from_fn(|l| sc[l].consts.u_cmd_after != sc[l].consts.u_cmd);
     let first_after: [bool; W] = std::array::from_fn(|l| stepped[l] && sides[l] == SIDE_AFTER);
     let second: [bool; W] = std::array::from_fn(|l| stepped[l] && sides[l] == SIDES_BOTH);
