@@ -303,8 +303,8 @@ def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
     is one batch pass, then of each step as many calls as take about as long as the pass (from
     the warm-up's timing; at least a tenth of ``n_calls``), so the few calls after a pass, which
     find the caches full of the batch engine's data, do not dominate the step's figure (with 3
-    calls a round at N = 4096 they pulled ``engine.step`` from about 0.75 to 0.61 of batch
-    evaluation). Interleaving keeps the ratios of the three honest when the machine's speed
+    calls a round at N = 4096 they pulled ``engine.step`` from 0.70-0.76 to 0.61-0.62 of batch
+    evaluation on a 2-core AMD EPYC VM). Interleaving keeps the ratios of the three honest when the machine's speed
     drifts between measurements (it does on shared 2-core VMs: separate runs of a fraction of a
     second each gave ratios from 0.7 to 1.5)."""
     eng = rovtune.Engine(suite, n, threads=threads)
