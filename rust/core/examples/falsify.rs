@@ -14,7 +14,8 @@
 //! bound of that count, the grid a tighter one, and one minus its share of the settling cases
 //! bounds the coverage any sound certificate of this model can reach.
 //!
-//! Per family it also prints the verdicts of the settling cases by kind.
+//! Per family it also prints the verdicts of the settling cases by kind, split by whether the
+//! loop linearised at the path (every channel at its slope at 0) is Schur.
 //!
 //! `FALSIFY_DUMP=1` lists the false-safe cases, `FALSIFY_TAIL=1` prints a histogram of the
 //! tail peaks split by local linear stability.
@@ -87,9 +88,9 @@ fn main() -> Result<(), rovtune_core::Error> {
         let flags: Vec<bool> = verdicts.iter().map(Verdict::is_certified).collect();
         let settling: Vec<(&Case, &Verdict)> = cases.iter().zip(&verdicts).filter(|(c, _)| c.outcome == Outcome::Settles).collect();
         let refuted = settling.iter().filter(|(_, v)| matches!(v, Verdict::Refuted { .. })).count();
-        // why the settling cases are not certified
-        let mut why = std::collections::BTreeMap::<&str, usize>::new();
-        for (_, v) in &settling {
+        // why the settling cases are not certified, split by local linear stability
+        let mut why = std::collections::BTreeMap::<String, usize>::new();
+        for (c, v) in &settling {
             let kind = match v {
                 Verdict::Certified => "certified",
                 Verdict::Refuted { .. } => "refuted",
@@ -98,7 +99,8 @@ fn main() -> Result<(), rovtune_core::Error> {
                 Verdict::NoEquilibrium { .. } => "no equilibrium",
                 Verdict::InvalidInput(_) => "invalid input",
             };
-            *why.entry(kind).or_default() += 1;
+            let local = if locally_stable(&veh, c) { "locally stable" } else { "locally unstable" };
+            *why.entry(format!("{kind} ({local})")).or_default() += 1;
         }
         let settles = settling.len();
         n_refuted += refuted;

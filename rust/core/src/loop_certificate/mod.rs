@@ -23,6 +23,7 @@
 pub mod peak;
 pub mod plant;
 pub mod reach;
+pub mod recurrence;
 pub mod relax;
 pub mod search;
 pub mod sector;

@@ -166,11 +166,9 @@ impl Reach {
 
 
 impl Reach {
-    /// The reachability of the same system from the box `|x - centre| <= radius` at step `k`,
-    /// with the disturbance as any sequence within the paper's amplitudes.
-    pub fn restart(&self, centre: State, radius: State, k: usize) -> Reach {
-        let mut set = Zonotope::new(centre, Vec::new());
-        set.boxed = radius;
+    /// The reachability of the same system from the set `set` at step `k`, with the
+    /// disturbance as any sequence within the paper's amplitudes.
+    pub fn restart(&self, set: Zonotope, k: usize) -> Reach {
         Reach { force_as_set: true, k, set, inputs: [[0.0; 2]; NW], ..self.clone() }
     }
 

@@ -5,7 +5,11 @@
 //!
 //! For `amp tanh(k y)` the slope is the smaller of the derivatives at the two ends: the
 //! derivative is unimodal with its maximum at 0, so it is at least that slope on the whole
-//! interval, `phi(y) - slope y` is nondecreasing and its range is spanned by the two ends. For
+//! interval, `phi(y) - slope y` is nondecreasing and its range is spanned by the two ends. On
+//! an interval across 0 the chord's slope is also tried (the extremes of `phi(y) - slope y`
+//! are then at the ends or where the derivative equals the slope) and the relaxation with the
+//! smaller error is kept: across a steep sigmoid's bend the end derivatives are nearly 0 and
+//! would drop the channel's feedback, the chord keeps part of it. For
 //! the saturation the slope is the chord's and `phi(y) - slope y` is piecewise linear, so its
 //! range is spanned by the ends and the breakpoints inside. Linear channels are exact. Every
 //! error carries an outward margin for the rounding of `tanh` and of the products.
@@ -70,11 +74,16 @@ impl Channel {
     pub fn relax(&self, l: Real, u: Real) -> Relaxation {
         match *self {
             Channel::Tanh { amp, k } => {
-                let d = |y: Real| amp * k / (k * y).cosh().powi(2);
-                let slope = d(l).min(d(u));
-                let (fl, fu) = (self.eval(l), self.eval(u));
-                let scale = fl.abs() + fu.abs() + slope * (l.abs() + u.abs());
-                from_range(slope, fl - slope * l, fu - slope * u, scale)
+                let deepz = tanh_min_slope(amp, k, l, u);
+                if !(l < 0.0 && u > 0.0) {
+                    return deepz;
+                }
+                let chord = tanh_chord(amp, k, l, u);
+                if chord.err < deepz.err {
+                    chord
+                } else {
+                    deepz
+                }
             }
             Channel::Clamp { lo, hi } => {
                 if u <= lo || l >= hi {
@@ -95,6 +104,36 @@ impl Channel {
             Channel::Linear { slope } => Relaxation { slope, offset: 0.0, err: 0.0 },
         }
     }
+}
+
+/// `amp tanh(k y)` on `[l, u]` with the smaller of the end derivatives as the slope (DeepZ).
+fn tanh_min_slope(amp: Real, k: Real, l: Real, u: Real) -> Relaxation {
+    let d = |y: Real| amp * k / (k * y).cosh().powi(2);
+    let slope = d(l).min(d(u));
+    let (fl, fu) = (amp * (k * l).tanh(), amp * (k * u).tanh());
+    let scale = fl.abs() + fu.abs() + slope * (l.abs() + u.abs());
+    from_range(slope, fl - slope * l, fu - slope * u, scale)
+}
+
+/// `amp tanh(k y)` on `[l, u]` (`l < u`) with the chord's slope: `phi(y) - slope y` is equal
+/// at the ends and has its extremes at the ends or at `+-y*`, `cosh(k y*)^2 = amp k / slope`
+/// (the derivative is unimodal, so it crosses the slope there only).
+fn tanh_chord(amp: Real, k: Real, l: Real, u: Real) -> Relaxation {
+    let f = |y: Real| amp * (k * y).tanh();
+    let (fl, fu) = (f(l), f(u));
+    let slope = (fu - fl) / (u - l);
+    let mut range = ((fl - slope * l).min(fu - slope * u), (fl - slope * l).max(fu - slope * u));
+    if slope > 0.0 && slope < amp * k {
+        let ys = (amp * k / slope).sqrt().acosh() / k;
+        for y in [-ys, ys] {
+            if l < y && y < u {
+                let v = f(y) - slope * y;
+                range = (range.0.min(v), range.1.max(v));
+            }
+        }
+    }
+    let scale = fl.abs() + fu.abs() + slope * (l.abs() + u.abs()) + amp;
+    from_range(slope, range.0, range.1, scale)
 }
 
 #[cfg(test)]
@@ -118,9 +157,13 @@ mod tests {
     #[test]
     fn relaxations_bound_the_channels() {
         let t = Channel::Tanh { amp: 0.7, k: 14.3 };
-        for (l, u) in [(-1.0, 1.0), (-0.01, 0.02), (0.05, 0.3), (-2.0, -0.5), (-0.3, 0.9), (0.2, 0.2)] {
+        for (l, u) in [(-1.0, 1.0), (-0.01, 0.02), (0.05, 0.3), (-2.0, -0.5), (-0.3, 0.9), (0.2, 0.2), (-0.002, 0.5), (-1e-6, 1e-6)] {
             check(t, l, u);
         }
+        // across the bend of a steep sigmoid the chord keeps part of the slope
+        let r = t.relax(-1.0, 1.0);
+        assert!(r.slope > 0.5 && r.err < t.eval(1.0), "{r:?}");
+        assert!(r.err < tanh_min_slope(0.7, 14.3, -1.0, 1.0).err);
         let s = Channel::Clamp { lo: -0.3, hi: 0.5 };
         for (l, u) in [(-1.0, 1.0), (-0.1, 0.2), (-2.0, -0.5), (0.6, 0.9), (-0.5, 0.1), (0.1, 0.8), (-0.4, 0.6)] {
             check(s, l, u);

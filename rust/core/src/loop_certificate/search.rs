@@ -8,6 +8,8 @@
 
 use super::plant::{loop_model, LoopModel, NW, NX, X_LN};
 use super::reach::Reach;
+use super::recurrence::recurrence;
+use super::zonotope::Zonotope;
 use super::relax::Channel;
 use super::sector::Shape;
 use super::terminal::{terminal, Outcome, Start};
@@ -91,7 +93,7 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
     let mut leaves = vec![root];
     for end in CHECKPOINTS {
         let k0 = (end / t).round().max(1.0) as usize;
-        if !advance_leaves(&mut leaves, k0, settle_step, env.settle_bound, &new_leaf) {
+        if !advance_leaves(&mut leaves, half, k0, settle_step, env.settle_bound, &new_leaf) {
             break;
         }
         match checkpoint(&m, &sh, env, &leaves, settle_step, lag) {
@@ -139,8 +141,8 @@ pub fn refuted_on_grid(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Control
 }
 
 /// Propagate every leaf to step `k0`, bisecting a leaf (along its wider side relative to the
-/// start box) whose set fails [`advance`]; `false` beyond [`MAX_LEAVES`].
-fn advance_leaves(leaves: &mut Vec<Leaf>, k0: usize, settle_step: usize, bound: Real, new_leaf: &impl Fn([Real; 2], [Real; 2]) -> Leaf) -> bool {
+/// start box `root`) whose set fails [`advance`]; `false` beyond [`MAX_LEAVES`].
+fn advance_leaves(leaves: &mut Vec<Leaf>, root: [Real; 2], k0: usize, settle_step: usize, bound: Real, new_leaf: &impl Fn([Real; 2], [Real; 2]) -> Leaf) -> bool {
     let mut i = 0;
     while i < leaves.len() {
         if advance(&mut leaves[i].reach, k0, settle_step, bound) {
@@ -150,17 +152,24 @@ fn advance_leaves(leaves: &mut Vec<Leaf>, k0: usize, settle_step: usize, bound: 
         if leaves.len() >= MAX_LEAVES {
             return false;
         }
-        let (mid, half) = (leaves[i].mid, leaves[i].half);
-        let side = usize::from(half[1] * leaves[0].half[0].max(1e-300) > half[0] * leaves[0].half[1]);
-        let mut h = half;
-        h[side] *= 0.5;
-        let (mut lo, mut hi) = (mid, mid);
-        lo[side] -= h[side];
-        hi[side] += h[side];
+        let ([lo, hi], h) = bisect(leaves[i].mid, leaves[i].half, root);
         leaves[i] = new_leaf(lo, h);
         leaves.push(new_leaf(hi, h));
     }
     true
+}
+
+/// The two halves `([mid_lo, mid_hi], half)` of the sub-box `mid +- half`, cut across its
+/// wider side relative to the start box `root` (lateral on a tie).
+fn bisect(mid: [Real; 2], half: [Real; 2], root: [Real; 2]) -> ([[Real; 2]; 2], [Real; 2]) {
+    let rel = |s: usize| if root[s] > 0.0 { half[s] / root[s] } else { 0.0 };
+    let side = usize::from(rel(1) > rel(0));
+    let mut h = half;
+    h[side] *= 0.5;
+    let (mut lo, mut hi) = (mid, mid);
+    lo[side] -= h[side];
+    hi[side] += h[side];
+    ([lo, hi], h)
 }
 
 /// Propagate `reach` to step `k0`; `false` if the set grows beyond [`SPLIT_WIDTH`], becomes
@@ -176,38 +185,6 @@ fn advance(reach: &mut Reach, k0: usize, settle_step: usize, bound: Real) -> boo
         }
     }
     true
-}
-
-/// Inflation of the reached hull for the recurrence test.
-const INFLATE: Real = 1.25;
-/// Longest return time of the recurrence test (steps).
-const MAX_RETURN: usize = 600;
-
-/// The recurrence test from the box `[lo, hi]` (inflated by [`INFLATE`]): reachability from
-/// the box with the disturbance as any sequence within its amplitudes (a time-invariant
-/// system); if the set reached after `j >= 1` steps lies in the box, every trajectory from
-/// the box returns to it after `j` steps, so the sets reached at steps `0..j` bound it for all
-/// time: the largest `|l_n|` over them.
-fn recurrence(reach: &Reach, lo: &[Real; NX], hi: &[Real; NX]) -> Option<Real> {
-    let centre: [Real; NX] = std::array::from_fn(|j| 0.5 * (lo[j] + hi[j]));
-    let radius: [Real; NX] = std::array::from_fn(|j| (0.5 * (hi[j] - lo[j]) * INFLATE).max(1e-9));
-    let mut r = reach.restart(centre, radius, reach.k);
-    let mut peak = centre[X_LN].abs() + radius[X_LN];
-    for _ in 0..MAX_RETURN {
-        if !r.step() {
-            return None;
-        }
-        let rr = r.set.radius();
-        let c = r.set.centre;
-        if (0..NX).all(|j| c[j] - rr[j] >= centre[j] - radius[j] && c[j] + rr[j] <= centre[j] + radius[j]) {
-            return Some(peak * (1.0 + 1e-12));
-        }
-        peak = peak.max(c[X_LN].abs() + rr[X_LN]);
-        if !(peak < BLOW_UP) {
-            return None;
-        }
-    }
-    None
 }
 
 /// The small-gain test from the interval hull of the sets the leaves reached at step `k0`.
@@ -226,9 +203,35 @@ fn checkpoint(m: &LoopModel, sh: &[Shape; NW], env: &Envelope, leaves: &[Leaf], 
         }
     }
     let start = Start::Reached { k0, centre: std::array::from_fn(|j| 0.5 * (lo[j] + hi[j])), radius: std::array::from_fn(|j| (0.5 * (hi[j] - lo[j])) * (1.0 + 1e-14)), inputs };
-    if let Some(z) = recurrence(&leaves[0].reach, &lo, &hi) {
+    let reached: Vec<&Zonotope> = leaves.iter().map(|l| &l.reach.set).collect();
+    if let Some(z) = recurrence(&leaves[0].reach, &reached) {
         return Outcome::Settles(z);
     }
     let levels = settle_step.saturating_sub(k0) / lag;
     terminal(m, sh, env, &start, lag, levels, env.settle_bound)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::bisect;
+
+    #[test]
+    fn bisection_alternates_the_sides_relative_to_the_start_box() {
+        // The start box's own halves, not a sub-box's, decide the wider side: a sub-box of
+        // [0.1, 0.02] under the root [0.2, 0.02] is cut across its heading (relatively wider).
+        let root = [0.2, 0.02];
+        let ([lo, hi], h) = bisect([0.0, 0.0], root, root);
+        assert_eq!((lo, hi, h), ([-0.1, 0.0], [0.1, 0.0], [0.1, 0.02]));
+        let ([lo, hi], h) = bisect(lo, h, root);
+        assert_eq!((lo, hi, h), ([-0.1, -0.01], [-0.1, 0.01], [0.1, 0.01]));
+        // repeated cuts shrink both sides alike
+        let (mut mid, mut half) = ([0.0; 2], root);
+        for _ in 0..10 {
+            ([mid, _], half) = bisect(mid, half, root);
+        }
+        assert_eq!(half, [0.2 / 32.0, 0.02 / 32.0]);
+        assert!(mid[0] < 0.0 && mid[1] < 0.0);
+        // a degenerate side is never cut
+        assert_eq!(bisect([0.0; 2], [0.1, 0.0], [0.1, 0.0]).1, [0.05, 0.0]);
+    }
 }

@@ -153,14 +153,43 @@ fn grid_refutation_agrees_with_the_verdicts() {
 
 #[test]
 fn the_paper_settings() {
-    // documented in docs/stability.md ("The paper's settings")
+    // documented in docs/stability.md ("The paper's settings"): per speed, certified on the
+    // line without force, on the line with the paper's force, on the circle of radius 24 m
+    // with the force
     let v = remus();
-    for u in [1.0, 1.5, 2.0] {
-        for (kappa, force) in [(0.0, 0.0), (0.0, 1.0), (1.0 / 24.0, 1.0)] {
+    let circle = 1.0 / 24.0;
+    let expected = [(1.0, [false, false, false]), (1.5, [false, false, true]), (2.0, [true, false, true])];
+    for (u, certified) in expected {
+        for ((kappa, force), want) in [(0.0, 0.0), (0.0, 1.0), (circle, 1.0)].into_iter().zip(certified) {
             let env = Envelope { paper_force: force, ..Envelope::point(0.1, u, kappa) };
             let verdict = loop_verdict(&v, &PAPER_GAINS, Controller::Fuzzy, &env);
             eprintln!("paper gains u0 {u} kappa {kappa} force {force}: {verdict:?}");
-            assert!(!verdict.is_certified(), "{u} {kappa} {force}");
+            assert_eq!(verdict.is_certified(), want, "{u} {kappa} {force}: {verdict:?}");
+            if verdict.is_certified() {
+                // the certified claim, checked by simulating the model from 200 starts
+                for p in starts([0.0; 2], [env.start.lateral, env.start.heading], 200) {
+                    let tail = simulate(&v, &PAPER_GAINS, u, kappa, &env, p, 1500)[700..].iter().map(|x| x[X_LN].abs()).fold(0.0, Real::max);
+                    assert!(tail <= env.settle_bound, "{u} {p:?}: tail {tail}");
+                }
+            }
         }
     }
+}
+
+#[test]
+fn a_set_approaching_the_equilibrium_from_one_side_is_certified() {
+    // A circle case of the design seed (falsification seed 1) whose reached sets converge
+    // slowly from the offset start (time constant about 20 s): the recurrence frame must
+    // enclose the equilibrium, a frame around the sets alone is left by every trajectory.
+    let v = remus();
+    let g = [1.2806824009623616, 0.6138274059371871, 0.150934305433949, 0.4716881794526175, 1.0972965241989752, 0.07054181629712868, 1.677914983045514, 0.6263163142894458, 1.1174182686477057];
+    let (u0, kappa) = (1.241, 0.0878);
+    let env = Envelope { paper_force: 0.0, ..Envelope::point(0.1, u0, kappa) };
+    assert_eq!(loop_verdict(&v, &g, Controller::Fuzzy, &env), Verdict::Certified);
+    let mut worst: Real = 0.0;
+    for p in starts([0.0; 2], [env.start.lateral, env.start.heading], 100) {
+        let tail = simulate(&v, &g, u0, kappa, &env, p, 1500)[700..].iter().map(|x| x[X_LN].abs()).fold(0.0, Real::max);
+        worst = worst.max(tail);
+    }
+    assert!(worst <= env.settle_bound && worst > 1e-3, "{worst}");
 }
