@@ -8,14 +8,17 @@
 //! The parallelotope encloses the equilibrium (the origin) too. Two frames are tried: the
 //! axis-aligned box (`T` diagonal) and the principal axes of the reached sets
 //! (`T = D diag(h)`, `D` the eigenvectors of the sets' scatter matrix), which follows sets
-//! that are thin across the state axes, as the correlated states of a settling loop are. Containment `Z ⊂ P` is checked in the frame's coordinates with a computed inverse
-//! `M ≈ T^-1`: with `delta >= ||M T - I||_inf < 1`, `|T^-1 (x - c)|_inf <= |M (x - c)|_inf /
-//! (1 - delta)`, so `|M (Z - c)|_inf <= 1 - delta` (rounded up) proves it.
+//! that are thin across the state axes, as the correlated states of a settling loop are.
+//! Containment `Z ⊂ P` is checked in the frame's coordinates with a computed inverse
+//! `M ≈ T^-1`: with `delta >= ||M T - I||_inf < 1`,
+//! `|T^-1 (x - c)|_inf <= |M (x - c)|_inf / (1 - delta)`, so `|M (Z - c)|_inf <= 1 - delta`
+//! (rounded up) proves it.
 
 use nalgebra::SymmetricEigen;
 
 use super::plant::{Mx, NX, X_LN};
 use super::reach::Reach;
+use super::search::BLOW_UP;
 use super::zonotope::{State, Zonotope};
 use crate::Real;
 
@@ -23,8 +26,6 @@ use crate::Real;
 const INFLATE: Real = 1.25;
 /// Longest return time (steps).
 const MAX_RETURN: usize = 600;
-/// A set whose cross-track hull exceeds this (m) is not followed.
-const BLOW_UP: Real = 1e3;
 /// Relative rounding margin of the coordinate computations.
 const ROUND: Real = 1e-12;
 

@@ -9,10 +9,10 @@
 use super::plant::{loop_model, LoopModel, NW, NX, X_LN};
 use super::reach::Reach;
 use super::recurrence::recurrence;
-use super::zonotope::Zonotope;
 use super::relax::Channel;
 use super::sector::Shape;
 use super::terminal::{terminal, Outcome, Start};
+use super::zonotope::Zonotope;
 use super::{Envelope, Verdict};
 use crate::control::*;
 use crate::vehicle::Vehicle;
@@ -25,7 +25,7 @@ pub const CHECKPOINTS: [Real; 4] = [10.0, 20.0, 40.0, 70.0];
 /// Largest number of dense generators of the reached zonotopes.
 pub const MAX_GENERATORS: usize = 200;
 /// A reached set whose cross-track or rudder-demand hull exceeds this (m, rad) is not followed.
-const BLOW_UP: Real = 1e3;
+pub(super) const BLOW_UP: Real = 1e3;
 
 /// The three channel shapes of `g` at steady rudder `d0` (sector envelopes).
 pub fn shapes(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, d0: Real) -> [Shape; NW] {
