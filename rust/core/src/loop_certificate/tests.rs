@@ -58,6 +58,11 @@ fn simulate(v: &Vehicle, g: &[Real; NUM_GAINS], u0: Real, kappa: Real, env: &Env
     out
 }
 
+/// The largest `|l_n|` of [`simulate`] from `start` over 70-150 s (samples 700..1500).
+fn tail_after_settling(v: &Vehicle, g: &[Real; NUM_GAINS], u0: Real, kappa: Real, env: &Envelope, start: [Real; 2]) -> Real {
+    simulate(v, g, u0, kappa, env, start, 1500)[700..].iter().map(|x| x[X_LN].abs()).fold(0.0, Real::max)
+}
+
 /// Starts in the box `mid +- half`: the corners, the centre and `n` pseudo-random points.
 fn starts(mid: [Real; 2], half: [Real; 2], n: usize) -> Vec<[Real; 2]> {
     let mut p: Vec<[Real; 2]> = [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]].to_vec();
@@ -115,8 +120,7 @@ fn certified_gains_settle_in_a_direct_simulation() {
     let g = gains.iter().find(|g| loop_certified(&v, g, Controller::Fuzzy, &env)).expect("some certified gains");
     let mut worst: Real = 0.0;
     for p in starts([0.0; 2], [env.start.lateral, env.start.heading], 200) {
-        let tr = simulate(&v, g, 1.5, 0.0, &env, p, 1500);
-        let tail = tr[700..].iter().map(|x| x[X_LN].abs()).fold(0.0, Real::max);
+        let tail = tail_after_settling(&v, g, 1.5, 0.0, &env, p);
         assert!(tail <= env.settle_bound, "{g:?} {p:?}: tail {tail}");
         worst = worst.max(tail);
     }
@@ -168,7 +172,7 @@ fn the_paper_settings() {
             if verdict.is_certified() {
                 // the certified claim, checked by simulating the model from 200 starts
                 for p in starts([0.0; 2], [env.start.lateral, env.start.heading], 200) {
-                    let tail = simulate(&v, &PAPER_GAINS, u, kappa, &env, p, 1500)[700..].iter().map(|x| x[X_LN].abs()).fold(0.0, Real::max);
+                    let tail = tail_after_settling(&v, &PAPER_GAINS, u, kappa, &env, p);
                     assert!(tail <= env.settle_bound, "{u} {p:?}: tail {tail}");
                 }
             }
@@ -188,8 +192,7 @@ fn a_set_approaching_the_equilibrium_from_one_side_is_certified() {
     assert_eq!(loop_verdict(&v, &g, Controller::Fuzzy, &env), Verdict::Certified);
     let mut worst: Real = 0.0;
     for p in starts([0.0; 2], [env.start.lateral, env.start.heading], 100) {
-        let tail = simulate(&v, &g, u0, kappa, &env, p, 1500)[700..].iter().map(|x| x[X_LN].abs()).fold(0.0, Real::max);
-        worst = worst.max(tail);
+        worst = worst.max(tail_after_settling(&v, &g, u0, kappa, &env, p));
     }
     assert!(worst <= env.settle_bound && worst > 1e-3, "{worst}");
 }
