@@ -94,6 +94,7 @@ fn main() -> Result<(), rovtune_core::Error> {
             let kind = match v {
                 Verdict::Certified => "certified",
                 Verdict::Refuted { .. } => "refuted",
+                Verdict::RefutedByEngine { .. } => "refuted by the engine",
                 Verdict::NotSettled { .. } => "not settled",
                 Verdict::Unbounded { .. } => "unbounded",
                 Verdict::NoEquilibrium { .. } => "no equilibrium",

@@ -22,6 +22,7 @@
 
 pub mod peak;
 pub mod plant;
+pub mod plant_refutation;
 pub mod reach;
 pub mod recurrence;
 pub mod relax;
@@ -117,6 +118,16 @@ pub enum Verdict {
         /// The start.
         point: [Real; 2],
     },
+    /// The engine's own nonlinear plant from this start `[l_n, theta]` of the start box
+    /// breaks the settling bound ([`plant_refutation`]): the model's proof does not carry over.
+    RefutedByEngine {
+        /// Speed (m/s).
+        u0: Real,
+        /// Curvature (1/m).
+        kappa: Real,
+        /// The start.
+        point: [Real; 2],
+    },
     /// Bounded, but the best cross-track bound after the settling time exceeds the bound.
     NotSettled {
         /// Speed (m/s).
@@ -150,9 +161,14 @@ pub fn loop_verdict(vehicle: &Vehicle, gains: &[Real; NUM_GAINS], controller: Co
     let pts = |r: [Real; 2]| if r[1] > r[0] { vec![r[0], 0.5 * (r[0] + r[1]), r[1]] } else { vec![r[0]] };
     for &u0 in &pts(env.speed) {
         for &kappa in &pts(env.curvature) {
-            let v = search::point_verdict(vehicle, gains, controller, env, u0, kappa);
-            if !v.is_certified() {
-                return v;
+            // a circle travelled the other way is the mirrored model with the disturbance
+            // negated (a line's start box is its own mirror image)
+            let signs: &[Real] = if kappa > 0.0 && env.paper_force > 0.0 { &[1.0, -1.0] } else { &[1.0] };
+            for &sign in signs {
+                let v = search::point_verdict(vehicle, gains, controller, &Envelope { paper_force: sign * env.paper_force, ..*env }, u0, kappa);
+                if !v.is_certified() {
+                    return v;
+                }
             }
         }
     }

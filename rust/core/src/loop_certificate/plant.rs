@@ -49,8 +49,10 @@ pub struct LoopModel {
     pub e: Ex,
     /// Steady rudder of the turn (yaw input units).
     pub d0: Real,
-    /// The loop state of a start at rest on the path with zero integral, relative to the
-    /// steady turn: `[-v0, -r0, 0, 0, 0, -z0, 0]`.
+    /// The loop state of a start at rest on the path, heading along the tangent, with zero
+    /// integral, relative to the steady turn: `[-v0, -r0, beta0, 0, 0, -z0, 0]`. The steady
+    /// heading is the tangent's minus the steady sideslip `beta0 = atan2(v0, u0)`, so a
+    /// heading error `h` relative to the tangent is `dtheta = h + beta0`.
     pub rest: SVector<Real, NX>,
 }
 
@@ -197,6 +199,7 @@ pub fn loop_model(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, 
     let mut rest = SVector::<Real, NX>::zeros();
     rest[0] = -v0;
     rest[1] = -r0;
+    rest[X_DTHETA] = v0.atan2(u0);
     if ki > 0.0 {
         rest[5] = -(s * d0 + kd * r0) / ki;
     }

@@ -7,6 +7,7 @@
 //! themselves. The first checkpoint that passes certifies.
 
 use super::plant::{loop_model, LoopModel, NW, NX, X_LN};
+use super::plant_refutation;
 use super::reach::Reach;
 use super::recurrence::recurrence;
 use super::relax::Channel;
@@ -82,6 +83,9 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
         if breaks_bound(&root.reach, point, env) {
             return Verdict::Refuted { u0, kappa, point };
         }
+    }
+    if let Some(point) = plant_refutation::refutes(veh, g, controller, &Envelope { paper_force: env.paper_force.abs(), ..*env }, u0, kappa, env.paper_force < 0.0) {
+        return Verdict::RefutedByEngine { u0, kappa, point };
     }
     let mut best = Real::INFINITY;
     // the small-gain test from the start box itself

@@ -168,7 +168,7 @@ fn peak_bound(resp: &Response, d: &Desc, y: &[Real; NW], env: &Envelope, level: 
     let xp = d[0].0 * env.start.lateral + d[0].1; // start remainder of the guidance channel
     let s = &resp.start[level];
     std::array::from_fn(|i| {
-        let mut v = s[i][0] + s[i][1] * xp + env.paper_force * resp.forced[i] + s[i][2];
+        let mut v = s[i][0] + s[i][1] * xp + env.paper_force.abs() * resp.forced[i] + s[i][2];
         for j in 0..NW {
             let (r, om) = d[j];
             // lags below `lag` see `z`, the others `y` (at level 0, z = y)

@@ -196,3 +196,43 @@ fn a_set_approaching_the_equilibrium_from_one_side_is_certified() {
     }
     assert!(worst <= env.settle_bound && worst > 1e-3, "{worst}");
 }
+
+#[test]
+fn the_models_start_matches_the_engines_first_sample() {
+    // The start at rest with a heading error relative to the tangent: the model's first
+    // heading error e(0) equals the engine's on a circle (the steady heading is the tangent's
+    // minus the steady sideslip; without it they differ by about 0.01 rad here) and on a line.
+    let v = remus();
+    let e_col = crate::engine::TRACE_NAMES.iter().position(|&n| n == "heading_error").unwrap();
+    for kappa in [1.0 / 24.0, 0.0] {
+        let env = Envelope { paper_force: 0.0, ..Envelope::point(0.1, 1.5, kappa) };
+        let beta0 = steady_turn(&v, 1.5, kappa).unwrap().0.atan2(1.5);
+        assert!(kappa == 0.0 || beta0.abs() > 0.005, "{beta0}");
+        for p in [[0.2, 0.02], [-0.2, 0.02], [0.1, -0.02]] {
+            let model = simulate(&v, &PAPER_GAINS, 1.5, kappa, &env, p, 1)[0][X_EPREV];
+            let rows = plant_refutation::trace(&v, &PAPER_GAINS, Controller::Fuzzy, &env, 1.5, kappa, false, p).unwrap();
+            // the model's sideslip is linearised: (u0 / V0^2) dv against atan(v / u)
+            assert!((model - rows[0][e_col]).abs() < 1e-4, "kappa {kappa} start {p:?}: model {model} engine {}", rows[0][e_col]);
+        }
+    }
+}
+
+#[test]
+fn the_engine_refutes_a_limit_cycle_the_model_misses() {
+    // A circle case of falsification seed 3 (R = 13.1 m, 1.03 m/s, no force) that the model's
+    // proof certified while the engine, from every start of the box, falls into a limit
+    // cycle with the rudder saturated and |l_n| above 2 m: the model linearises the quadratic
+    // yaw damping at the steady turn's yaw rate and overestimates the damping of swings
+    // towards r = 0. The engine's own simulation refutes it.
+    let v = remus();
+    let g = [1.483980598864184, 0.8603402559868504, 0.03076355722466828, 0.13504852329058206, 1.392946937328095, 0.9359848207124926, 2.775403162464198, 0.29251149736937926, 1.3191382082373775];
+    let (u0, kappa) = (1.0302096744671145, 0.07616725511261024);
+    let env = Envelope { paper_force: 0.0, ..Envelope::point(0.1, u0, kappa) };
+    let verdict = loop_verdict(&v, &g, Controller::Fuzzy, &env);
+    assert!(matches!(verdict, Verdict::RefutedByEngine { .. }), "{verdict:?}");
+    // the model itself settles from the centre and the corners of the box
+    for p in starts([0.0; 2], [env.start.lateral, env.start.heading], 5) {
+        let tail = tail_after_settling(&v, &g, u0, kappa, &env, p);
+        assert!(tail < 0.05, "{p:?}: {tail}");
+    }
+}

@@ -1,0 +1,70 @@
+//! Refutation by the engine's own nonlinear plant (docs/stability.md, "Refutation by the
+//! engine"): the start box's corners and centre are simulated with the engine itself (surge
+//! from rest, the full quadratic damping, exact kinematics, the anti-windup), on a circle of
+//! the operating point's curvature (a line for 0) at the operating point's speed, without
+//! current or random force, with the envelope's paper-force scale. A start whose `|l_n|`
+//! exceeds the settling bound in the 30 s after the settling time, or whose episode ends
+//! early, refutes: the linearised model the proof is about missed a behaviour of the plant it
+//! stands for. It can only remove certificates; the proof is unchanged.
+//!
+//! The model is mirror-symmetric, the paper's disturbance is not: a circle travelled the
+//! other way is the model's with the disturbance negated, so [`refutes`] takes the direction
+//! of travel (`mirrored`) that corresponds to the model's force sign.
+
+use crate::control::*;
+use crate::engine::{Autoreset, EngineConfig, OBS_DIM, TRACE_DIM, TRACE_NAMES};
+use crate::falsification::{suite, Family};
+use crate::suite::{Direction, Range};
+use crate::vehicle::Vehicle;
+use crate::{Engine, Real};
+
+use super::{Envelope, StartRegion};
+
+/// Simulated time after the settling time (s).
+const AFTER: Real = 30.0;
+
+/// The start `(l_n, theta)` of the box whose engine trajectory breaks the settling bound, if
+/// any. `mirrored`: the circle is travelled counter-clockwise (the model's curvature with the
+/// disturbance negated). `None` also when the engine cannot be built for these inputs (the
+/// proof then stands alone).
+pub fn refutes(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool) -> Option<[Real; 2]> {
+    let half = [env.start.lateral, env.start.heading];
+    let ln = TRACE_NAMES.iter().position(|&n| n == "l_n")?;
+    let from = (env.settle_time / env.control_period - 1e-9).ceil().max(0.0) as usize;
+    let periods = from + (AFTER / env.control_period).round() as usize;
+    for p in [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]] {
+        let point = [p[0] * half[0], p[1] * half[1]];
+        let rows = trace(veh, g, controller, env, u0, kappa, mirrored, point)?;
+        if rows.len() + 1 < periods || rows.iter().skip(from).any(|r| !(r[ln].abs() <= env.settle_bound)) {
+            return Some(point);
+        }
+    }
+    None
+}
+
+/// The engine's per-period trace ([`TRACE_NAMES`]) of the episode of [`refutes`] from the
+/// start `point = (l_n, theta)` (lateral offset, heading error relative to the tangent), with
+/// fixed gains `g`, up to the settling time plus 30 s or an early end.
+#[allow(clippy::too_many_arguments)]
+pub fn trace(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool, point: [Real; 2]) -> Option<Vec<[Real; TRACE_DIM]>> {
+    let family = if kappa > 0.0 { Family::Circle } else { Family::Line };
+    let zero = StartRegion { lateral: 0.0, heading: 0.0 };
+    let mut s = suite(family, env.paper_force > 0.0, &zero).ok()?;
+    s.vehicle = veh.clone();
+    s.control_period = env.control_period;
+    s.duration = env.settle_time + AFTER;
+    s.u_cmd = Range { lo: u0, hi: u0 };
+    s.paper_force = Range { lo: env.paper_force, hi: env.paper_force };
+    s.corridor = super::search::BLOW_UP;
+    s.lateral_offset = Range { lo: point[0], hi: point[0] };
+    s.heading_error = Range { lo: point[1], hi: point[1] };
+    if kappa > 0.0 {
+        s.path_size = Range { lo: 1.0 / kappa, hi: 1.0 / kappa };
+        s.direction = if mirrored { Direction::Ccw } else { Direction::Cw };
+    }
+    let cfg = EngineConfig { threads: Some(1), controller, autoreset: Autoreset::Disabled, ..Default::default() };
+    let mut e = Engine::new(s, 1, cfg).ok()?;
+    let mut obs = vec![0f32; OBS_DIM];
+    e.reset(Some(&[0]), None, &mut obs).ok()?;
+    e.trace_rows(0, g, &mut || false).ok()?
+}
