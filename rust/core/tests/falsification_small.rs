@@ -2,7 +2,7 @@
 //! benchmark"): 512 random gain vectors per family on seed 7 (neither a design seed nor a
 //! held-out one), starts uniform in the certified start box. No certified case may oscillate
 //! or diverge, the certificate must certify at least 250 cases and 16 % of the settling ones
-//! (measured: 274, 18.5 %; the small-gain test alone from the start box certified 28, 1.9 %),
+//! (measured: 264, 17.9 %; the small-gain test alone from the start box certified 28, 1.9 %),
 //! and the heading-loop certificate fails the false-safe check.
 use rovtune_core::certify;
 use rovtune_core::control::Controller;

@@ -6,9 +6,11 @@
 //! saturation ([`plant`]).
 //!
 //! The claim is ultimate boundedness, not convergence, proved in two phases ([`search`]).
-//! First the start box's corners and centre are simulated: a trajectory that breaks the bound
-//! refutes (no certificate exists). Then the start box is propagated by sound zonotope
-//! reachability ([`reach`], [`zonotope`], [`relax`]), bisected where the reached set grows
+//! First the start box's corners and centre are simulated, in the model and then in the
+//! engine itself ([`plant_refutation`]): a trajectory that breaks the bound refutes (in the
+//! model: no certificate exists; in the engine: the model missed the plant's behaviour).
+//! Then the start box is propagated by sound zonotope reachability ([`reach`],
+//! [`zonotope`], [`relax`]), bisected where the reached set grows
 //! too wide, up to a checkpoint; from the interval box of the reached states either a
 //! recurrence test (the set reached from the box returns into it) or the l-infinity
 //! small-gain test ([`terminal`]: every channel written `phi(y) = c y + p`,
