@@ -1,5 +1,5 @@
-//! Refutation by the engine's own nonlinear plant (docs/stability.md, "Refutation by the
-//! engine"): the start box's corners and centre are simulated with the engine itself (surge
+//! Refutation by the engine's own nonlinear plant (docs/stability.md, "Derivation: two
+//! phases", step 1): the start box's corners and centre are simulated with the engine itself (surge
 //! from rest, the full quadratic damping, exact kinematics, the anti-windup), on a circle of
 //! the operating point's curvature (a line for 0) at the operating point's speed, without
 //! current or random force, with the envelope's paper-force scale. A start whose `|l_n|`

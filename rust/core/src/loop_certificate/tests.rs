@@ -201,7 +201,7 @@ fn a_set_approaching_the_equilibrium_from_one_side_is_certified() {
 fn the_models_start_matches_the_engines_first_sample() {
     // The start at rest with a heading error relative to the tangent: the model's first
     // heading error e(0) equals the engine's on a circle (the steady heading is the tangent's
-    // minus the steady sideslip; without it they differ by about 0.01 rad here) and on a line.
+    // minus the steady sideslip; without it they differ by 0.016 rad here) and on a line.
     let v = remus();
     let e_col = crate::engine::TRACE_NAMES.iter().position(|&n| n == "heading_error").unwrap();
     for kappa in [1.0 / 24.0, 0.0] {
@@ -220,8 +220,8 @@ fn the_models_start_matches_the_engines_first_sample() {
 #[test]
 fn the_engine_refutes_a_limit_cycle_the_model_misses() {
     // A circle case of falsification seed 3 (R = 13.1 m, 1.03 m/s, no force) that the model's
-    // proof certified while the engine, from every start of the box, falls into a limit
-    // cycle with the rudder saturated and |l_n| above 2 m: the model linearises the quadratic
+    // proof certified while the engine, from the start box, falls into a limit cycle with
+    // the rudder saturated and |l_n| above 2 m: the model linearises the quadratic
     // yaw damping at the steady turn's yaw rate and overestimates the damping of swings
     // towards r = 0. The engine's own simulation refutes it.
     let v = remus();
