@@ -27,6 +27,7 @@ from rovtune._core import (
     __version__,
     builtin_suites,
     builtin_vehicles,
+    loop_verdict,
     paper_gains,
     trace_episode,
 )
@@ -63,6 +64,7 @@ __all__ = [
     "__version__",
     "builtin_suites",
     "builtin_vehicles",
+    "loop_verdict",
     "paper_gains",
     "trace_episode",
 ]

@@ -334,6 +334,35 @@ class Engine:
     def __getstate__(self) -> bytes: ...
     def __setstate__(self, state: bytes) -> None: ...
 
+def loop_verdict(
+    vehicle: Vehicle,
+    gains: NDArray[np.float64] | Sequence[float] | None = None,
+    *,
+    controller: Literal["fuzzy", "pid"] = "fuzzy",
+    control_period: float = 0.1,
+    speed: tuple[float, float] = (1.5, 1.5),
+    curvature: tuple[float, float] = (0.0, 0.0),
+    paper_force: float = 1.0,
+    start: tuple[float, float] = (0.2, 0.02),
+    settle_time: float = 70.0,
+    settle_bound: float = 0.5,
+) -> dict[str, Any]:
+    """The loop certificate (docs/stability.md, "The loop certificate") for the nine
+    ``gains`` (default :func:`paper_gains`): whether every trajectory of the sampled
+    path-following loop from the start box ``|l_n| <= start[0]`` m, ``|theta| <= start[1]``
+    rad stays bounded and keeps ``|l_n| <= settle_bound`` from ``settle_time`` on, at the
+    ends and midpoints of the ``speed`` (m/s) and path ``curvature`` (1/m, magnitude) ranges,
+    under the paper's disturbance at scale ``paper_force`` (0 for none), and the engine's
+    own plant settles from the box's corners and centre.
+
+    Returns ``certified`` (bool), ``verdict`` (``"certified"``, ``"refuted"`` by the model's
+    simulation, ``"refuted_by_engine"``, ``"unbounded"``, ``"not_settled"`` or
+    ``"no_equilibrium"``), ``speed`` and ``curvature`` of the operating point that failed,
+    ``start`` (the refuting start ``(l_n, theta)``) and ``bound`` (the best bound proven for
+    ``not_settled``), ``None`` where they do not apply. Invalid gains are an
+    :class:`ActionError`, an invalid envelope a :class:`ConfigError` naming the argument. Takes
+    about 45 ms (tens of ms for gains that reach the proof, a few for refuted ones)."""
+
 def trace_episode(
     suite: Suite,
     seed: int,

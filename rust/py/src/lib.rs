@@ -4,6 +4,7 @@
 //! Python exception classes of [`errors`], and releases the interpreter lock around every
 //! batch step. Nothing here panics across the boundary: every fallible call returns `PyResult`.
 
+mod certificate;
 mod engine;
 mod errors;
 mod objects;
@@ -116,6 +117,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(builtin_suites, m)?)?;
     m.add_function(wrap_pyfunction!(paper_gains, m)?)?;
     m.add_function(wrap_pyfunction!(trace_episode, m)?)?;
+    m.add_function(wrap_pyfunction!(certificate::loop_verdict, m)?)?;
     m.add_function(wrap_pyfunction!(objects::_vehicle_from_toml, m)?)?;
     m.add_function(wrap_pyfunction!(objects::_suite_from_toml, m)?)?;
     m.add_function(wrap_pyfunction!(engine::_engine_from_state, m)?)?;
