@@ -49,6 +49,8 @@ def test_the_engine_refutes_what_the_model_misses():
         ({"paper_force": float("inf")}, rt.ConfigError, "paper_force"),
         ({"control_period": 0.0}, rt.ConfigError, "control_period"),
         ({"settle_bound": 0.0}, rt.ConfigError, "settle_bound"),
+        ({"settle_time": 2e4, "control_period": 0.1}, rt.ConfigError, "settle_time"),
+        ({"speed": (float("nan"), 1.0)}, rt.ConfigError, "speed"),
         ({"controller": "lqr"}, rt.ConfigError, "controller"),
     ],
 )

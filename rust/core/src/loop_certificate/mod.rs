@@ -58,6 +58,9 @@ pub const DEFAULT_SETTLE_TIME: Real = 70.0;
 /// Default cross-track bound after the settling time (m).
 pub const DEFAULT_SETTLE_BOUND: Real = 0.5;
 
+/// Largest settling time in control periods (the refutations simulate that far).
+pub const MAX_SETTLE_PERIODS: Real = 1e5;
+
 /// What the certificate covers.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Envelope {
@@ -211,6 +214,9 @@ fn check_inputs(g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope) -
     }
     if !(env.settle_bound > 0.0) {
         return Some("settle_bound must be > 0");
+    }
+    if !(env.settle_time / t <= MAX_SETTLE_PERIODS) {
+        return Some("settle_time / control_period must be at most 1e5 control periods");
     }
     None
 }

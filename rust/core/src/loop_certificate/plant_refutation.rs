@@ -16,7 +16,7 @@ use crate::engine::{Autoreset, EngineConfig, OBS_DIM, TRACE_DIM, TRACE_NAMES};
 use crate::falsification::{suite, Family};
 use crate::suite::{Direction, Range};
 use crate::vehicle::Vehicle;
-use crate::{Engine, Real};
+use crate::{Engine, Error, Real, Result};
 
 use super::{Envelope, StartRegion};
 
@@ -25,31 +25,30 @@ const AFTER: Real = 30.0;
 
 /// The start `(l_n, theta)` of the box whose engine trajectory breaks the settling bound, if
 /// any. `mirrored`: the circle is travelled counter-clockwise (the model's curvature with the
-/// disturbance negated). `None` also when the engine cannot be built for these inputs (the
-/// proof then stands alone).
-pub fn refutes(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool) -> Option<[Real; 2]> {
+/// disturbance negated). An error if the engine cannot run the episode (memory).
+pub fn refutes(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool) -> Result<Option<[Real; 2]>> {
     let half = [env.start.lateral, env.start.heading];
-    let ln = TRACE_NAMES.iter().position(|&n| n == "l_n")?;
+    let ln = TRACE_NAMES.iter().position(|&n| n == "l_n").expect("l_n is a trace column");
     let from = (env.settle_time / env.control_period - 1e-9).ceil().max(0.0) as usize;
     let periods = from + (AFTER / env.control_period).round() as usize;
     for p in [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]] {
         let point = [p[0] * half[0], p[1] * half[1]];
         let rows = trace(veh, g, controller, env, u0, kappa, mirrored, point)?;
         if rows.len() + 1 < periods || rows.iter().skip(from).any(|r| !(r[ln].abs() <= env.settle_bound)) {
-            return Some(point);
+            return Ok(Some(point));
         }
     }
-    None
+    Ok(None)
 }
 
 /// The engine's per-period trace ([`TRACE_NAMES`]) of the episode of [`refutes`] from the
 /// start `point = (l_n, theta)` (lateral offset, heading error relative to the tangent), with
 /// fixed gains `g`, up to the settling time plus 30 s or an early end.
 #[allow(clippy::too_many_arguments)]
-pub fn trace(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool, point: [Real; 2]) -> Option<Vec<[Real; TRACE_DIM]>> {
+pub fn trace(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool, point: [Real; 2]) -> Result<Vec<[Real; TRACE_DIM]>> {
     let family = if kappa > 0.0 { Family::Circle } else { Family::Line };
     let zero = StartRegion { lateral: 0.0, heading: 0.0 };
-    let mut s = suite(family, env.paper_force > 0.0, &zero).ok()?;
+    let mut s = suite(family, env.paper_force > 0.0, &zero)?;
     s.vehicle = veh.clone();
     s.control_period = env.control_period;
     s.duration = env.settle_time + AFTER;
@@ -63,8 +62,9 @@ pub fn trace(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: 
         s.direction = if mirrored { Direction::Ccw } else { Direction::Cw };
     }
     let cfg = EngineConfig { threads: Some(1), controller, autoreset: Autoreset::Disabled, ..Default::default() };
-    let mut e = Engine::new(s, 1, cfg).ok()?;
+    let mut e = Engine::new(s, 1, cfg)?;
     let mut obs = vec![0f32; OBS_DIM];
-    e.reset(Some(&[0]), None, &mut obs).ok()?;
-    e.trace_rows(0, g, &mut || false).ok()?
+    e.reset(Some(&[0]), None, &mut obs)?;
+    // a trace that is never asked to stop runs to the end
+    e.trace_rows(0, g, &mut || false)?.ok_or_else(|| Error::State("the refutation's trace stopped early".into()))
 }

@@ -84,8 +84,10 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
             return Verdict::Refuted { u0, kappa, point };
         }
     }
-    if let Some(point) = plant_refutation::refutes(veh, g, controller, &Envelope { paper_force: env.paper_force.abs(), ..*env }, u0, kappa, env.paper_force < 0.0) {
-        return Verdict::RefutedByEngine { u0, kappa, point };
+    match plant_refutation::refutes(veh, g, controller, &Envelope { paper_force: env.paper_force.abs(), ..*env }, u0, kappa, env.paper_force < 0.0) {
+        Ok(None) => {}
+        Ok(Some(point)) => return Verdict::RefutedByEngine { u0, kappa, point },
+        Err(_) => return Verdict::InvalidInput("the engine cannot simulate the refutation's episodes (memory)"),
     }
     let mut best = Real::INFINITY;
     // the small-gain test from the start box itself
