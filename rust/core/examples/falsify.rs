@@ -7,12 +7,16 @@
 //!
 //! `cargo run --release -p rovtune-core --example falsify -- [--n 8192] [--seed 2]
 //!  [--start LATERAL HEADING] [--bound METRES] [--families line,line+force,circle,circle+force]
-//!  [--refute-grid N]`
+//!  [--refute-grid N] [--quadratic]`
 //!
 //! `--refute-grid N` also counts the settling cases the model refutes from an `N x N` grid of
 //! starts over the box (`search::refuted_on_grid`): the refutation's five starts give a lower
 //! bound of that count, the grid a tighter one, and one minus its share of the settling cases
 //! bounds the coverage any sound certificate of this model can reach.
+//!
+//! `--quadratic` also counts the settling cases the model refutes with the plant's quadratic
+//! damping added (`search::refuted_with_quadratic_damping`, a diagnostic: the proof does not
+//! contain it), to show how far a proof that did could go.
 //!
 //! Per family it also prints the verdicts of the settling cases by kind, split by whether the
 //! loop linearised at the path (every channel at its slope at 0) is Schur.
@@ -24,7 +28,7 @@ use std::time::Instant;
 use rovtune_core::certify;
 use rovtune_core::control::{Controller, PAPER_GAINS};
 use rovtune_core::falsification::{run, Case, Confusion, Family, Outcome};
-use rovtune_core::loop_certificate::search::{refuted_on_grid, shapes};
+use rovtune_core::loop_certificate::search::{refuted_on_grid, refuted_with_quadratic_damping, shapes};
 use rovtune_core::loop_certificate::{loop_model, loop_verdict, spectral_radius, transform, Envelope, StartRegion, Verdict, DEFAULT_SETTLE_BOUND, DEFAULT_START};
 use rovtune_core::Vehicle;
 
@@ -43,6 +47,7 @@ fn main() -> Result<(), rovtune_core::Error> {
     let mut bound = DEFAULT_SETTLE_BOUND;
     let mut families = "line,line+force,circle,circle+force".to_string();
     let mut grid = 0usize;
+    let mut quadratic = false;
     let mut i = 1;
     let num = |s: &str| -> f64 { s.parse().unwrap_or_else(|_| panic!("not a number: {s}")) };
     while i < args.len() {
@@ -56,6 +61,10 @@ fn main() -> Result<(), rovtune_core::Error> {
             "--bound" => bound = num(&args[i + 1]),
             "--families" => families = args[i + 1].clone(),
             "--refute-grid" => grid = num(&args[i + 1]) as usize,
+            "--quadratic" => {
+                quadratic = true;
+                i -= 1;
+            }
             other => panic!("unknown argument {other}"),
         }
         i += 2;
@@ -69,7 +78,7 @@ fn main() -> Result<(), rovtune_core::Error> {
         }
     }
     let (mut all_old, mut all_new) = (Confusion::default(), Confusion::default());
-    let (mut n_cert, mut t_cert, mut n_refuted, mut n_settles, mut n_grid) = (0usize, 0.0f64, 0usize, 0usize, 0usize);
+    let (mut n_cert, mut t_cert, mut n_refuted, mut n_settles, mut n_grid, mut n_quad) = (0usize, 0.0f64, 0usize, 0usize, 0usize, 0usize);
     for fam in families.split(',') {
         let (family, force) = match fam {
             "line" => (Family::Line, false),
@@ -115,6 +124,11 @@ fn main() -> Result<(), rovtune_core::Error> {
             n_grid += on_grid;
             println!("settling cases refuted by the model on a {grid} x {grid} grid of starts: {on_grid}/{settles} (coverage of a sound certificate of this model at most {:.1} %)", 100.0 * (1.0 - on_grid as f64 / settles.max(1) as f64));
         }
+        if quadratic {
+            let q = settling.iter().filter(|(c, _)| refuted_with_quadratic_damping(&veh, &c.gains, Controller::Fuzzy, &env_of(c.u0, c.kappa, force), c.u0, c.kappa)).count();
+            n_quad += q;
+            println!("settling cases refuted by the model with the quadratic damping added: {q}/{settles} (without it: {refuted})");
+        }
         all_old.add(&old);
         all_new.add(&new);
         if std::env::var("FALSIFY_TAIL").is_ok() {
@@ -135,6 +149,9 @@ fn main() -> Result<(), rovtune_core::Error> {
     println!("settling cases refuted by the model: {n_refuted}/{n_settles}");
     if grid > 0 {
         println!("on the {grid} x {grid} grid: {n_grid}/{n_settles} (coverage at most {:.1} %)", 100.0 * (1.0 - n_grid as f64 / n_settles.max(1) as f64));
+    }
+    if quadratic {
+        println!("with the quadratic damping added: {n_quad}/{n_settles}");
     }
     println!("\nloop certificates per second (one core): {:.0}", n_cert as f64 / t_cert);
     Ok(())

@@ -206,6 +206,35 @@ pub fn loop_model(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, 
     Some(LoopModel { a, b, c, d, e, d0, rest })
 }
 
+/// The part of the sway force and yaw moment the linearisation at the steady turn leaves out:
+/// the quadratic damping `Y_vv v|v| + Y_rr r|r|`, `N_vv v|v| + N_rr r|r|` minus its tangent at
+/// `(v0, r0)` (surge held, so every other term of the sway-yaw forces is linear). A design
+/// diagnostic (`falsify --quadratic`): the proof does not contain it.
+#[derive(Debug, Clone, Copy)]
+#[allow(non_snake_case)]
+pub struct QuadraticDamping {
+    v0: Real,
+    r0: Real,
+    Y: [Real; 2],
+    N: [Real; 2],
+}
+
+impl QuadraticDamping {
+    /// At the steady turn of `(u0, kappa)`, `None` without one.
+    pub fn new(veh: &Vehicle, u0: Real, kappa: Real) -> Option<QuadraticDamping> {
+        let (v0, r0, _) = steady_turn(veh, u0, kappa)?;
+        Some(QuadraticDamping { v0, r0, Y: [veh.Y_vv, veh.Y_rr], N: [veh.N_vv, veh.N_rr] })
+    }
+
+    /// `[Y, N]` at the loop state `x` (`dv = x[0]`, `dr = x[1]`).
+    pub fn force(&self, x: &[Real; NX]) -> [Real; 2] {
+        // (c + y)|c + y| - c|c| - 2|c| y: zero with zero slope at y = 0
+        let h = |c: Real, y: Real| (c + y) * (c + y).abs() - c * c.abs() - 2.0 * c.abs() * y;
+        let (hv, hr) = (h(self.v0, x[0]), h(self.r0, x[1]));
+        [self.Y[0] * hv + self.Y[1] * hr, self.N[0] * hv + self.N[1] * hr]
+    }
+}
+
 /// The loop closed with the channel slopes `k` (`w = -k y - p`): `(A1, B1, C1, D1)` with
 /// `x+ = A1 x - B1 p`, `y = C1 x - D1 p`.
 pub fn transform(a: &Mx, b: &Bx, c: &Cx, d: &Dx, k: &[Real; NW]) -> Option<(Mx, Bx, Cx, Dx)> {
@@ -255,6 +284,31 @@ mod tests {
                     _ => m.e[(row, col - 6)],
                 };
                 assert!((x[row] - want).abs() < 1e-10 * (1.0 + want.abs()), "{row},{col}: {} vs {want}", x[row]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_quadratic_damping_is_what_the_linearisation_leaves_out() {
+        // forces at (v0 + dv, r0 + dr) = forces at the turn + Jacobian (dv, dr) + the residual
+        let v = Vehicle::builtin("remus100").unwrap();
+        let (u0, kappa) = (1.5, 1.0 / 15.0);
+        let (v0, r0, d0) = steady_turn(&v, u0, kappa).unwrap();
+        let q = QuadraticDamping::new(&v, u0, kappa).unwrap();
+        let jy = [2.0 * v.Y_vv * v0.abs() + v.Y_v + v.Y_uv * u0, 2.0 * v.Y_rr * r0.abs() + (v.Y_ur - v.m) * u0];
+        let jn = [2.0 * v.N_vv * v0.abs() + v.N_uv * u0, 2.0 * v.N_rr * r0.abs() + v.N_r + v.N_ur * u0];
+        for (dv, dr) in [(0.0, 0.0), (0.02, -0.05), (-0.1, -0.2), (0.05, 0.3)] {
+            let mut x = [0.0; NX];
+            (x[0], x[1]) = (dv, dr);
+            let want = forces(&v, u0, v0 + dv, r0 + dr, d0);
+            let got = q.force(&x);
+            let lin = [jy[0] * dv + jy[1] * dr, jn[0] * dv + jn[1] * dr];
+            for k in 0..2 {
+                assert!((lin[k] + got[k] - want[k]).abs() < 1e-12, "{dv} {dr}: {k}");
+            }
+            // the residual is not small once the yaw rate crosses zero
+            if dr < -r0 {
+                assert!(got[1].abs() > 1e-3, "{got:?}");
             }
         }
     }

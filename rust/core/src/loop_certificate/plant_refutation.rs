@@ -31,7 +31,7 @@ pub fn refutes(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env
     let ln = TRACE_NAMES.iter().position(|&n| n == "l_n").expect("l_n is a trace column");
     let from = (env.settle_time / env.control_period - 1e-9).ceil().max(0.0) as usize;
     let periods = from + (AFTER / env.control_period).round() as usize;
-    for p in [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]] {
+    for p in super::search::BOX_POINTS {
         let point = [p[0] * half[0], p[1] * half[1]];
         let rows = trace(veh, g, controller, env, u0, kappa, mirrored, point)?;
         if rows.len() + 1 < periods || rows.iter().skip(from).any(|r| !(r[ln].abs() <= env.settle_bound)) {

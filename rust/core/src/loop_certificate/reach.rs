@@ -176,6 +176,13 @@ impl Reach {
     /// from the single start `(l_n, theta) = point` (the centre of a zero-width start box),
     /// infinite if it becomes non-finite or leaves `|l_n| <= limit`.
     pub fn point_tail(&self, point: [Real; 2], from: usize, steps: usize, limit: Real) -> Real {
+        self.point_tail_with(point, from, steps, limit, &|_| [0.0; 2])
+    }
+
+    /// [`Reach::point_tail`] with `extra(x)`, a sway force and yaw moment that depend on the
+    /// state, added to the disturbance and held over each period (for example the plant's
+    /// quadratic damping beyond its linearisation, [`super::plant::QuadraticDamping`]).
+    pub fn point_tail_with(&self, point: [Real; 2], from: usize, steps: usize, limit: Real, extra: &dyn Fn(&State) -> [Real; 2]) -> Real {
         let mut x = self.rest;
         x[X_LN] += point[0];
         x[X_DTHETA] += point[1];
@@ -194,7 +201,10 @@ impl Reach {
                 let y = dot(&self.c[i], &x) + (0..i).map(|j| self.d[i][j] * w[j]).sum::<Real>();
                 w[i] = -self.channels[i].eval(y);
             }
-            let f = paper_force_at(k, self.period, self.force);
+            let mut f = paper_force_at(k, self.period, self.force);
+            let q = extra(&x);
+            f[0] += q[0];
+            f[1] += q[1];
             x = std::array::from_fn(|i| dot(&self.a[i], &x) + dot(&self.b[i], &w) + dot(&self.e[i], &f));
         }
         tail

@@ -54,6 +54,9 @@ pub fn channels(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, d0
 pub const MAX_LEAVES: usize = 32;
 /// Half-width of the cross-track hull (m) beyond which a sub-box is bisected.
 const SPLIT_WIDTH: Real = 0.5;
+/// The refutations' starts, as fractions of the start box's half-widths: the centre and the
+/// four corners.
+pub const BOX_POINTS: [[Real; 2]; 5] = [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]];
 /// Simulated time after the settling time of the refutation by the box corners (s).
 const REFUTE_AFTER: Real = 30.0;
 
@@ -78,7 +81,7 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
     let new_leaf = |mid: [Real; 2], half: [Real; 2]| Leaf { mid, half, reach: Reach::start(&m, ch, mid, half, env.paper_force, t, MAX_GENERATORS) };
     let root = new_leaf([0.0; 2], half);
     // refutation: a corner or the centre of the start box whose trajectory breaks the bound
-    for p in [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]] {
+    for p in BOX_POINTS {
         let point = [p[0] * half[0], p[1] * half[1]];
         if breaks_bound(&root.reach, point, env) {
             return Verdict::Refuted { u0, kappa, point };
@@ -144,6 +147,25 @@ pub fn refuted_on_grid(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Control
     let n = n.max(2);
     let at = |i: usize, h: Real| (-1.0 + 2.0 * i as Real / (n - 1) as Real) * h;
     (0..n).any(|i| (0..n).any(|j| breaks_bound(&root, [at(i, half[0]), at(j, half[1])], env)))
+}
+
+/// Whether the certificate's model *with the plant's quadratic damping added*
+/// ([`super::plant::QuadraticDamping`], held over each period) breaks the settling bound from
+/// the centre or a corner of the start box. A design diagnostic (`falsify --quadratic`): how
+/// much of the model's refutation the quadratic damping removes, so how far a proof that
+/// contains it could go.
+pub fn refuted_with_quadratic_damping(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real) -> bool {
+    let t = env.control_period;
+    let (Some(m), Some(q)) = (loop_model(veh, g, controller, t, u0, kappa), super::plant::QuadraticDamping::new(veh, u0, kappa)) else {
+        return false;
+    };
+    let half = [env.start.lateral, env.start.heading];
+    let root = Reach::start(&m, channels(veh, g, controller, m.d0), [0.0; 2], half, env.paper_force, t, MAX_GENERATORS);
+    let from = settle_step(env);
+    let end = from + (REFUTE_AFTER / t).round() as usize;
+    BOX_POINTS
+        .iter()
+        .any(|p| !(root.point_tail_with([p[0] * half[0], p[1] * half[1]], from, end, BLOW_UP, &|x| q.force(x)) <= env.settle_bound))
 }
 
 /// Propagate every leaf to step `k0`, bisecting a leaf (along its wider side relative to the

@@ -65,7 +65,7 @@ fn tail_after_settling(v: &Vehicle, g: &[Real; NUM_GAINS], u0: Real, kappa: Real
 
 /// Starts in the box `mid +- half`: the corners, the centre and `n` pseudo-random points.
 fn starts(mid: [Real; 2], half: [Real; 2], n: usize) -> Vec<[Real; 2]> {
-    let mut p: Vec<[Real; 2]> = [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]].to_vec();
+    let mut p: Vec<[Real; 2]> = search::BOX_POINTS.to_vec();
     let mut s = 0x9e37_79b9_7f4a_7c15u64;
     let mut u = || {
         s ^= s << 13;
