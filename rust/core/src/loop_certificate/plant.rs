@@ -290,21 +290,24 @@ mod tests {
 
     #[test]
     fn the_quadratic_damping_is_what_the_linearisation_leaves_out() {
-        // forces at (v0 + dv, r0 + dr) = forces at the turn + Jacobian (dv, dr) + the residual
+        // forces at (v0 + dv, r0 + dr) = forces at the turn (zero) + the tangent, here by
+        // central differences, applied to (dv, dr) + the residual
         let v = Vehicle::builtin("remus100").unwrap();
         let (u0, kappa) = (1.5, 1.0 / 15.0);
         let (v0, r0, d0) = steady_turn(&v, u0, kappa).unwrap();
         let q = QuadraticDamping::new(&v, u0, kappa).unwrap();
-        let jy = [2.0 * v.Y_vv * v0.abs() + v.Y_v + v.Y_uv * u0, 2.0 * v.Y_rr * r0.abs() + (v.Y_ur - v.m) * u0];
-        let jn = [2.0 * v.N_vv * v0.abs() + v.N_uv * u0, 2.0 * v.N_rr * r0.abs() + v.N_r + v.N_ur * u0];
+        let h = 1e-6;
+        let diff = |a: [Real; 2], b: [Real; 2]| [(a[0] - b[0]) / (2.0 * h), (a[1] - b[1]) / (2.0 * h)];
+        let fv = diff(forces(&v, u0, v0 + h, r0, d0), forces(&v, u0, v0 - h, r0, d0));
+        let fr = diff(forces(&v, u0, v0, r0 + h, d0), forces(&v, u0, v0, r0 - h, d0));
         for (dv, dr) in [(0.0, 0.0), (0.02, -0.05), (-0.1, -0.2), (0.05, 0.3)] {
             let mut x = [0.0; NX];
             (x[0], x[1]) = (dv, dr);
             let want = forces(&v, u0, v0 + dv, r0 + dr, d0);
             let got = q.force(&x);
-            let lin = [jy[0] * dv + jy[1] * dr, jn[0] * dv + jn[1] * dr];
             for k in 0..2 {
-                assert!((lin[k] + got[k] - want[k]).abs() < 1e-12, "{dv} {dr}: {k}");
+                let lin = fv[k] * dv + fr[k] * dr;
+                assert!((lin + got[k] - want[k]).abs() < 1e-6, "{dv} {dr}: {k}: {lin} + {} vs {}", got[k], want[k]);
             }
             // the residual is not small once the yaw rate crosses zero
             if dr < -r0 {
