@@ -18,21 +18,16 @@ use crate::suite::{Direction, Range};
 use crate::vehicle::Vehicle;
 use crate::{Engine, Error, Real, Result};
 
+use super::search::{box_starts, refutation_window, REFUTE_AFTER};
 use super::{Envelope, StartRegion};
-
-/// Simulated time after the settling time (s).
-const AFTER: Real = 30.0;
 
 /// The start `(l_n, theta)` of the box whose engine trajectory breaks the settling bound, if
 /// any. `mirrored`: the circle is travelled counter-clockwise (the model's curvature with the
 /// disturbance negated). An error if the engine cannot run the episode (memory).
 pub fn refutes(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool) -> Result<Option<[Real; 2]>> {
-    let half = [env.start.lateral, env.start.heading];
     let ln = TRACE_NAMES.iter().position(|&n| n == "l_n").expect("l_n is a trace column");
-    let from = (env.settle_time / env.control_period - 1e-9).ceil().max(0.0) as usize;
-    let periods = from + (AFTER / env.control_period).round() as usize;
-    for p in super::search::BOX_POINTS {
-        let point = [p[0] * half[0], p[1] * half[1]];
+    let (from, periods) = refutation_window(env);
+    for point in box_starts(env) {
         let rows = trace(veh, g, controller, env, u0, kappa, mirrored, point)?;
         if rows.len() + 1 < periods || rows.iter().skip(from).any(|r| !(r[ln].abs() <= env.settle_bound)) {
             return Ok(Some(point));
@@ -43,7 +38,7 @@ pub fn refutes(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env
 
 /// The engine's per-period trace ([`TRACE_NAMES`]) of the episode of [`refutes`] from the
 /// start `point = (l_n, theta)` (lateral offset, heading error relative to the tangent), with
-/// fixed gains `g`, up to the settling time plus 30 s or an early end.
+/// fixed gains `g`, up to the settling time plus [`REFUTE_AFTER`] or an early end.
 #[allow(clippy::too_many_arguments)]
 pub fn trace(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool, point: [Real; 2]) -> Result<Vec<[Real; TRACE_DIM]>> {
     let family = if kappa > 0.0 { Family::Circle } else { Family::Line };
@@ -51,7 +46,7 @@ pub fn trace(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: 
     let mut s = suite(family, env.paper_force > 0.0, &zero)?;
     s.vehicle = veh.clone();
     s.control_period = env.control_period;
-    s.duration = env.settle_time + AFTER;
+    s.duration = env.settle_time + REFUTE_AFTER;
     s.u_cmd = Range { lo: u0, hi: u0 };
     s.paper_force = Range { lo: env.paper_force, hi: env.paper_force };
     s.corridor = super::search::BLOW_UP;

@@ -174,15 +174,11 @@ impl Reach {
 
     /// The largest `|l_n|` at the steps `from..steps` of the trajectory of the Lur'e system
     /// from the single start `(l_n, theta) = point` (the centre of a zero-width start box),
-    /// infinite if it becomes non-finite or leaves `|l_n| <= limit`.
-    pub fn point_tail(&self, point: [Real; 2], from: usize, steps: usize, limit: Real) -> Real {
-        self.point_tail_with(point, from, steps, limit, &|_| [0.0; 2])
-    }
-
-    /// [`Reach::point_tail`] with `extra(x)`, a sway force and yaw moment that depend on the
-    /// state, added to the disturbance and held over each period (for example the plant's
-    /// quadratic damping beyond its linearisation, [`super::plant::QuadraticDamping`]).
-    pub fn point_tail_with(&self, point: [Real; 2], from: usize, steps: usize, limit: Real, extra: &dyn Fn(&State) -> [Real; 2]) -> Real {
+    /// infinite if it becomes non-finite or leaves `|l_n| <= limit`. `extra(x)`, a sway force
+    /// and yaw moment that depend on the state, is added to the disturbance and held over each
+    /// period (zero for the model itself; for example the plant's quadratic damping beyond its
+    /// linearisation, [`super::plant::QuadraticDamping`]).
+    pub fn point_tail(&self, point: [Real; 2], from: usize, steps: usize, limit: Real, extra: &dyn Fn(&State) -> [Real; 2]) -> Real {
         let mut x = self.rest;
         x[X_LN] += point[0];
         x[X_DTHETA] += point[1];

@@ -56,9 +56,22 @@ pub const MAX_LEAVES: usize = 32;
 const SPLIT_WIDTH: Real = 0.5;
 /// The refutations' starts, as fractions of the start box's half-widths: the centre and the
 /// four corners.
-pub const BOX_POINTS: [[Real; 2]; 5] = [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]];
-/// Simulated time after the settling time of the refutation by the box corners (s).
-const REFUTE_AFTER: Real = 30.0;
+pub(super) const BOX_POINTS: [[Real; 2]; 5] = [[0.0, 0.0], [1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]];
+/// Simulated time after the settling time of the refutations (s).
+pub(super) const REFUTE_AFTER: Real = 30.0;
+
+/// The refutations' starts `(l_n, theta)` in `env`'s start box ([`BOX_POINTS`]).
+pub(super) fn box_starts(env: &Envelope) -> impl Iterator<Item = [Real; 2]> {
+    let half = [env.start.lateral, env.start.heading];
+    BOX_POINTS.into_iter().map(move |p| [p[0] * half[0], p[1] * half[1]])
+}
+
+/// The steps `from..end` a refutation checks against the settling bound: from the settling
+/// step, [`REFUTE_AFTER`] seconds.
+pub(super) fn refutation_window(env: &Envelope) -> (usize, usize) {
+    let from = settle_step(env);
+    (from, from + (REFUTE_AFTER / env.control_period).round() as usize)
+}
 
 /// One start sub-box and its reached set.
 struct Leaf {
@@ -81,9 +94,8 @@ pub fn point_verdict(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controlle
     let new_leaf = |mid: [Real; 2], half: [Real; 2]| Leaf { mid, half, reach: Reach::start(&m, ch, mid, half, env.paper_force, t, MAX_GENERATORS) };
     let root = new_leaf([0.0; 2], half);
     // refutation: a corner or the centre of the start box whose trajectory breaks the bound
-    for p in BOX_POINTS {
-        let point = [p[0] * half[0], p[1] * half[1]];
-        if breaks_bound(&root.reach, point, env) {
+    for point in box_starts(env) {
+        if breaks_bound(&root.reach, point, env, &|_| [0.0; 2]) {
             return Verdict::Refuted { u0, kappa, point };
         }
     }
@@ -124,12 +136,12 @@ fn settle_step(env: &Envelope) -> usize {
 }
 
 /// Whether the Lur'e system's trajectory from the start `point` (`(l_n, theta)` offsets from
-/// the start of `reach`) breaks the settling bound in the [`REFUTE_AFTER`] seconds after the
-/// settling step (or blows up).
-fn breaks_bound(reach: &Reach, point: [Real; 2], env: &Envelope) -> bool {
-    let from = settle_step(env);
-    let end = from + (REFUTE_AFTER / env.control_period).round() as usize;
-    !(reach.point_tail(point, from, end, BLOW_UP) <= env.settle_bound)
+/// the start of `reach`), with the state-dependent force `extra` of
+/// [`Reach::point_tail`], breaks the settling bound in the [`refutation_window`] (or
+/// blows up).
+fn breaks_bound(reach: &Reach, point: [Real; 2], env: &Envelope, extra: &dyn Fn(&[Real; NX]) -> [Real; 2]) -> bool {
+    let (from, end) = refutation_window(env);
+    !(reach.point_tail(point, from, end, BLOW_UP, extra) <= env.settle_bound)
 }
 
 /// Whether the certificate's own model breaks the settling bound from some start of an
@@ -146,7 +158,7 @@ pub fn refuted_on_grid(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Control
     let root = Reach::start(&m, channels(veh, g, controller, m.d0), [0.0; 2], half, env.paper_force, t, MAX_GENERATORS);
     let n = n.max(2);
     let at = |i: usize, h: Real| (-1.0 + 2.0 * i as Real / (n - 1) as Real) * h;
-    (0..n).any(|i| (0..n).any(|j| breaks_bound(&root, [at(i, half[0]), at(j, half[1])], env)))
+    (0..n).any(|i| (0..n).any(|j| breaks_bound(&root, [at(i, half[0]), at(j, half[1])], env, &|_| [0.0; 2])))
 }
 
 /// Whether the certificate's model *with the plant's quadratic damping added*
@@ -161,11 +173,7 @@ pub fn refuted_with_quadratic_damping(veh: &Vehicle, g: &[Real; NUM_GAINS], cont
     };
     let half = [env.start.lateral, env.start.heading];
     let root = Reach::start(&m, channels(veh, g, controller, m.d0), [0.0; 2], half, env.paper_force, t, MAX_GENERATORS);
-    let from = settle_step(env);
-    let end = from + (REFUTE_AFTER / t).round() as usize;
-    BOX_POINTS
-        .iter()
-        .any(|p| !(root.point_tail_with([p[0] * half[0], p[1] * half[1]], from, end, BLOW_UP, &|x| q.force(x)) <= env.settle_bound))
+    box_starts(env).any(|p| breaks_bound(&root, p, env, &|x| q.force(x)))
 }
 
 /// Propagate every leaf to step `k0`, bisecting a leaf (along its wider side relative to the
