@@ -78,20 +78,30 @@ fn summed_steps(a1: &Mx, need: usize) -> Option<(usize, Real)> {
     Some((steps, q))
 }
 
+/// The phasors of the sampled steady state of `x+ = A1 x + E f` under each sinusoid of the
+/// paper's disturbance without its phase (held over each period `t`):
+/// `X = (e^(i w t) I - A1)^-1 E_input a`, so that `f = a sin(w t k + phi)` gives
+/// `x_k = Im(X e^(i (w t k + phi)))`. `None` if a resolvent is singular.
+pub fn force_phasors(a1: &Mx, e: &Ex, t: Real) -> Option<[SVector<Complex<Real>, NX>; 2]> {
+    let one = |(input, a, w, _): (usize, Real, Real, Real)| {
+        let z = Complex::new((w * t).cos(), (w * t).sin());
+        let mut m = a1.map(|x| Complex::new(-x, 0.0));
+        for i in 0..NX {
+            m[(i, i)] += z;
+        }
+        Some(m.try_inverse()? * e.column(input).map(|v| Complex::new(v * a, 0.0)))
+    };
+    Some([one(PAPER_FORCE[0])?, one(PAPER_FORCE[1])?])
+}
+
 /// The sampled steady state of `x+ = A1 x + E f` under the paper's disturbance (held over
 /// each period `t`): the amplitudes of `C1 x` and the state at step `k0`, whose difference
 /// from the true state at `k0` is the transient.
 pub fn paper_force_response(a1: &Mx, c1: &Cx, e: &Ex, t: Real, k0: usize) -> Option<([Real; NW], SVector<Real, NX>)> {
     let mut amp = [0.0; NW];
     let mut x_ss = SVector::<Real, NX>::zeros();
-    for (input, a, w, phase) in PAPER_FORCE {
-        let z = Complex::new((w * t).cos(), (w * t).sin());
-        let mut m = a1.map(|x| Complex::new(-x, 0.0));
-        for i in 0..NX {
-            m[(i, i)] += z;
-        }
-        let f = Complex::new(a * phase.cos(), a * phase.sin());
-        let x = m.try_inverse()? * e.column(input).map(|v| Complex::new(v, 0.0) * f);
+    for (phasor, (_, _, w, phase)) in force_phasors(a1, e, t)?.iter().zip(PAPER_FORCE) {
+        let x = phasor * Complex::new(phase.cos(), phase.sin());
         let y = c1.map(|v| Complex::new(v, 0.0)) * x;
         for i in 0..NW {
             amp[i] += y[i].norm();

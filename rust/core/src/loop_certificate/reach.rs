@@ -4,17 +4,39 @@
 //! strictly lower triangular): each channel input is an affine form of the zonotope's
 //! generators and of the earlier channels' error symbols, its interval hull gives the
 //! interval of a linear relaxation ([`super::relax`]), whose error becomes a new generator.
-//! The paper's disturbance, at its exact scale, is a known input. Floating-point rounding of
-//! each step is added to the box part (relative `1e-14` of the magnitudes involved).
+//! The paper's disturbance, at its exact scale, is a known input; after a restart
+//! ([`Reach::restart`]) it is the same pair of sinusoids with unknown phases, a time-invariant
+//! over-approximation: `a sin(w T k + phi) = a (sin(w T k) cos phi + cos(w T k) sin phi)`,
+//! with `(cos phi, sin phi)` in a regular polygon around the unit circle written as a
+//! zonotope of [`PHASE_GENERATORS`] symbols per sinusoid. Those symbols are the same at every
+//! step, so their generators are pinned ([`Zonotope::pinned`]) and each step adds its force to
+//! them: the set keeps the force's correlation over time (a sinusoid, not any sequence within
+//! its amplitude). Floating-point rounding of each step is added to the box part (relative
+//! `1e-14` of the magnitudes involved).
 
-use super::peak::PAPER_FORCE;
-use super::plant::{LoopModel, NW, NX, X_DTHETA, X_EPREV, X_LN};
+use super::peak::{force_phasors, PAPER_FORCE};
+use super::plant::{transform, LoopModel, NW, NX, X_DTHETA, X_EPREV, X_LN};
 use super::relax::Channel;
 use super::zonotope::{State, Zonotope};
 use crate::Real;
 
 /// Relative rounding margin of one matrix-vector product.
 const ROUND: Real = 1e-14;
+/// Symbols of one sinusoid's unknown phase: `(cos phi, sin phi)` lies in the regular polygon
+/// with `2 PHASE_GENERATORS` sides around the unit circle (its radius at the corners is
+/// `1 / cos(pi / 12) = 1.035`).
+pub const PHASE_GENERATORS: usize = 6;
+
+/// The polygon's generators: `PHASE_GENERATORS` vectors of length `tan(pi / (2 M))` spread
+/// over half a turn, a zonotope whose inner radius is 1 (rounded outwards).
+pub(super) fn phase_polygon() -> [[Real; 2]; PHASE_GENERATORS] {
+    let m = PHASE_GENERATORS as Real;
+    let len = (std::f64::consts::PI / (2.0 * m)).tan() * (1.0 + 1e-12);
+    std::array::from_fn(|i| {
+        let a = std::f64::consts::PI * i as Real / m;
+        [len * a.cos(), len * a.sin()]
+    })
+}
 
 /// The reachable set at one step.
 #[derive(Debug, Clone)]
@@ -28,9 +50,14 @@ pub struct Reach {
     channels: [Channel; NW],
     /// The start at rest relative to the steady turn.
     rest: State,
-    /// Whether the disturbance is any sequence within the paper's amplitudes (a time-invariant
-    /// over-approximation) instead of the known sinusoids.
-    force_as_set: bool,
+    /// Whether the disturbance's phases are unknown (pinned generators, see the module's
+    /// docs) instead of the known sinusoids.
+    unknown_phase: bool,
+    /// Per sinusoid of the disturbance (at its scale), the real and imaginary parts of the
+    /// phasor of the steady state it forces in the loop closed at the channels' slopes at 0
+    /// ([`force_phasors`]; zero if that loop has none): the forced oscillation about which
+    /// the recurrence test measures its sets ([`Reach::deviation`]).
+    steady: [[State; 2]; 2],
     /// Disturbance scale, control period (s), largest number of dense generators.
     force: Real,
     period: Real,
@@ -94,7 +121,17 @@ impl Reach {
         let scale = abs_dot(&a[X_EPREV], &centre.map(Real::abs)) + (b[X_EPREV][0] * (rel.offset.abs() + rel.slope * (ln.abs() + half[0]))).abs();
         set.boxed[X_EPREV] = ROUND * scale;
         let rest = std::array::from_fn(|i| m.rest[i]);
-        Reach { a, b, c: rows(&m.c), d: rows(&m.d), e: rows(&m.e), channels, rest, force_as_set: false, force, period, max_gens, k: 0, set, inputs: [[0.0; 2]; NW] }
+        let mut steady = [[[0.0; NX]; 2]; 2];
+        let slopes = channels.map(|c| c.slope0());
+        if let Some(x) = transform(&m.a, &m.b, &m.c, &m.d, &slopes).and_then(|(a1, ..)| force_phasors(&a1, &m.e, period)) {
+            for (s, ph) in x.iter().enumerate() {
+                steady[s] = [std::array::from_fn(|i| force * ph[i].re), std::array::from_fn(|i| force * ph[i].im)];
+            }
+        }
+        if steady.iter().flatten().flatten().any(|v| !v.is_finite()) {
+            steady = [[[0.0; NX]; 2]; 2];
+        }
+        Reach { a, b, c: rows(&m.c), d: rows(&m.d), e: rows(&m.e), channels, rest, unknown_phase: false, steady, force, period, max_gens, k: 0, set, inputs: [[0.0; 2]; NW] }
     }
 
     /// Propagate by one step; `false` (and the set unchanged) if it became non-finite.
@@ -139,20 +176,31 @@ impl Reach {
             wn[i][i] = r.err;
             wmag[i] = r.slope * (yc.abs() + rad) + r.offset.abs() + r.err;
         }
-        let f = if self.force_as_set { [0.0; 2] } else { paper_force_at(self.k, self.period, self.force) };
+        let f = if self.unknown_phase { [0.0; 2] } else { paper_force_at(self.k, self.period, self.force) };
         let lin = |x: &State, w: &[Real; NW], f: &[Real; 2]| -> State { std::array::from_fn(|i| dot(&self.a[i], x) + dot(&self.b[i], w) + dot(&self.e[i], f)) };
         let centre = lin(&z.centre, &wc, &f);
         let mut next: Vec<State> = gens.iter().zip(&wg).map(|(g, w)| lin(g, w, &[0.0; 2])).collect();
         next.extend(wn.iter().filter(|w| w.iter().any(|v| *v != 0.0)).map(|w| lin(&[0.0; NX], w, &[0.0; 2])));
-        if self.force_as_set && self.force != 0.0 {
-            for (input, amp, ..) in PAPER_FORCE {
-                let mut unit = [0.0; 2];
-                unit[input] = self.force * amp;
-                next.push(lin(&[0.0; NX], &[0.0; NW], &unit));
+        // the unknown-phase sinusoids' forces at this step, on their pinned generators
+        let mut f_mag = f.map(Real::abs);
+        if z.pinned > 0 {
+            let poly = phase_polygon();
+            for (s, (input, amp, w, _)) in PAPER_FORCE.into_iter().enumerate() {
+                let (sn, cs) = (w * self.period * self.k as Real).sin_cos();
+                for (i, h) in poly.iter().enumerate() {
+                    let mut unit = [0.0; 2];
+                    unit[input] = self.force * amp * (sn * h[0] + cs * h[1]);
+                    f_mag[input] += unit[input].abs();
+                    let g = lin(&[0.0; NX], &[0.0; NW], &unit);
+                    let p = &mut next[s * PHASE_GENERATORS + i];
+                    for j in 0..NX {
+                        p[j] += g[j];
+                    }
+                }
             }
         }
-        let boxed: State = std::array::from_fn(|i| ROUND * (abs_dot(&self.a[i], &mag) + abs_dot(&self.b[i], &wmag) + abs_dot(&self.e[i], &f.map(Real::abs))));
-        let mut set = Zonotope { centre, gens: next, boxed };
+        let boxed: State = std::array::from_fn(|i| ROUND * (abs_dot(&self.a[i], &mag) + abs_dot(&self.b[i], &wmag) + abs_dot(&self.e[i], &f_mag)));
+        let mut set = Zonotope { centre, gens: next, boxed, pinned: z.pinned };
         set.reduce(self.max_gens);
         if set.centre.iter().chain(set.radius().iter()).any(|v| !v.is_finite()) {
             return false;
@@ -166,10 +214,81 @@ impl Reach {
 
 
 impl Reach {
-    /// The reachability of the same system from the set `set` at step `k`, with the
-    /// disturbance as any sequence within the paper's amplitudes.
+    /// The reachability of the same system from the set `set` (no pinned generators) at step
+    /// `k`, with the disturbance as the paper's sinusoids with unknown phases (module docs):
+    /// every trajectory from `set` with the disturbance starting in any phase stays in the
+    /// sets reached.
     pub fn restart(&self, set: Zonotope, k: usize) -> Reach {
-        Reach { force_as_set: true, k, set, inputs: [[0.0; 2]; NW], ..self.clone() }
+        let mut set = set;
+        if self.force != 0.0 {
+            let poly = phase_polygon();
+            let pinned = (0..PAPER_FORCE.len()).flat_map(|s| poly.iter().map(move |h| (s, *h)));
+            let gens: Vec<State> = pinned.map(|(s, h)| self.steady_at(s, k, h)).collect();
+            set.pinned = gens.len();
+            set.gens.splice(0..0, gens);
+        }
+        Reach { unknown_phase: true, k, set, inputs: [[0.0; 2]; NW], ..self.clone() }
+    }
+
+    /// The steady state forced by sinusoid `s` at step `k` for the phase vector
+    /// `p = (cos phi, sin phi)`: `Im(X e^(i w T k)) p_x + Re(X e^(i w T k)) p_y` (linear in `p`).
+    pub(super) fn steady_at(&self, s: usize, k: usize, p: [Real; 2]) -> State {
+        let (sn, cs) = (PAPER_FORCE[s].2 * self.period * k as Real).sin_cos();
+        let [re, im] = &self.steady[s];
+        std::array::from_fn(|i| (re[i] * sn + im[i] * cs) * p[0] + (re[i] * cs - im[i] * sn) * p[1])
+    }
+
+    /// The steady state forced by the paper's disturbance with its true phases at step `k`.
+    fn steady_state(&self, k: usize) -> State {
+        let mut x = [0.0; NX];
+        for (s, (.., phase)) in PAPER_FORCE.into_iter().enumerate() {
+            let v = self.steady_at(s, k, [phase.cos(), phase.sin()]);
+            for i in 0..NX {
+                x[i] += v[i];
+            }
+        }
+        x
+    }
+
+    /// The set minus the steady forced oscillation ([`Reach::steady`]): with the known
+    /// disturbance its value at this step, with unknown phases its value for each phase,
+    /// which is linear in the phase symbols, so it comes off their pinned generators. The
+    /// rounding of the steady state is added to the box part (relative `1e-12`).
+    pub fn deviation(&self) -> Zonotope {
+        self.deviation_of(&self.set)
+    }
+
+    /// [`Reach::deviation`] of a set `z` at this step, in this reach's disturbance model (the
+    /// sets of other start boxes of the same system).
+    pub fn deviation_of(&self, z: &Zonotope) -> Zonotope {
+        let mut z = z.clone();
+        if self.force == 0.0 {
+            return z;
+        }
+        let mut mag = [0.0; NX];
+        if self.unknown_phase {
+            let poly = phase_polygon();
+            for s in 0..PAPER_FORCE.len() {
+                for (i, h) in poly.iter().enumerate() {
+                    let v = self.steady_at(s, self.k, *h);
+                    let g = &mut z.gens[s * PHASE_GENERATORS + i];
+                    for j in 0..NX {
+                        g[j] -= v[j];
+                        mag[j] += v[j].abs();
+                    }
+                }
+            }
+        } else {
+            let v = self.steady_state(self.k);
+            for j in 0..NX {
+                z.centre[j] -= v[j];
+                mag[j] += v[j].abs();
+            }
+        }
+        for j in 0..NX {
+            z.boxed[j] += 1e-12 * mag[j];
+        }
+        z
     }
 
     /// The largest `|l_n|` at the steps `from..steps` of the trajectory of the Lur'e system

@@ -1,9 +1,12 @@
 //! The recurrence test of the checkpoints (docs/stability.md, "Checkpoints"): a parallelotope
 //! `P = {c + T xi : |xi|_inf <= 1}` enclosing the sets reached at a checkpoint (inflated) is
-//! propagated with the disturbance as any sequence within the paper's amplitudes (a
-//! time-invariant over-approximation); if the set reached after `j >= 1` steps lies in `P`,
-//! every trajectory from `P` returns to it after `j` steps, so by induction the sets reached at
-//! steps `0..j` contain the trajectory for all later time, and their largest `|l_n|` bounds it.
+//! propagated with the disturbance as the paper's sinusoids with unknown phases (a
+//! time-invariant over-approximation, [`Reach::restart`]); if the set reached after `j >= 1`
+//! steps lies in `P`, every trajectory from `P` returns to it after `j` steps, so by induction
+//! the sets reached at steps `0..j` contain the trajectory for all later time, and their
+//! largest `|l_n|` bounds it. Sets and frames are measured about the steady forced
+//! oscillation ([`Reach::deviation`]): `P` holds the deviations from it, the restarted set is
+//! the oscillation for every phase plus `P`.
 //!
 //! The parallelotope encloses the equilibrium (the origin) too. Two frames are tried: the
 //! axis-aligned box (`T` diagonal) and the principal axes of the reached sets
@@ -116,34 +119,64 @@ fn principal_axes(sets: &[&Zonotope]) -> Option<Mx> {
 /// equilibrium (the origin of the loop state) as well: sets that approach it slowly from one
 /// side, as from the offset start on a circle, would otherwise leave a frame around them
 /// only.
+///
+/// A frame that its own set does not return into within [`MAX_RETURN`] steps gets one second
+/// chance: the frame around the set it reached by then (and the origin). Every trajectory
+/// from the first frame is in that set after [`MAX_RETURN`] steps, so a return into the second
+/// frame bounds it for all later time too (the bound is the larger of the two runs' peaks).
+/// This is what the paper's disturbance needs: at a checkpoint the reached sets sit at one
+/// phase of the forced oscillation, a frame around them misses the other phases, and the set
+/// reached from it with the phases unknown covers them all.
 pub fn recurrence(reach: &Reach, reached: &[&Zonotope]) -> Option<Real> {
     let origin = Zonotope::new([0.0; NX], Vec::new());
-    let mut sets = reached.to_vec();
+    let deviations: Vec<Zonotope> = reached.iter().map(|z| reach.deviation_of(z)).collect();
+    let mut sets: Vec<&Zonotope> = deviations.iter().collect();
     sets.push(&origin);
     let sets = &sets[..];
-    let bases = [Some(Mx::identity()), principal_axes(sets)];
-    bases.into_iter().flatten().find_map(|d| returns(reach, &Frame::enclosing(sets, &d)?))
+    let mut widened = None;
+    for d in [Some(Mx::identity()), principal_axes(sets)].into_iter().flatten() {
+        let Some(frame) = Frame::enclosing(sets, &d) else { continue };
+        match returns(reach, &frame) {
+            Return::Back(peak) => return Some(peak),
+            Return::Away(peak, last) if widened.is_none() => widened = Some((peak, last)),
+            Return::Away(..) | Return::Lost => {}
+        }
+    }
+    let (peak, last) = widened?;
+    let sets = [&last, &origin];
+    [Some(Mx::identity()), principal_axes(&sets)].into_iter().flatten().find_map(|d| match returns(reach, &Frame::enclosing(&sets, &d)?) {
+        Return::Back(p) => Some(p.max(peak)),
+        _ => None,
+    })
 }
 
-/// Propagate the frame's parallelotope until it returns into the frame: the largest `|l_n|`
-/// of the sets on the way.
-fn returns(reach: &Reach, frame: &Frame) -> Option<Real> {
+/// How the set of a frame ended: back in the frame (the largest `|l_n|` on the way), still
+/// out of it after [`MAX_RETURN`] steps (the peak so far and the last set), or lost
+/// (non-finite or blown up).
+enum Return {
+    Back(Real),
+    Away(Real, Zonotope),
+    Lost,
+}
+
+/// Propagate the frame's parallelotope until it returns into the frame.
+fn returns(reach: &Reach, frame: &Frame) -> Return {
     let mut r = reach.restart(frame.zonotope(), reach.k);
     let hull = |z: &Zonotope| z.centre[X_LN].abs() + z.radius()[X_LN];
     let mut peak = hull(&r.set);
     for _ in 0..MAX_RETURN {
         if !r.step() {
-            return None;
+            return Return::Lost;
         }
-        if frame.contains(&r.set) {
-            return Some(peak * (1.0 + 1e-12));
+        if frame.contains(&r.deviation()) {
+            return Return::Back(peak * (1.0 + 1e-12));
         }
         peak = peak.max(hull(&r.set));
         if !(peak < BLOW_UP) {
-            return None;
+            return Return::Lost;
         }
     }
-    None
+    Return::Away(peak * (1.0 + 1e-12), r.deviation())
 }
 
 #[cfg(test)]

@@ -70,6 +70,15 @@ impl Channel {
         }
     }
 
+    /// The slope at 0 (`lo < 0 < hi` for a clamp).
+    pub fn slope0(&self) -> Real {
+        match *self {
+            Channel::Tanh { amp, k } => amp * k,
+            Channel::Clamp { lo, hi } => if lo < 0.0 && 0.0 < hi { 1.0 } else { 0.0 },
+            Channel::Linear { slope } => slope,
+        }
+    }
+
     /// A relaxation on `[l, u]` (`l <= u`, finite).
     pub fn relax(&self, l: Real, u: Real) -> Relaxation {
         match *self {

@@ -33,18 +33,26 @@ fn known_unstable_gains_are_refused() {
 /// `steps` samples.
 fn simulate(v: &Vehicle, g: &[Real; NUM_GAINS], u0: Real, kappa: Real, env: &Envelope, start: [Real; 2], steps: usize) -> Vec<nalgebra::SVector<Real, 7>> {
     let m = loop_model(v, g, Controller::Fuzzy, env.control_period, u0, kappa).unwrap();
-    let phi1 = |y: Real| g[G_PSIL] * (g[G_KN] * y / 2.0).tanh();
-    let phi2 = |y: Real| g[G_KP] * g[G_GU] * (g[G_K] * y / (2.0 * g[G_GE])).tanh();
-    let dmax = v.yaw_input_limit;
     let mut x = m.rest;
     x[X_LN] += start[0];
     x[X_DTHETA] += start[1];
     // e_prev(0) = e(0) = psi_a - (theta + dbeta)
-    x[X_EPREV] = -phi1(x[X_LN]) + (m.a * x)[X_EPREV];
+    x[X_EPREV] = -g[G_PSIL] * (g[G_KN] * x[X_LN] / 2.0).tanh() + (m.a * x)[X_EPREV];
+    let force = |t: Real| [3.0 * (0.1 * t + 1.0).sin(), (0.15 * t).sin()].map(|f| f * env.paper_force);
+    lure_run(v, g, &m, env.control_period, x, 0, steps, force)
+}
+
+/// The states of the discrete Lur'e system of `m` from the state `x` at step `k0`, `steps`
+/// samples, the disturbance `force(t)` (sway force, yaw moment) held over each period.
+#[allow(clippy::too_many_arguments)]
+fn lure_run(v: &Vehicle, g: &[Real; NUM_GAINS], m: &LoopModel, t: Real, x: nalgebra::SVector<Real, 7>, k0: usize, steps: usize, force: impl Fn(Real) -> [Real; 2]) -> Vec<nalgebra::SVector<Real, 7>> {
+    let phi1 = |y: Real| g[G_PSIL] * (g[G_KN] * y / 2.0).tanh();
+    let phi2 = |y: Real| g[G_KP] * g[G_GU] * (g[G_K] * y / (2.0 * g[G_GE])).tanh();
+    let dmax = v.yaw_input_limit;
+    let mut x = x;
     let mut out = Vec::with_capacity(steps);
-    for k in 0..steps {
+    for k in k0..k0 + steps {
         out.push(x);
-        let t = k as Real * env.control_period;
         let cx = m.c * x;
         let mut w = [0.0; NW];
         w[0] = -phi1(cx[0]);
@@ -52,8 +60,7 @@ fn simulate(v: &Vehicle, g: &[Real; NUM_GAINS], u0: Real, kappa: Real, env: &Env
         // rudder clip(d0 + s o) - d0 with y3 = -s o
         let y3 = cx[2] + m.d[(2, 0)] * w[0] + m.d[(2, 1)] * w[1];
         w[2] = (m.d0 - y3).clamp(-dmax, dmax) - m.d0;
-        let f = nalgebra::Vector2::new(3.0 * (0.1 * t + 1.0).sin(), (0.15 * t).sin()) * env.paper_force;
-        x = m.a * x + m.b * nalgebra::Vector3::from(w) + m.e * f;
+        x = m.a * x + m.b * nalgebra::Vector3::from(w) + m.e * nalgebra::Vector2::from(force(k as Real * t));
     }
     out
 }
@@ -107,6 +114,100 @@ fn reached_sets_contain_the_simulated_trajectories() {
         }
     }
     assert!(checked > 20_000, "{checked}");
+}
+
+#[test]
+fn a_restart_with_unknown_phases_contains_every_phase() {
+    // The recurrence test's restart: the set reached at step 300 minus the steady forced
+    // oscillation, plus that oscillation for every phase of the two sinusoids (pinned
+    // generators). Trajectories of the Lur'e system from points of it, each with its own
+    // phase vectors p (inside the phase polygon, so amplitudes up to 1.035), stay in the hull
+    // of the restarted sets, and their distance from the steady oscillation at p stays in
+    // the hull of the deviation.
+    let v = remus();
+    let poly = reach::phase_polygon();
+    let mut checked = 0;
+    for (i, (g, u0, kappa, force)) in forced_cases().into_iter().enumerate() {
+        let m = loop_model(&v, &g, Controller::Fuzzy, 0.1, u0, kappa).unwrap();
+        let ch = search::channels(&v, &g, Controller::Fuzzy, m.d0);
+        let mut r = reach::Reach::start(&m, ch, [0.1, 0.01], [0.02, 0.002], force, 0.1, search::MAX_GENERATORS);
+        while r.k < 300 {
+            assert!(r.step());
+        }
+        let mut r = r.restart(r.deviation(), r.k);
+        let z0 = r.set.clone();
+        let pinned = z0.pinned;
+        assert_eq!(pinned, 2 * reach::PHASE_GENERATORS);
+        let mut seed = 0x2545_f491_4f6c_dd1du64 + i as u64;
+        let mut u = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            2.0 * ((seed >> 11) as Real / (1u64 << 53) as Real) - 1.0
+        };
+        let runs: Vec<_> = (0..30)
+            .map(|_| {
+                let xi: Vec<Real> = (0..z0.gens.len()).map(|j| if u() > 0.0 || j < pinned { u().signum() * (0.5 + 0.5 * u().abs()) } else { u() }).collect();
+                let eta: [Real; 7] = std::array::from_fn(|_| u());
+                let x0 = nalgebra::SVector::<Real, 7>::from_fn(|j, _| z0.centre[j] + z0.gens.iter().zip(&xi).map(|(gv, s)| gv[j] * s).sum::<Real>() + z0.boxed[j] * eta[j]);
+                let p: [[Real; 2]; 2] = std::array::from_fn(|s| {
+                    let h = (0..reach::PHASE_GENERATORS).map(|q| (xi[s * reach::PHASE_GENERATORS + q], poly[q]));
+                    h.fold([0.0; 2], |acc, (x, hq)| [acc[0] + x * hq[0], acc[1] + x * hq[1]])
+                });
+                let f = move |t: Real| [3.0 * ((0.1 * t).sin() * p[0][0] + (0.1 * t).cos() * p[0][1]), (0.15 * t).sin() * p[1][0] + (0.15 * t).cos() * p[1][1]].map(|v| v * force);
+                (p, lure_run(&v, &g, &m, 0.1, x0, r.k, 300, f))
+            })
+            .collect();
+        for k in 0..300 {
+            let (c, rad) = (r.set.centre, r.set.radius());
+            assert!(rad.iter().all(|x| *x < 1e3), "case {i} blew up at step {k}");
+            let dev = r.deviation();
+            let (dc, drad) = (dev.centre, dev.radius());
+            for (p, tr) in &runs {
+                let x = tr[k];
+                let mut ss = [0.0; 7];
+                for (s, ps) in p.iter().enumerate() {
+                    let v = r.steady_at(s, r.k, *ps);
+                    for j in 0..7 {
+                        ss[j] += v[j];
+                    }
+                }
+                for j in 0..7 {
+                    assert!((x[j] - c[j]).abs() <= rad[j] * (1.0 + 1e-9) + 1e-12, "gains {i} step {k} state {j}: {} outside {} +- {}", x[j], c[j], rad[j]);
+                    assert!((x[j] - ss[j] - dc[j]).abs() <= drad[j] * (1.0 + 1e-9) + 1e-12, "gains {i} step {k} deviation {j}");
+                }
+                checked += 1;
+            }
+            assert!(r.step());
+        }
+    }
+    assert_eq!(checked, 4 * 30 * 300);
+}
+
+/// Settling cases of the design seed (falsification seed 1) with the paper's force, on a
+/// line and on circles, one of them travelled the other way (force negated): gains, speed,
+/// curvature, force scale. Their recurrence needs the disturbance's phases (without them
+/// they were `Unbounded`).
+fn forced_cases() -> [([Real; NUM_GAINS], Real, Real, Real); 4] {
+    let a = [6.104082908401087, 0.7461105483766959, 0.7212069228432231, 0.3898169177214816, 6.355056696377149, 1.2741170972256957, 2.625406543819153, 0.07755678340324862, 1.1421384116620592];
+    let b = [3.8545690414076845, 0.1958182074863276, 0.3914958766956299, 1.111675390585077, 0.7768499716765054, 0.762657670422551, 0.5470205125477057, 0.653302882789939, 0.49945794257787846];
+    let c = [2.3625949198293954, 0.7486164466718077, 0.03860310611003325, 0.2026640941765796, 1.3609467754931412, 0.5579917517166101, 1.7266298148352306, 0.08512325364805211, 0.31889286654403];
+    [(a, 1.2070381765737088, 0.0, 1.0), (b, 1.2865513099498624, 0.0, 1.0), (c, 1.3885544442579278, 0.04797985970695589, 1.0), (b, 1.2865513099498624, 0.053201446851529936, -1.0)]
+}
+
+#[test]
+fn a_forced_oscillation_is_certified_across_its_phases() {
+    // The line case of `forced_cases`: certified, and the model itself settles from 100
+    // starts of the box (a forced oscillation of about 0.1 m remains).
+    let v = remus();
+    let (g, u0, kappa, _) = forced_cases()[0];
+    let env = Envelope::point(0.1, u0, kappa);
+    assert_eq!(loop_verdict(&v, &g, Controller::Fuzzy, &env), Verdict::Certified);
+    let mut worst: Real = 0.0;
+    for p in starts([0.0; 2], [env.start.lateral, env.start.heading], 100) {
+        worst = worst.max(tail_after_settling(&v, &g, u0, kappa, &env, p));
+    }
+    assert!(worst <= env.settle_bound && worst > 0.01, "{worst}");
 }
 
 #[test]

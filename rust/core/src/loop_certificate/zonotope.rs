@@ -3,6 +3,9 @@
 //! generators plus an axis-aligned box, and Girard's order reduction (A. Girard, "Reachability
 //! of uncertain linear systems using zonotopes", HSCC 2005): the generators with the smallest
 //! `||g||_1 - ||g||_inf` are replaced by the box of their absolute values, which contains them.
+//! The first [`Zonotope::pinned`] generators are kept out of the reduction: their symbols are
+//! shared with later steps (the unknown phases of the disturbance, [`super::reach`]), so their
+//! positions must stay put.
 
 use super::plant::NX;
 use crate::Real;
@@ -19,12 +22,14 @@ pub struct Zonotope {
     pub gens: Vec<State>,
     /// Half-widths of the axis-aligned box part.
     pub boxed: State,
+    /// The leading generators the order reduction keeps in place.
+    pub pinned: usize,
 }
 
 impl Zonotope {
     /// The zonotope `centre + sum gens`, no box part.
     pub fn new(centre: State, gens: Vec<State>) -> Zonotope {
-        Zonotope { centre, gens, boxed: [0.0; NX] }
+        Zonotope { centre, gens, boxed: [0.0; NX], pinned: 0 }
     }
 
     /// Every generator, the box part as one axis generator per nonzero half-width.
@@ -48,14 +53,15 @@ impl Zonotope {
         r.map(|v| v * (1.0 + 1e-14))
     }
 
-    /// Keep at most `max` dense generators: the ones with the smallest Girard criterion
-    /// `||g||_1 - ||g||_inf` go into the box part.
+    /// Keep at most `max` dense generators besides the pinned ones: of the others, the ones
+    /// with the smallest Girard criterion `||g||_1 - ||g||_inf` go into the box part.
     pub fn reduce(&mut self, max: usize) {
+        let max = max + self.pinned;
         if self.gens.len() <= max {
             return;
         }
         let crit = |g: &State| g.iter().map(|v| v.abs()).sum::<Real>() - g.iter().map(|v| v.abs()).fold(0.0, Real::max);
-        self.gens.sort_by(|a, b| crit(b).total_cmp(&crit(a)));
+        self.gens[self.pinned..].sort_by(|a, b| crit(b).total_cmp(&crit(a)));
         for g in self.gens.drain(max..) {
             for i in 0..NX {
                 self.boxed[i] += g[i].abs();
@@ -68,6 +74,18 @@ impl Zonotope {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reduction_keeps_the_pinned_generators_in_place() {
+        let g = |s: Real| std::array::from_fn::<Real, NX, _>(|i| s * ((i as Real + 2.0) * s).cos());
+        // the pinned generators are the smallest, so an unpinned reduction would drop them first
+        let mut z = Zonotope::new([0.0; NX], (1..=8).map(|k| g(k as Real * if k <= 2 { 1e-3 } else { 0.3 })).collect());
+        z.pinned = 2;
+        let pinned = z.gens[..2].to_vec();
+        z.reduce(3);
+        assert_eq!(z.gens.len(), 5);
+        assert_eq!(z.gens[..2], pinned[..]);
+    }
 
     #[test]
     fn reduction_contains_the_original() {
