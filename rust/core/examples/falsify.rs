@@ -100,15 +100,7 @@ fn main() -> Result<(), rovtune_core::Error> {
         // why the settling cases are not certified, split by local linear stability
         let mut why = std::collections::BTreeMap::<String, usize>::new();
         for (c, v) in &settling {
-            let kind = match v {
-                Verdict::Certified => "certified",
-                Verdict::Refuted { .. } => "refuted",
-                Verdict::RefutedByEngine { .. } => "refuted by the engine",
-                Verdict::NotSettled { .. } => "not settled",
-                Verdict::Unbounded { .. } => "unbounded",
-                Verdict::NoEquilibrium { .. } => "no equilibrium",
-                Verdict::InvalidInput(_) => "invalid input",
-            };
+            let kind = v.kind();
             let local = if locally_stable(&veh, c) { "locally stable" } else { "locally unstable" };
             *why.entry(format!("{kind} ({local})")).or_default() += 1;
         }

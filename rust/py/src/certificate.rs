@@ -3,7 +3,7 @@
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rovtune_core::control::{Controller, NUM_GAINS, PAPER_GAINS};
-use rovtune_core::loop_certificate::{loop_verdict as verdict_of, Envelope, StartRegion, Verdict};
+use rovtune_core::loop_certificate::{loop_verdict as verdict_of, Envelope, StartRegion, Verdict, VerdictDetails};
 
 use crate::errors::{action_err, config_err};
 use crate::objects::PyVehicle;
@@ -49,27 +49,16 @@ pub fn loop_verdict<'py>(
     let veh = vehicle.get().inner.clone();
     let v = py.detach(|| verdict_of(&veh, &g, ctrl, &env));
     let d = PyDict::new(py);
-    let (kind, point, bound) = match &v {
-        Verdict::Certified => ("certified", None, None),
-        Verdict::InvalidInput(why) => {
-            let msg = format!("loop_verdict: {why}");
-            return Err(if why.contains("gains") || why.starts_with("Kp") { action_err(msg) } else { config_err(msg) });
-        }
-        Verdict::NoEquilibrium { .. } => ("no_equilibrium", None, None),
-        Verdict::Unbounded { .. } => ("unbounded", None, None),
-        Verdict::Refuted { point, .. } => ("refuted", Some(*point), None),
-        Verdict::RefutedByEngine { point, .. } => ("refuted_by_engine", Some(*point), None),
-        Verdict::NotSettled { bound, .. } => ("not_settled", None, Some(*bound)),
-    };
-    let at = match &v {
-        Verdict::NoEquilibrium { u0, kappa } | Verdict::Unbounded { u0, kappa } | Verdict::Refuted { u0, kappa, .. } | Verdict::RefutedByEngine { u0, kappa, .. } | Verdict::NotSettled { u0, kappa, .. } => Some((*u0, *kappa)),
-        _ => None,
-    };
+    if let Verdict::InvalidInput(why) = &v {
+        let msg = format!("loop_verdict: {why}");
+        return Err(if why.contains("gains") || why.starts_with("Kp") { action_err(msg) } else { config_err(msg) });
+    }
+    let VerdictDetails { at, start, bound } = v.details();
     d.set_item("certified", v.is_certified())?;
-    d.set_item("verdict", kind)?;
+    d.set_item("verdict", v.kind())?;
     d.set_item("speed", at.map(|a| a.0))?;
     d.set_item("curvature", at.map(|a| a.1))?;
-    d.set_item("start", point.map(|p| (p[0], p[1])))?;
+    d.set_item("start", start.map(|p| (p[0], p[1])))?;
     d.set_item("bound", bound)?;
     Ok(d)
 }

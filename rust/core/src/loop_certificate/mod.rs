@@ -144,10 +144,46 @@ pub enum Verdict {
     },
 }
 
+/// The fields of a [`Verdict`], where it has them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VerdictDetails {
+    /// The operating point `(u0, kappa)` that failed.
+    pub at: Option<(Real, Real)>,
+    /// The refuting start `(l_n, theta)`.
+    pub start: Option<[Real; 2]>,
+    /// The best bound proven (m).
+    pub bound: Option<Real>,
+}
+
 impl Verdict {
     /// Whether this verdict is [`Verdict::Certified`].
     pub fn is_certified(&self) -> bool {
         matches!(self, Verdict::Certified)
+    }
+
+    /// The verdict's kind as a name: `certified`, `invalid_input`, `no_equilibrium`,
+    /// `unbounded`, `refuted`, `refuted_by_engine`, `not_settled`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Verdict::Certified => "certified",
+            Verdict::InvalidInput(_) => "invalid_input",
+            Verdict::NoEquilibrium { .. } => "no_equilibrium",
+            Verdict::Unbounded { .. } => "unbounded",
+            Verdict::Refuted { .. } => "refuted",
+            Verdict::RefutedByEngine { .. } => "refuted_by_engine",
+            Verdict::NotSettled { .. } => "not_settled",
+        }
+    }
+
+    /// What the verdict says beyond its kind ([`VerdictDetails`]).
+    pub fn details(&self) -> VerdictDetails {
+        let (at, start, bound) = match *self {
+            Verdict::Certified | Verdict::InvalidInput(_) => (None, None, None),
+            Verdict::NoEquilibrium { u0, kappa } | Verdict::Unbounded { u0, kappa } => (Some((u0, kappa)), None, None),
+            Verdict::Refuted { u0, kappa, point } | Verdict::RefutedByEngine { u0, kappa, point } => (Some((u0, kappa)), Some(point), None),
+            Verdict::NotSettled { u0, kappa, bound } => (Some((u0, kappa)), None, Some(bound)),
+        };
+        VerdictDetails { at, start, bound }
     }
 }
 
