@@ -1,8 +1,8 @@
 //! A small falsification sample of the loop certificate (docs/stability.md, "Falsification
 //! benchmark"): 512 random gain vectors per family on seed 7 (neither a design seed nor a
 //! held-out one), starts uniform in the certified start box. No certified case may oscillate
-//! or diverge, the certificate must certify at least 250 cases and 16 % of the settling ones
-//! (measured: 264, 17.9 %; the small-gain test alone from the start box certified 28, 1.9 %),
+//! or diverge, the certificate must certify at least 300 cases and 20 % of the settling ones
+//! (measured: 321, 21.7 %; the small-gain test alone from the start box certified 28, 1.9 %),
 //! and the heading-loop certificate fails the false-safe check.
 use rovtune_core::certify;
 use rovtune_core::control::Controller;
@@ -24,6 +24,6 @@ fn small_falsification_sample() {
     }
     eprintln!("loop certificate, seed 7:\n{new}");
     assert_eq!(new.false_safe(), 0, "{new}");
-    assert!(new.certified() >= 250 && new.coverage() >= 0.16, "{new}");
+    assert!(new.certified() >= 300 && new.coverage() >= 0.20, "{new}");
     assert!(old.false_safe_rate() > 0.05, "{old}");
 }

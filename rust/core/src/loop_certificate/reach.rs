@@ -183,10 +183,13 @@ impl Reach {
         next.extend(wn.iter().filter(|w| w.iter().any(|v| *v != 0.0)).map(|w| lin(&[0.0; NX], w, &[0.0; 2])));
         // the unknown-phase sinusoids' forces at this step, on their pinned generators
         let mut f_mag = f.map(Real::abs);
+        let mut f_err = [0.0; 2];
         if z.pinned > 0 {
             let poly = phase_polygon();
             for (s, (input, amp, w, _)) in PAPER_FORCE.into_iter().enumerate() {
                 let (sn, cs) = (w * self.period * self.k as Real).sin_cos();
+                // the rounding of the angle (relative 1e-16 of it, up to about 1e-13 rad)
+                f_err[input] += 1e-12 * (self.force * amp).abs();
                 for (i, h) in poly.iter().enumerate() {
                     let mut unit = [0.0; 2];
                     unit[input] = self.force * amp * (sn * h[0] + cs * h[1]);
@@ -199,7 +202,7 @@ impl Reach {
                 }
             }
         }
-        let boxed: State = std::array::from_fn(|i| ROUND * (abs_dot(&self.a[i], &mag) + abs_dot(&self.b[i], &wmag) + abs_dot(&self.e[i], &f_mag)));
+        let boxed: State = std::array::from_fn(|i| ROUND * (abs_dot(&self.a[i], &mag) + abs_dot(&self.b[i], &wmag) + abs_dot(&self.e[i], &f_mag)) + abs_dot(&self.e[i], &f_err));
         let mut set = Zonotope { centre, gens: next, boxed, pinned: z.pinned };
         set.reduce(self.max_gens);
         if set.centre.iter().chain(set.radius().iter()).any(|v| !v.is_finite()) {
