@@ -224,9 +224,7 @@ impl Reach {
     pub fn restart(&self, set: Zonotope, k: usize) -> Reach {
         let mut set = set;
         if self.force != 0.0 {
-            let poly = phase_polygon();
-            let pinned = (0..PAPER_FORCE.len()).flat_map(|s| poly.iter().map(move |h| (s, *h)));
-            let gens: Vec<State> = pinned.map(|(s, h)| self.steady_at(s, k, h)).collect();
+            let gens = self.pinned_steady(k);
             set.pinned = gens.len();
             set.gens.splice(0..0, gens);
         }
@@ -239,6 +237,13 @@ impl Reach {
         let (sn, cs) = (PAPER_FORCE[s].2 * self.period * k as Real).sin_cos();
         let [re, im] = &self.steady[s];
         std::array::from_fn(|i| (re[i] * sn + im[i] * cs) * p[0] + (re[i] * cs - im[i] * sn) * p[1])
+    }
+
+    /// The steady state at step `k` for each phase symbol, in the order of the pinned
+    /// generators: sinusoid by sinusoid, the polygon's generators as phase vectors.
+    fn pinned_steady(&self, k: usize) -> Vec<State> {
+        let poly = phase_polygon();
+        (0..PAPER_FORCE.len()).flat_map(|s| poly.iter().map(move |h| self.steady_at(s, k, *h))).collect()
     }
 
     /// The steady state forced by the paper's disturbance with its true phases at step `k`.
@@ -270,15 +275,10 @@ impl Reach {
         }
         let mut mag = [0.0; NX];
         if self.unknown_phase {
-            let poly = phase_polygon();
-            for s in 0..PAPER_FORCE.len() {
-                for (i, h) in poly.iter().enumerate() {
-                    let v = self.steady_at(s, self.k, *h);
-                    let g = &mut z.gens[s * PHASE_GENERATORS + i];
-                    for j in 0..NX {
-                        g[j] -= v[j];
-                        mag[j] += v[j].abs();
-                    }
+            for (g, v) in z.gens.iter_mut().zip(self.pinned_steady(self.k)) {
+                for j in 0..NX {
+                    g[j] -= v[j];
+                    mag[j] += v[j].abs();
                 }
             }
         } else {
