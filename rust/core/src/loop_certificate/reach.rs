@@ -123,7 +123,9 @@ impl Reach {
         let rest = std::array::from_fn(|i| m.rest[i]);
         let mut steady = [[[0.0; NX]; 2]; 2];
         let slopes = channels.map(|c| c.slope0());
-        if let Some(x) = transform(&m.a, &m.b, &m.c, &m.d, &slopes).and_then(|(a1, ..)| force_phasors(&a1, &m.e, period)) {
+        // only the disturbance needs the steady oscillation
+        let x = if force != 0.0 { transform(&m.a, &m.b, &m.c, &m.d, &slopes).and_then(|(a1, ..)| force_phasors(&a1, &m.e, period)) } else { None };
+        if let Some(x) = x {
             for (s, ph) in x.iter().enumerate() {
                 steady[s] = [std::array::from_fn(|i| force * ph[i].re), std::array::from_fn(|i| force * ph[i].im)];
             }

@@ -155,7 +155,7 @@ pub fn refuted_on_grid(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Control
         return false;
     };
     let half = [env.start.lateral, env.start.heading];
-    let root = Reach::start(&m, channels(veh, g, controller, m.d0), [0.0; 2], half, env.paper_force, t, MAX_GENERATORS);
+    let root = whole_box(&m, veh, g, controller, env);
     let n = n.max(2);
     let at = |i: usize, h: Real| (-1.0 + 2.0 * i as Real / (n - 1) as Real) * h;
     (0..n).any(|i| (0..n).any(|j| breaks_bound(&root, [at(i, half[0]), at(j, half[1])], env, &|_| [0.0; 2])))
@@ -171,9 +171,15 @@ pub fn refuted_with_quadratic_damping(veh: &Vehicle, g: &[Real; NUM_GAINS], cont
     let (Some(m), Some(q)) = (loop_model(veh, g, controller, t, u0, kappa), super::plant::QuadraticDamping::new(veh, u0, kappa)) else {
         return false;
     };
-    let half = [env.start.lateral, env.start.heading];
-    let root = Reach::start(&m, channels(veh, g, controller, m.d0), [0.0; 2], half, env.paper_force, t, MAX_GENERATORS);
+    let root = whole_box(&m, veh, g, controller, env);
     box_starts(env).any(|p| breaks_bound(&root, p, env, &|x| q.force(x)))
+}
+
+/// The reachability of model `m` from the whole start box of `env` (the diagnostics'
+/// refutations start their trajectories from it).
+fn whole_box(m: &LoopModel, veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope) -> Reach {
+    let half = [env.start.lateral, env.start.heading];
+    Reach::start(m, channels(veh, g, controller, m.d0), [0.0; 2], half, env.paper_force, env.control_period, MAX_GENERATORS)
 }
 
 /// Propagate every leaf to step `k0`, bisecting a leaf (along its wider side relative to the
