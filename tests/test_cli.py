@@ -152,8 +152,9 @@ def test_demo_quick(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "| oracle |" in r.stdout and "| schedule |" in r.stdout and "| optimized |" in r.stdout
     for f in ("reproduce/metrics.json", "tune/cma/gains.json", "tune/optuna/gains.json", "tune/convergence.png",
-              "compare/comparison.md", "demo.md"):
+              "compare/comparison.md", "demo.md", "certify/certify.json", "certify/certify.png"):
         assert (tmp_path / f).exists(), f
+    assert "Loop certificate" in (tmp_path / "demo.md").read_text() and "| schedule | 1 m/s |" in r.stdout
 
 
 # --------------------------------------------------------------------------- shared argument types

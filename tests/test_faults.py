@@ -469,7 +469,7 @@ def test_envs_close_twice_and_calls_after_close():
 
 
 # --------------------------------------------------------------------------- (e) CLI
-SUBCOMMANDS = ("reproduce", "evaluate", "compare", "tune", "train", "bench", "demo", "animate", "suite")
+SUBCOMMANDS = ("reproduce", "evaluate", "compare", "tune", "train", "bench", "demo", "animate", "suite", "certify")
 TRAIN_FAST = ["--eval-episodes", "1", "--no-progress", "--no-tensorboard"]
 
 def _cases():
@@ -485,6 +485,7 @@ def _cases():
         "demo": ["--out", "{o}"],
         "animate": ["--suite", "test", "--out", "{o}.gif"],
         "suite": ["show", "test"],
+        "certify": ["paper", "--speeds", "1.5", "--radii", "24"],
     }
     for cmd in SUBCOMMANDS:
         c.append((f"{cmd}-unknown-option", [cmd, *required[cmd], "--bogus-option"], ["--bogus-option"], None))
@@ -541,6 +542,8 @@ def _cases():
                       ("train", ["train", *TRAIN_FAST, "--timesteps", "64"]),
                       ("demo", ["demo", "--quick"])]:
         c.append((f"{cmd}-out-not-a-directory", [*argv, "--out", "/dev/null/x"], ["--out"], None))
+    c.append(("certify-out-not-a-directory", ["certify", "--speeds", "1.5", "--radii", "24", "--out", "/dev/null/x"],
+              ["--out"], None))
     c.append(("bench-out-not-a-directory", ["bench", "--quick", "--out", "/dev/null/x"], ["--out"], None))
     c.append(("evaluate-out-is-a-file", ["evaluate", "--suite", "test", "--policy", "paper", "--episodes", "2",
                                          "--out", "{tmp}/bad_range.toml"], ["--out"], None))

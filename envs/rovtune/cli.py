@@ -54,6 +54,7 @@ COMMANDS = {
     "bench": ("rovtune.bench", "throughput benchmarks of the engine, the vector env and the baselines"),
     "demo": ("rovtune.demo", "the main job of `make demo`: reproduce, tune, train, compare (< 10 min)"),
     "animate": ("rovtune.animate", "an animation (.gif or .mp4) of one episode: the view follows the vehicle, gains and current shown"),
+    "certify": ("rovtune.certify", "the loop certificate of fixed gains or a schedule over speeds and path radii (table, map)"),
     "suite": ("rovtune.suite_cli", "show, check and start suite files: suite show NAME|FILE, suite check FILE, suite init"),
 }
 #: Commands whose modules may be missing or need optional dependencies.
@@ -194,11 +195,12 @@ def _output_folder_dest(p: argparse.ArgumentParser) -> str | None:
 
 def _error_types():
     import rovtune
+    from rovtune.certify import CertifyError
     from rovtune.harness import HarnessError
     from rovtune.outputs import OutputError
     from rovtune.policies import PolicyError
 
-    return (UsageError, HarnessError, PolicyError, OutputError, rovtune.ConfigError)
+    return (UsageError, HarnessError, PolicyError, OutputError, CertifyError, rovtune.ConfigError)
 
 
 def _input_error_types() -> tuple[type[BaseException], ...]:

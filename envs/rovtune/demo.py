@@ -13,7 +13,11 @@ In order, everything under ``--out`` (default ``results``):
    ``optimized-tpe``, ``schedule`` (the shipped optimised gain table), ``oracle``
    (per-episode best constant) and the learned tuners (the shipped model(s) under
    ``rovtune/data/models/``, in the safe format, and the one trained in step 3) on the held-out ``test`` suite,
-   paired per episode; the table is printed and saved with ``demo.md``.
+   paired per episode; the table is printed and saved with ``demo.md``;
+5. ``certify/``: the loop certificate (``rovtune certify``) of the fixed gains and the
+   schedule of step 4 over commanded speeds 1-2 m/s and a line and circles of 40, 24 and
+   10 m, with the paper's disturbance (``certify.json``, ``certify.png``, tables in
+   ``demo.md``).
 
 The defaults fit in 10 minutes on a 2-core machine; ``--quick`` shrinks everything to a
 smoke test.
@@ -28,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rovtune import certify as CF
 from rovtune import compare as C
 from rovtune import reproduce as R
 from rovtune import tune as T
@@ -138,13 +143,13 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
     timings: dict[str, float] = {}
     t_all = time.perf_counter()
 
-    _say("== 1/4 reproduce: the paper scenario (docs/model.md section 7)")
+    _say("== 1/5 reproduce: the paper scenario (docs/model.md section 7)")
     t0 = time.perf_counter()
     res = R.reproduce(out / "reproduce")
     _say(R.table(res))
     timings["reproduce"] = time.perf_counter() - t0
 
-    _say(f"\n== 2/4 tune: fixed fuzzy gains on `train`, CMA-ES and Optuna TPE, {tune_budget} simulations each")
+    _say(f"\n== 2/5 tune: fixed fuzzy gains on `train`, CMA-ES and Optuna TPE, {tune_budget} simulations each")
     t0 = time.perf_counter()
     recs = {}
     for method in ("cma", "optuna"):
@@ -162,7 +167,7 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
                       title="offline tuning of constant K, lambda, Ge, Gu: equal budget")
     timings["tune"] = time.perf_counter() - t0
 
-    _say(f"\n== 3/4 train: a short PPO run ({train_timesteps} steps), warm-started at the CMA-ES gains")
+    _say(f"\n== 3/5 train: a short PPO run ({train_timesteps} steps), warm-started at the CMA-ES gains")
     t0 = time.perf_counter()
     if skip_train:
         trained, msg = None, "skipped (--skip-train)"
@@ -185,11 +190,20 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
         _say(f"compare: no shipped model in {zoo.MODELS_DIR} (the shipped learned tuners)")
     if trained is not None:
         pols.append(("learned-demo", f"sb3:{trained}"))
-    _say(f"\n== 4/4 compare on `test` ({suite.episodes} episodes): " + ", ".join(lab for lab, _ in pols))
+    _say(f"\n== 4/5 compare on `test` ({suite.episodes} episodes): " + ", ".join(lab for lab, _ in pols))
     t0 = time.perf_counter()
     cmp = C.compare(suite, pols, out / "compare", threads=threads, progress=progress,
                     log=lambda m: _say(m))
     timings["compare"] = time.perf_counter() - t0
+
+    fixed = [(lab, spec) for lab, spec in pols if lab in ("paper", "pid", "optimized", "optimized-tpe", "schedule")]
+    _say("\n== 5/5 certify: the loop certificate of " + ", ".join(lab for lab, _ in fixed)
+         + " (speed x path radius, the paper's disturbance)")
+    t0 = time.perf_counter()
+    certs: list[str] = []
+    CF.certify_all(fixed, vehicle=suite.vehicle, envelope=CF.DEFAULT_ENVELOPE, threads=threads,
+                   out=out / "certify", log=lambda m: (certs.append(m), _say(m)))
+    timings["certify"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_all
     _say("")
     _say(cmp["markdown"])
@@ -204,7 +218,11 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
     md += ["", f"## Training: {msg}", "", "## Comparison on the test suite (`rovtune compare`)", "",
            cmp["markdown"], "",
            "Oracle: per-episode best constant K, lambda, Ge, Gu (CMA-ES on the episode itself, "
-           f"{oracle_budget} simulations per episode): an upper bound for any constant tuning.", ""]
+           f"{oracle_budget} simulations per episode): an upper bound for any constant tuning.", "",
+           "## Loop certificate (`rovtune certify`, docs/stability.md)", "",
+           "Verdict per commanded speed (columns) and path (rows), with the paper's disturbance; "
+           "online policies choose their gains from the state and are not certified offline.", "",
+           *certs, ""]
     write_atomic(out / "demo.md", "\n".join(md))
     write_json(out / "demo.json", {"timings_s": timings, "train": msg, "policies": dict(pols)})
     return {"timings": timings, "compare": cmp}

@@ -230,3 +230,39 @@ def compare_bars(labels: Sequence[str], pct: Sequence[float], lo: Sequence[float
     if title:
         ax.set_title(title)
     _save(fig, path)
+
+
+# --------------------------------------------------------------------------- certificate maps
+
+#: Verdict codes of ``rovtune certify`` and their colours (green: certified; greys and reds:
+#: why not).
+VERDICT_COLOURS = {"C": "#2ca02c", "S": "#bcbd22", "U": "#7f7f7f", "R": "#d62728", "E": "#ff7f0e", "N": "#1f1f1f"}
+
+
+def certificate_maps(maps: Sequence[dict], path, *, codes: dict[str, str]) -> None:
+    """One panel per policy: the verdict code of every (speed, radius) point of
+    ``rovtune certify`` (``maps``: ``{"label", "speeds", "radii", "cells"}``, ``cells`` rows
+    over radii of codes over speeds); ``codes`` maps a code to its meaning (the legend)."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    order = list(VERDICT_COLOURS)
+    cmap = ListedColormap([VERDICT_COLOURS[c] for c in order])
+    width = 2.6 + len(maps) * (1.4 + 0.45 * len(maps[0]["speeds"]))
+    fig, axes = plt.subplots(1, len(maps), figsize=(width, 1.8 + 0.4 * len(maps[0]["radii"])), squeeze=False)
+    for ax, m in zip(axes[0], maps):
+        grid = np.array([[order.index(c) for c in row] for row in m["cells"]], dtype=float)
+        ax.imshow(grid, cmap=cmap, vmin=-0.5, vmax=len(order) - 0.5, aspect="auto")
+        for i, row in enumerate(m["cells"]):
+            for j, c in enumerate(row):
+                ax.text(j, i, c, ha="center", va="center", color="white", fontsize=9)
+        ax.set_xticks(range(len(m["speeds"])))
+        ax.set_xticklabels([f"{u:g}" for u in m["speeds"]])
+        ax.set_yticks(range(len(m["radii"])))
+        ax.set_yticklabels(["line" if r is None else f"R {r:g} m" for r in m["radii"]])
+        ax.set_xlabel("commanded speed (m/s)")
+        ax.set_title(m["label"], fontsize=10)
+    used = sorted({c for m in maps for row in m["cells"] for c in row}, key=order.index)
+    axes[0][-1].legend(handles=[Patch(color=VERDICT_COLOURS[c], label=f"{c}: {codes[c]}") for c in used],
+                       loc="upper left", bbox_to_anchor=(1.03, 1.0), fontsize=8, frameon=False)
+    _save(fig, path)

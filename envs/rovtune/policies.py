@@ -573,12 +573,18 @@ class CallableSchedule(Policy):
         return out
 
     def act(self, engine, obs):
+        st = engine.state()
+        return self.gains_for(st["u_cmd"], current_speed(st))
+
+    def gains_for(self, u_cmd, cur_speed):
+        """The callable's gain vectors at commanded speeds ``u_cmd`` and current speeds
+        ``cur_speed`` (arrays of shape ``(n,)``), as ``(n, NUM_GAINS)``: 4-gain answers
+        completed with the paper's values, any other shape a :class:`PolicyError`."""
         import numpy as np
 
-        st = engine.state()
-        n = engine.num_envs
-        u_cmd = np.asarray(st["u_cmd"], dtype=np.float64)
-        out = np.asarray(self._resolve()(u_cmd, current_speed(st)), dtype=np.float64)
+        u_cmd = np.asarray(u_cmd, dtype=np.float64)
+        n = len(u_cmd)
+        out = np.asarray(self._resolve()(u_cmd, np.asarray(cur_speed, dtype=np.float64)), dtype=np.float64)
         ng = _core().NUM_GAINS
         if out.shape == (n, len(FUZZY_GAINS)):
             g = np.tile(_core().paper_gains(), (n, 1))

@@ -1,0 +1,278 @@
+"""``rovtune certify``: the loop certificate (docs/stability.md, "The loop certificate") of
+fixed gains or a gain schedule over a grid of operating points.
+
+For every policy and every point of the grid (commanded speed x path radius, ``line`` for a
+straight line), :func:`rovtune.loop_verdict` asks whether every trajectory of the sampled
+path-following loop (guidance, cross-track kinematics, vehicle, the heading controller with
+its fuzzy P term and the rudder limit) from the start box stays bounded and keeps
+``|l_n| <= --settle-bound`` from ``--settle-time`` on, under the paper's sway force and yaw
+moment at scale ``--paper-force`` (0: none), and whether the engine's own nonlinear plant
+settles from the box's corners and centre. The certificate holds at the points checked, not
+between them; it does not cover ocean currents or the random force.
+
+Policies: ``paper``, ``pid``, ``optimized[:PATH.json]`` (``rovtune tune`` output) and
+schedules (``schedule[:TABLE]``, ``schedule:FILE.py:FUNC``), certified with the gains they
+give at each commanded speed with no current. Online policies (``sb3:``, ``oracle``,
+``policy:``) choose their gains from the state, so there is no gain vector to certify
+offline: their share of decisions with certified gains is the ``certified`` column of
+``rovtune compare`` (the heading-loop test).
+
+Prints one table per policy (rows: radius, columns: speed) with one code per point:
+
+* ``C`` certified;
+* ``S`` bounded, but the proven bound after the settling time exceeds ``--settle-bound``;
+* ``U`` unbounded: no proof found (the reached sets grew too wide);
+* ``R`` refuted: the model's own trajectory from a start of the box breaks the bound;
+* ``E`` refuted by the engine: the engine's nonlinear plant breaks it (the model missed it);
+* ``N`` no steady turn of that radius within the rudder limit.
+
+With ``--out DIR``: ``certify.json`` (every verdict with the gains it was asked for, the
+envelope, and provenance: the policy's content digests, the vehicle TOML's digest, the
+engine build) and ``certify.png`` (the maps side by side). A certificate takes tens of ms;
+the points run on ``--threads`` threads and the verdicts do not depend on that number.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from rovtune.argtypes import non_negative_float, output_dir, positive_float, positive_int
+from rovtune.policies import CallableSchedule, FixedGains, ScheduleTable, make_policy, parse_policy_list
+
+#: Verdict code of each verdict of :func:`rovtune.loop_verdict`.
+CODES = {"certified": "C", "not_settled": "S", "unbounded": "U", "refuted": "R", "refuted_by_engine": "E",
+         "no_equilibrium": "N"}
+#: What each code means (the legend of tables and figures).
+MEANINGS = {"C": "certified", "S": "bounded, bound above the settling bound", "U": "unbounded (no proof)",
+            "R": "refuted by the model", "E": "refuted by the engine", "N": "no steady turn"}
+#: Default grid: the suites' speed range and path radii (a line, the suites' 10-40 m circles,
+#: the paper's 24 m).
+DEFAULT_SPEEDS = (1.0, 1.25, 1.5, 1.75, 2.0)
+DEFAULT_RADII: tuple[float | None, ...] = (None, 40.0, 24.0, 10.0)
+#: The manifest of a certify folder (the files the last run wrote; the next run removes them).
+MANIFEST = "manifest.json"
+OUTPUTS = ("certify.json", "certify.png")
+
+
+class CertifyError(ValueError):
+    """A policy or grid ``rovtune certify`` cannot certify (reported as a bad argument)."""
+
+
+def gains_at(policy) -> tuple[Callable[[float], np.ndarray], str]:
+    """``(f, controller)``: ``f(u_cmd)`` the policy's gain vector at commanded speed
+    ``u_cmd`` with no current, for fixed gains and schedules; :class:`CertifyError` naming the
+    policy for anything that chooses its gains online."""
+    if isinstance(policy, FixedGains):
+        g = policy.gains.copy()
+        return (lambda u: g), policy.controller
+    if isinstance(policy, ScheduleTable):
+        return (lambda u: policy.lookup(np.array([u]), np.array([0.0]))[0]), "fuzzy"
+    if isinstance(policy, CallableSchedule):
+        return (lambda u: policy.gains_for(np.array([u]), np.array([0.0]))[0]), "fuzzy"
+    raise CertifyError(f"{policy.spec}: this policy chooses its gains online from the state, so there is no gain "
+                       "vector to certify offline (certify fixed gains or a schedule; rovtune compare reports the "
+                       "share of decisions with certified gains)")
+
+
+def certify(policy, *, vehicle=None, speeds: Sequence[float] = DEFAULT_SPEEDS,
+            radii: Sequence[float | None] = DEFAULT_RADII, paper_force: float = 1.0,
+            start: tuple[float, float] = (0.2, 0.02), settle_time: float = 70.0, settle_bound: float = 0.5,
+            control_period: float = 0.1, threads: int | None = None, progress: bool = False) -> dict[str, Any]:
+    """The loop certificate of ``policy`` (a spec string or a policy object) at every
+    ``(speed, radius)`` of the grid (``radius`` ``None``: a straight line).
+
+    Returns ``{"policy", "controller", "speeds", "radii", "cells", "points", "provenance"}``:
+    ``cells`` the verdict codes (:data:`CODES`), one row per radius, one code per speed;
+    ``provenance`` the policy's content digests; ``points`` one
+    dict per grid point with the speed, radius, curvature, the gains asked for and
+    :func:`rovtune.loop_verdict`'s answer (``verdict``, ``certified``, the refuting ``start``,
+    the proven ``bound`` of ``not_settled``). Invalid gains (a schedule's) are an
+    :class:`rovtune.ActionError`, an invalid envelope a :class:`rovtune.ConfigError`."""
+    import rovtune as rt
+    from rovtune.progress import bar
+
+    pol = make_policy(policy)
+    fn, controller = gains_at(pol)
+    veh = vehicle if vehicle is not None else rt.Vehicle.builtin("remus100")
+    grid = [(u, r) for r in radii for u in speeds]
+    names = list(rt.GAIN_NAMES)
+
+    def one(point):
+        u, r = point
+        g = np.asarray(fn(float(u)), dtype=np.float64)
+        kappa = 0.0 if r is None else 1.0 / r
+        v = rt.loop_verdict(veh, g, controller=controller, control_period=control_period, speed=(u, u),
+                            curvature=(kappa, kappa), paper_force=paper_force, start=start,
+                            settle_time=settle_time, settle_bound=settle_bound)
+        # one operating point per call: the failing point loop_verdict names is this one
+        return {"speed": float(u), "radius": r, "curvature": kappa, "gains": dict(zip(names, map(float, g))),
+                "code": CODES[v["verdict"]], "verdict": v["verdict"], "certified": bool(v["certified"]),
+                "start": v["start"], "bound": v["bound"]}
+
+    points: list[dict] = []
+    pb = bar(len(grid), 0, f"certify {pol.spec}", progress, unit="pt")
+    try:
+        with ThreadPoolExecutor(max_workers=threads or min(8, os.cpu_count() or 1)) as pool:
+            for p in pool.map(one, grid):
+                points.append(p)
+                pb.update(1)
+    finally:
+        pb.close()
+    cells = [[points[i * len(speeds) + j]["code"] for j in range(len(speeds))] for i in range(len(radii))]
+    return {"policy": pol.spec, "controller": controller, "speeds": [float(u) for u in speeds],
+            "radii": list(radii), "cells": cells, "points": points, "provenance": pol.provenance()}
+
+
+def table(result: dict) -> str:
+    """A Markdown table of one policy's verdict codes, and its certified share."""
+    speeds = result["speeds"]
+    out = [f"| {result.get('label', result['policy'])} | " + " | ".join(f"{u:g} m/s" for u in speeds) + " |",
+           "|---|" + "---|" * len(speeds)]
+    for r, row in zip(result["radii"], result["cells"]):
+        out.append(f"| {'line' if r is None else f'R {r:g} m'} | " + " | ".join(row) + " |")
+    n = sum(row.count("C") for row in result["cells"])
+    total = len(speeds) * len(result["radii"])
+    out.append(f"\ncertified at {n} of {total} points")
+    return "\n".join(out)
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def speed_list(text: str) -> list[float]:
+    """Comma-separated positive speeds (m/s)."""
+    try:
+        vals = [positive_float(t) for t in text.split(",") if t.strip()]
+    except argparse.ArgumentTypeError as e:
+        raise argparse.ArgumentTypeError(f"speeds: {e}") from None
+    if not vals:
+        raise argparse.ArgumentTypeError("expected at least one speed")
+    return vals
+
+
+def radius_list(text: str) -> list[float | None]:
+    """Comma-separated path radii (m, > 0), ``line`` for a straight line."""
+    out: list[float | None] = []
+    for t in (t.strip() for t in text.split(",")):
+        if not t:
+            continue
+        if t.lower() in ("line", "inf"):
+            out.append(None)
+            continue
+        try:
+            out.append(positive_float(t))
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"expected a positive radius in m or 'line', got {t!r}") from None
+    if not out:
+        raise argparse.ArgumentTypeError("expected at least one radius")
+    return out
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("certify", help="the loop certificate of fixed gains or a schedule over speeds and path radii",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("policies", nargs="?", default="paper", metavar="POLICIES",
+                   help="comma-separated policy specs as for rovtune compare (default: paper)")
+    p.add_argument("--vehicle", default="remus100", metavar="NAME|FILE",
+                   help="built-in vehicle name or vehicle TOML file (default remus100)")
+    p.add_argument("--speeds", type=speed_list, default=list(DEFAULT_SPEEDS), metavar="U1,U2,...",
+                   help="commanded speeds in m/s (default 1,1.25,1.5,1.75,2)")
+    p.add_argument("--radii", type=radius_list, default=list(DEFAULT_RADII), metavar="R1,R2,...",
+                   help="path radii in m, 'line' for a straight line (default line,40,24,10)")
+    p.add_argument("--paper-force", type=non_negative_float, default=1.0, metavar="S",
+                   help="scale of the paper's sway force and yaw moment, 0 for none (default 1)")
+    p.add_argument("--start", type=non_negative_float, nargs=2, default=[0.2, 0.02], metavar=("LATERAL", "HEADING"),
+                   help="start box: largest cross-track error (m) and heading error (rad) (default 0.2 0.02)")
+    p.add_argument("--settle-time", type=non_negative_float, default=70.0, metavar="S",
+                   help="time from which the cross-track bound must hold (s, default 70)")
+    p.add_argument("--settle-bound", type=positive_float, default=0.5, metavar="M",
+                   help="cross-track bound after the settling time (m, default 0.5)")
+    p.add_argument("--control-period", type=positive_float, default=0.1, metavar="T",
+                   help="control period (s, default 0.1)")
+    p.add_argument("--threads", type=positive_int, default=None, metavar="N",
+                   help="threads for the grid points (default: the cores, at most 8)")
+    p.add_argument("--out", type=output_dir, default=None, metavar="DIR",
+                   help="also write certify.json and certify.png into DIR")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (there is none off a terminal)")
+    p.set_defaults(func=run)
+    return p
+
+
+def _vehicle(spec: str):
+    import rovtune as rt
+
+    if os.path.isfile(spec):
+        return rt.Vehicle.load(spec)
+    names = rt.builtin_vehicles()
+    if spec not in names:
+        raise CertifyError(f"--vehicle: {spec!r} is neither a built-in vehicle ({', '.join(names)}) nor a file")
+    return rt.Vehicle.builtin(spec)
+
+
+def write_outputs(results: Sequence[dict], out, *, vehicle, envelope: dict, seconds: float) -> None:
+    """``certify.json`` (verdicts, envelope, provenance) and ``certify.png`` of ``results``
+    (:func:`certify` answers with a ``label``) into the output folder ``out`` (locked; the
+    files of the previous run's manifest are removed first)."""
+    from rovtune import plots
+    from rovtune.harness import engine_build_id
+    from rovtune.outputs import jsonable, output_lock, remove_previous_run, write_json
+
+    with output_lock(out, "certify") as outdir:
+        remove_previous_run(outdir, MANIFEST, legacy_marker="certify.json", legacy_outputs=OUTPUTS)
+        write_json(outdir / MANIFEST, {"command": "certify", "outputs": [MANIFEST, *OUTPUTS]})
+        doc = {"envelope": envelope, "vehicle": vehicle.name,
+               "provenance": {"vehicle_toml": "sha256:" + hashlib.sha256(vehicle.to_toml().encode()).hexdigest(),
+                              "engine_build": engine_build_id()},
+               "policies": list(results), "codes": MEANINGS, "seconds": seconds}
+        write_json(outdir / "certify.json", jsonable(doc))
+        plots.certificate_maps(results, outdir / "certify.png", codes=MEANINGS)
+
+
+def certify_all(entries: Sequence[tuple[str, str]], *, vehicle, envelope: dict, speeds=DEFAULT_SPEEDS,
+                radii=DEFAULT_RADII, threads: int | None = None, progress: bool = False, out=None,
+                log: Callable[[str], None] = print) -> list[dict]:
+    """:func:`certify` of every ``(label, spec)`` (all checked first, so an online policy
+    fails before any certificate is computed), each table sent to ``log``; with ``out`` also
+    :func:`write_outputs`. ``envelope``: the keyword arguments of :func:`certify` other than
+    the grid."""
+    for _, spec in entries:
+        gains_at(make_policy(spec))
+    t0, results = time.perf_counter(), []
+    for label, spec in entries:
+        res = certify(spec, vehicle=vehicle, speeds=speeds, radii=radii, threads=threads, progress=progress,
+                      **{k: (tuple(v) if k == "start" else v) for k, v in envelope.items()})
+        res["label"] = label
+        results.append(res)
+        log(table(res) + "\n")
+    dt = time.perf_counter() - t0
+    log(f"{sum(len(r['points']) for r in results)} certificates in {dt:.1f} s; codes: "
+        + ", ".join(f"{c} {m}" for c, m in MEANINGS.items()))
+    if out is not None:
+        write_outputs(results, out, vehicle=vehicle, envelope=envelope, seconds=dt)
+    return results
+
+
+#: The default envelope of :func:`certify` (docs/stability.md, "What is certified").
+DEFAULT_ENVELOPE = {"control_period": 0.1, "paper_force": 1.0, "start": [0.2, 0.02], "settle_time": 70.0,
+                    "settle_bound": 0.5}
+
+
+def run(args) -> int:
+    from rovtune.progress import is_terminal
+
+    envelope = {"control_period": args.control_period, "paper_force": args.paper_force, "start": list(args.start),
+                "settle_time": args.settle_time, "settle_bound": args.settle_bound}
+    certify_all(parse_policy_list(args.policies), vehicle=_vehicle(args.vehicle), envelope=envelope,
+                speeds=args.speeds, radii=args.radii, threads=args.threads,
+                progress=not args.no_progress and is_terminal(), out=args.out)
+    if args.out is not None:
+        print(f"wrote {Path(args.out) / 'certify.json'} and certify.png")
+    return 0
