@@ -123,3 +123,54 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path, argv, word):
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert "Traceback" not in r.stderr and "error:" in lines[-1] and word in lines[-1], r.stderr
     assert not (tmp_path / "o" / "certify.json").exists()
+
+
+# --------------------------------------------------------------------------- decisions of a suite
+def _small_suite():
+    return rt.Suite.builtin("test")
+
+
+def test_sampled_decisions_are_certified_at_their_operating_point():
+    suite = _small_suite()
+    res = CF.sample_decisions("paper", suite, range(3), decisions=6, seed=3, threads=2)
+    assert res["sampled"] == 6 and res["recorded"] >= 6 and res["episodes"] == 3
+    scen = {ep: suite.sample(suite.base_seed + ep) for ep in range(3)}
+    for p in res["points"]:
+        assert np.array_equal(np.array(list(p["gains"].values())), rt.paper_gains())
+        assert p["paper_force"] == scen[p["episode"]]["paper_force"]
+        v = rt.loop_verdict(suite.vehicle, rt.paper_gains(), speed=(p["speed"], p["speed"]),
+                            curvature=(p["curvature"], p["curvature"]), paper_force=p["paper_force"],
+                            control_period=suite.control_period)
+        assert (p["verdict"], p["certified"]) == (v["verdict"], v["certified"])
+    assert res["loop_certified"] == sum(p["certified"] for p in res["points"]) / 6
+    lo, hi = res["loop_certified_ci95"]
+    assert lo <= res["loop_certified"] <= hi
+    assert sum(res["verdicts"].values()) == 6
+
+
+def test_the_sample_is_reproducible_and_thread_independent():
+    suite = _small_suite()
+    a = CF.sample_decisions("pid", suite, range(2), decisions=5, seed=11, threads=1)
+    b = CF.sample_decisions("pid", suite, range(2), decisions=5, seed=11, threads=2)
+    c = CF.sample_decisions("pid", suite, range(2), decisions=5, seed=12, threads=2)
+    assert a["points"] == b["points"]
+    assert [(p["episode"], p["decision"]) for p in a["points"]] != [(p["episode"], p["decision"]) for p in c["points"]]
+
+
+def test_an_online_policy_is_sampled_at_the_gains_it_chose():
+    suite = _small_suite()
+    res = CF.sample_decisions("sb3:ppo_fuzzy_tuner", suite, range(2), decisions=8, seed=0, threads=2)
+    gains = {tuple(p["gains"].values()) for p in res["points"]}
+    assert len(gains) > 1  # an online tuner changes its gains between decisions
+    assert all(p["decision"] >= 0 for p in res["points"]) and res["sampled"] == 8
+
+
+def test_cli_suite_mode_writes_the_decisions(tmp_path):
+    r = _cli("paper", "--suite", "test", "--episodes", "2", "--decisions", "4", "--out", tmp_path / "d")
+    assert r.returncode == 0, r.stderr
+    assert "| paper | 4 of " in r.stdout
+    doc = json.loads((tmp_path / "d" / "certify.json").read_text())
+    assert doc["suite"] == "test" and len(doc["decisions"][0]["points"]) == 4
+    assert doc["provenance"]["suite_toml"].startswith("sha256:")
+    r = _cli("paper", "--suite", "test", "--episodes", "100000", "--out", tmp_path / "e")
+    assert r.returncode == 2 and "--episodes" in r.stderr.splitlines()[-1], r.stderr

@@ -154,7 +154,9 @@ def test_demo_quick(tmp_path):
     for f in ("reproduce/metrics.json", "tune/cma/gains.json", "tune/optuna/gains.json", "tune/convergence.png",
               "compare/comparison.md", "demo.md", "certify/certify.json", "certify/certify.png"):
         assert (tmp_path / f).exists(), f
-    assert "Loop certificate" in (tmp_path / "demo.md").read_text() and "| schedule | 1 m/s |" in r.stdout
+    md = (tmp_path / "demo.md").read_text()
+    assert "Loop certificate" in md and "| schedule | 1 m/s |" in r.stdout
+    assert "| learned:ppo_fuzzy_tuner | 20 of " in md  # sampled decisions of the shipped tuners
 
 
 # --------------------------------------------------------------------------- shared argument types

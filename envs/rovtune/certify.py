@@ -10,12 +10,11 @@ moment at scale ``--paper-force`` (0: none), and whether the engine's own nonlin
 settles from the box's corners and centre. The certificate holds at the points checked, not
 between them; it does not cover ocean currents or the random force.
 
-Policies: ``paper``, ``pid``, ``optimized[:PATH.json]`` (``rovtune tune`` output) and
-schedules (``schedule[:TABLE]``, ``schedule:FILE.py:FUNC``), certified with the gains they
-give at each commanded speed with no current. Online policies (``sb3:``, ``oracle``,
-``policy:``) choose their gains from the state, so there is no gain vector to certify
-offline: their share of decisions with certified gains is the ``certified`` column of
-``rovtune compare`` (the heading-loop test).
+On the grid, policies are ``paper``, ``pid``, ``optimized[:PATH.json]`` (``rovtune tune``
+output) and schedules (``schedule[:TABLE]``, ``schedule:FILE.py:FUNC``), certified with the
+gains they give at each commanded speed with no current. Online policies (``sb3:``,
+``oracle``, ``policy:``) choose their gains from the state, so they have no gain vector to
+certify on a grid; ``--suite`` certifies the decisions any policy takes instead:
 
 Prints one table per policy (rows: radius, columns: speed) with one code per point:
 
@@ -28,7 +27,15 @@ Prints one table per policy (rows: radius, columns: speed) with one code per poi
 
 With ``--out DIR``: ``certify.json`` (every verdict with the gains it was asked for, the
 envelope, and provenance: the policy's content digests, the vehicle TOML's digest, the
-engine build) and ``certify.png`` (the maps side by side). A certificate takes tens of ms;
+engine build) and ``certify.png`` (the maps side by side).
+
+With ``--suite NAME|FILE``: each policy runs episodes ``0..--episodes-1`` of the suite one
+decision interval at a time; every decision of a running env is recorded (gains in use,
+commanded speed, the path curvature at the virtual target, the episode's paper-force scale)
+and ``--decisions`` of them, drawn uniformly with ``--seed``, are certified at that frozen
+operating point. One line per policy: the share of the sampled decisions with loop-certified
+gains and, on the same decisions, with the engine's own flag (the heading-loop certificate
+behind ``info["certified"]``), each with its 95 % Wilson interval, and the verdicts. A certificate takes tens of ms;
 the points run on ``--threads`` threads and the verdicts do not depend on that number.
 """
 
@@ -57,6 +64,9 @@ MEANINGS = {"C": "certified", "S": "bounded, bound above the settling bound", "U
 #: the paper's 24 m).
 DEFAULT_SPEEDS = (1.0, 1.25, 1.5, 1.75, 2.0)
 DEFAULT_RADII: tuple[float | None, ...] = (None, 40.0, 24.0, 10.0)
+#: The default envelope of :func:`certify` (docs/stability.md, "What is certified").
+DEFAULT_ENVELOPE = {"control_period": 0.1, "paper_force": 1.0, "start": [0.2, 0.02], "settle_time": 70.0,
+                    "settle_bound": 0.5}
 #: The manifest of a certify folder (the files the last run wrote; the next run removes them).
 MANIFEST = "manifest.json"
 OUTPUTS = ("certify.json", "certify.png")
@@ -144,6 +154,109 @@ def table(result: dict) -> str:
     return "\n".join(out)
 
 
+def sample_decisions(policy, suite, episodes: Sequence[int], *, decisions: int = 200, seed: int = 0,
+                     envelope: dict | None = None, threads: int | None = None, progress: bool = False) -> dict[str, Any]:
+    """The loop certificate at decisions a policy actually takes: ``policy`` (any kind, online
+    too) runs the ``episodes`` of ``suite`` one decision interval at a time; every decision of
+    a running env is recorded with the gains in use, the commanded speed, the path curvature
+    at the virtual target where the decision was taken (the observation's ``curvature``) and
+    the episode's paper-force scale (the suite's control period; ``envelope`` sets the start
+    box and the settling time and bound); ``decisions`` of them, drawn uniformly without replacement
+    with ``numpy.random.default_rng(seed)``, are certified at that frozen operating point.
+
+    Returns ``{"policy", "episodes", "recorded", "sampled", "loop_certified",
+    "loop_certified_ci95", "heading_certified", "heading_certified_ci95", "verdicts",
+    "points"}``: the shares of the sampled decisions with loop-certified gains and with the
+    engine's own flag (the heading-loop certificate, the ``certified`` observation entry), each
+    with its 95 % Wilson interval, so the two are compared on the same decisions. The
+    certificate does not cover the suite's currents and random force (docs/stability.md)."""
+    import rovtune as rt
+    from rovtune.harness import engine_kwargs, seeds_of
+    from rovtune.progress import bar
+    from rovtune.stats import wilson
+
+    env = {**DEFAULT_ENVELOPE, **(envelope or {}), "control_period": suite.control_period}
+    env.pop("paper_force", None)  # each decision uses its episode's scale
+    pol = make_policy(policy)
+    episodes = list(episodes)
+    seeds = seeds_of(suite, episodes)
+    i_kappa, i_cert = rt.OBS_NAMES.index("curvature"), rt.OBS_NAMES.index("certified")
+    rec: list[tuple] = []
+    eng = rt.Engine(suite, len(episodes), threads=threads, autoreset="disabled", **engine_kwargs(pol))
+    try:
+        obs = eng.reset(seeds)
+        const = pol.episode_gains(suite, seeds, threads=threads)
+        if const is None:
+            pol.start(eng, obs)
+        force = eng.scenarios()["paper_force"].copy()
+        for d in range(eng.max_decisions + 1):
+            active = ~eng.done()
+            if not active.any():
+                break
+            u = eng.state()["u_cmd"].copy()
+            kappa = np.abs(obs[:, i_kappa].astype(np.float64)) * rt.OBS_SCALES[i_kappa]
+            if const is not None:
+                obs = eng.step_gains(np.ascontiguousarray(const, dtype=np.float64))[0]
+            else:
+                out = pol.act(eng, obs)
+                obs = (eng.step_gains(np.ascontiguousarray(out, dtype=np.float64)) if pol.output == "gains"
+                       else eng.step(np.ascontiguousarray(out, dtype=np.float32)))[0]
+            g = eng.gains()
+            for j in np.flatnonzero(active):
+                rec.append((episodes[j], d, g[j].copy(), float(u[j]), float(kappa[j]), float(force[j]),
+                            bool(obs[j, i_cert] > 0.5)))
+    finally:
+        eng.close()
+    if not rec:
+        raise CertifyError(f"{pol.spec}: no decision was taken in the episodes given")
+    pick = np.sort(np.random.default_rng(seed).choice(len(rec), size=min(decisions, len(rec)), replace=False))
+    veh = suite.vehicle
+    names = list(rt.GAIN_NAMES)
+    start = tuple(env.pop("start"))
+
+    def one(i):
+        ep, d, g, u, kappa, pf, heading = rec[i]
+        v = rt.loop_verdict(veh, g, controller=pol.controller, speed=(u, u), curvature=(kappa, kappa),
+                            paper_force=pf, start=start, **env)
+        return {"episode": ep, "decision": d, "speed": u, "curvature": kappa, "paper_force": pf,
+                "gains": dict(zip(names, map(float, g))), "verdict": v["verdict"], "certified": bool(v["certified"]),
+                "heading_certified": heading}
+
+    points: list[dict] = []
+    pb = bar(len(pick), 0, f"certify {pol.spec}", progress, unit="dec")
+    try:
+        with ThreadPoolExecutor(max_workers=threads or min(8, os.cpu_count() or 1)) as pool:
+            for p in pool.map(one, pick):
+                points.append(p)
+                pb.update(1)
+    finally:
+        pb.close()
+    n = len(points)
+    k_loop = sum(p["certified"] for p in points)
+    k_head = sum(p["heading_certified"] for p in points)
+    verdicts: dict[str, int] = {}
+    for p in points:
+        verdicts[p["verdict"]] = verdicts.get(p["verdict"], 0) + 1
+    return {"policy": pol.spec, "controller": pol.controller, "episodes": len(episodes), "recorded": len(rec),
+            "sampled": n, "seed": seed, "loop_certified": k_loop / n, "loop_certified_ci95": list(wilson(k_loop, n)),
+            "heading_certified": k_head / n, "heading_certified_ci95": list(wilson(k_head, n)),
+            "verdicts": verdicts, "points": points, "provenance": pol.provenance()}
+
+
+def decision_line(res: dict) -> str:
+    """One policy's shares of sampled decisions with loop-certified and heading-certified gains."""
+    lo, hi = res["loop_certified_ci95"]
+    hlo, hhi = res["heading_certified_ci95"]
+    v = ", ".join(f"{k} {n}" for k, n in sorted(res["verdicts"].items(), key=lambda kv: -kv[1]))
+    return (f"| {res.get('label', res['policy'])} | {res['sampled']} of {res['recorded']} | "
+            f"{100 * res['loop_certified']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] | "
+            f"{100 * res['heading_certified']:.1f} % [{100 * hlo:.1f}, {100 * hhi:.1f}] | {v} |")
+
+
+DECISION_HEADER = ("| policy | decisions sampled | loop-certified [95% CI] | engine flag (heading loop) [95% CI] | "
+                   "verdicts |\n|---|---|---|---|---|")
+
+
 # --------------------------------------------------------------------------- command line
 
 
@@ -197,6 +310,15 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="cross-track bound after the settling time (m, default 0.5)")
     p.add_argument("--control-period", type=positive_float, default=0.1, metavar="T",
                    help="control period (s, default 0.1)")
+    p.add_argument("--suite", default=None, metavar="NAME|FILE",
+                   help="instead of the grid: certify decisions the policies take on this suite's episodes "
+                        "(any policy, online ones too; the suite's control period and each episode's "
+                        "paper-force scale)")
+    p.add_argument("--episodes", type=positive_int, default=16, metavar="N",
+                   help="with --suite: episodes 0..N-1 of the suite (default 16)")
+    p.add_argument("--decisions", type=positive_int, default=200, metavar="K",
+                   help="with --suite: decisions sampled uniformly and certified (default 200)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="with --suite: seed of the sample (default 0)")
     p.add_argument("--threads", type=positive_int, default=None, metavar="N",
                    help="threads for the grid points (default: the cores, at most 8)")
     p.add_argument("--out", type=output_dir, default=None, metavar="DIR",
@@ -260,9 +382,36 @@ def certify_all(entries: Sequence[tuple[str, str]], *, vehicle, envelope: dict, 
     return results
 
 
-#: The default envelope of :func:`certify` (docs/stability.md, "What is certified").
-DEFAULT_ENVELOPE = {"control_period": 0.1, "paper_force": 1.0, "start": [0.2, 0.02], "settle_time": 70.0,
-                    "settle_bound": 0.5}
+def _run_suite(args, entries, envelope: dict, progress: bool) -> None:
+    from rovtune.harness import engine_build_id, load_suite
+    from rovtune.outputs import jsonable, output_lock, remove_previous_run, write_json
+
+    suite = load_suite(args.suite)
+    if args.episodes > suite.episodes:
+        raise CertifyError(f"--episodes: the suite has {suite.episodes} episodes, got {args.episodes}")
+    t0, results = time.perf_counter(), []
+    print(DECISION_HEADER)
+    for label, spec in entries:
+        res = sample_decisions(spec, suite, range(args.episodes), decisions=args.decisions, seed=args.seed,
+                               envelope=envelope, threads=args.threads, progress=progress)
+        res["label"] = label
+        results.append(res)
+        print(decision_line(res))
+    dt = time.perf_counter() - t0
+    print(f"\n{sum(r['sampled'] for r in results)} certificates in {dt:.1f} s (suite {suite.name!r}, "
+          f"episodes 0-{args.episodes - 1}; the certificate does not cover currents and the random force)")
+    if args.out is not None:
+        with output_lock(args.out, "certify") as outdir:
+            remove_previous_run(outdir, MANIFEST, legacy_marker="certify.json", legacy_outputs=OUTPUTS)
+            write_json(outdir / MANIFEST, {"command": "certify", "outputs": [MANIFEST, "certify.json"]})
+            veh = suite.vehicle
+            doc = {"suite": suite.name, "envelope": {**envelope, "control_period": suite.control_period},
+                   "provenance": {"suite_toml": "sha256:" + hashlib.sha256(suite.resolved_toml().encode()).hexdigest(),
+                                  "vehicle_toml": "sha256:" + hashlib.sha256(veh.to_toml().encode()).hexdigest(),
+                                  "engine_build": engine_build_id()},
+                   "decisions": results, "seconds": dt}
+            write_json(outdir / "certify.json", jsonable(doc))
+        print(f"wrote {Path(args.out) / 'certify.json'}")
 
 
 def run(args) -> int:
@@ -270,9 +419,14 @@ def run(args) -> int:
 
     envelope = {"control_period": args.control_period, "paper_force": args.paper_force, "start": list(args.start),
                 "settle_time": args.settle_time, "settle_bound": args.settle_bound}
-    certify_all(parse_policy_list(args.policies), vehicle=_vehicle(args.vehicle), envelope=envelope,
-                speeds=args.speeds, radii=args.radii, threads=args.threads,
-                progress=not args.no_progress and is_terminal(), out=args.out)
+    entries = parse_policy_list(args.policies)
+    progress = not args.no_progress and is_terminal()
+    if args.suite is not None:
+        envelope = {k: v for k, v in envelope.items() if k in ("start", "settle_time", "settle_bound")}
+        _run_suite(args, entries, envelope, progress)
+        return 0
+    certify_all(entries, vehicle=_vehicle(args.vehicle), envelope=envelope, speeds=args.speeds, radii=args.radii,
+                threads=args.threads, progress=progress, out=args.out)
     if args.out is not None:
         print(f"wrote {Path(args.out) / 'certify.json'} and certify.png")
     return 0

@@ -17,7 +17,8 @@ In order, everything under ``--out`` (default ``results``):
 5. ``certify/``: the loop certificate (``rovtune certify``) of the fixed gains and the
    schedule of step 4 over commanded speeds 1-2 m/s and a line and circles of 40, 24 and
    10 m, with the paper's disturbance (``certify.json``, ``certify.png``, tables in
-   ``demo.md``).
+   ``demo.md``), and of sampled decisions of the learned tuners on ``test`` episodes
+   (loop-certified share beside the engine's heading-loop flag, in ``demo.md``).
 
 The defaults fit in 10 minutes on a 2-core machine; ``--quick`` shrinks everything to a
 smoke test.
@@ -48,6 +49,8 @@ from rovtune.outputs import load_json, write_atomic, write_json
 TUNE_BUDGET = 20608  # 128 episodes x (paper + 20 generations of 8)
 TUNE_EPISODES = 128
 TRAIN_TIMESTEPS = 1_843_200  # 72 rollouts of 256 environments x 100 decisions
+#: Step 5: episodes of ``test`` and decisions sampled per learned tuner.
+CERTIFY_EPISODES, CERTIFY_DECISIONS = 16, 100
 #: Hyperparameters of the training step (package data, ``rovtune/data/hyperparams/ppo_demo.yml``).
 TRAIN_HYPERPARAMS = "ppo_demo"
 #: Validation of the training step: every ``TRAIN_VAL_EVERY`` steps on ``TRAIN_VAL_EPISODES``
@@ -203,6 +206,17 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
     certs: list[str] = []
     CF.certify_all(fixed, vehicle=suite.vehicle, envelope=CF.DEFAULT_ENVELOPE, threads=threads,
                    out=out / "certify", log=lambda m: (certs.append(m), _say(m)))
+    online = [(lab, spec) for lab, spec in pols if spec.startswith("sb3:")]
+    if online:
+        n_ep, n_dec = min(CERTIFY_EPISODES, suite.episodes), 20 if quick else CERTIFY_DECISIONS
+        lines = [f"Decisions on `test` episodes 0-{n_ep - 1} ({n_dec} sampled per policy, "
+                 "`rovtune certify --suite test`):", "", CF.DECISION_HEADER]
+        for lab, spec in online:
+            dec = CF.sample_decisions(spec, suite, range(n_ep), decisions=n_dec, threads=threads)
+            dec["label"] = lab
+            lines.append(CF.decision_line(dec))
+        certs.append("\n".join(lines))
+        _say(certs[-1])
     timings["certify"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_all
     _say("")
