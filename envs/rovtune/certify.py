@@ -92,6 +92,23 @@ def gains_at(policy) -> tuple[Callable[[float], np.ndarray], str]:
                        "share of decisions with certified gains)")
 
 
+def _parallel(fn: Callable, items: Sequence, desc: str, threads: int | None, progress: bool, unit: str) -> list:
+    """``[fn(x) for x in items]`` on ``threads`` threads (default: the cores, at most 8; the
+    certificate releases the GIL), in order, with a progress bar when ``progress``."""
+    from rovtune.progress import bar
+
+    out: list = []
+    pb = bar(len(items), 0, desc, progress, unit=unit)
+    try:
+        with ThreadPoolExecutor(max_workers=threads or min(8, os.cpu_count() or 1)) as pool:
+            for r in pool.map(fn, items):
+                out.append(r)
+                pb.update(1)
+    finally:
+        pb.close()
+    return out
+
+
 def certify(policy, *, vehicle=None, speeds: Sequence[float] = DEFAULT_SPEEDS,
             radii: Sequence[float | None] = DEFAULT_RADII, paper_force: float = 1.0,
             start: tuple[float, float] = (0.2, 0.02), settle_time: float = 70.0, settle_bound: float = 0.5,
@@ -107,7 +124,6 @@ def certify(policy, *, vehicle=None, speeds: Sequence[float] = DEFAULT_SPEEDS,
     the proven ``bound`` of ``not_settled``). Invalid gains (a schedule's) are an
     :class:`rovtune.ActionError`, an invalid envelope a :class:`rovtune.ConfigError`."""
     import rovtune as rt
-    from rovtune.progress import bar
 
     pol = make_policy(policy)
     fn, controller = gains_at(pol)
@@ -127,15 +143,7 @@ def certify(policy, *, vehicle=None, speeds: Sequence[float] = DEFAULT_SPEEDS,
                 "code": CODES[v["verdict"]], "verdict": v["verdict"], "certified": bool(v["certified"]),
                 "start": v["start"], "bound": v["bound"]}
 
-    points: list[dict] = []
-    pb = bar(len(grid), 0, f"certify {pol.spec}", progress, unit="pt")
-    try:
-        with ThreadPoolExecutor(max_workers=threads or min(8, os.cpu_count() or 1)) as pool:
-            for p in pool.map(one, grid):
-                points.append(p)
-                pb.update(1)
-    finally:
-        pb.close()
+    points = _parallel(one, grid, f"certify {pol.spec}", threads, progress, "pt")
     cells = [[points[i * len(speeds) + j]["code"] for j in range(len(speeds))] for i in range(len(radii))]
     return {"policy": pol.spec, "controller": controller, "speeds": [float(u) for u in speeds],
             "radii": list(radii), "cells": cells, "points": points, "provenance": pol.provenance()}
@@ -172,7 +180,6 @@ def sample_decisions(policy, suite, episodes: Sequence[int], *, decisions: int =
     certificate does not cover the suite's currents and random force (docs/stability.md)."""
     import rovtune as rt
     from rovtune.harness import engine_kwargs, seeds_of
-    from rovtune.progress import bar
     from rovtune.stats import wilson
 
     env = {**DEFAULT_ENVELOPE, **(envelope or {}), "control_period": suite.control_period}
@@ -222,15 +229,7 @@ def sample_decisions(policy, suite, episodes: Sequence[int], *, decisions: int =
                 "gains": dict(zip(names, map(float, g))), "verdict": v["verdict"], "certified": bool(v["certified"]),
                 "heading_certified": heading}
 
-    points: list[dict] = []
-    pb = bar(len(pick), 0, f"certify {pol.spec}", progress, unit="dec")
-    try:
-        with ThreadPoolExecutor(max_workers=threads or min(8, os.cpu_count() or 1)) as pool:
-            for p in pool.map(one, pick):
-                points.append(p)
-                pb.update(1)
-    finally:
-        pb.close()
+    points = _parallel(one, list(pick), f"certify {pol.spec}", threads, progress, "dec")
     n = len(points)
     k_loop = sum(p["certified"] for p in points)
     k_head = sum(p["heading_certified"] for p in points)

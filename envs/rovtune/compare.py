@@ -148,7 +148,8 @@ def markdown(cmp: dict[str, Any], suite_name: str, n: int) -> str:
             f"{_f(r['median'])} | {_f(r['iqm'])} | {_f(100 * r['success_rate'], '.1f')} % | {_pct(r.get(CERTIFIED))} |")
     out += ["", f"IQM: interquartile mean of {m} (the mean of the middle 50 % of the episodes). certified: mean "
             "over the episodes of the fraction of the episode spent with gains the engine's stability certificate "
-            "accepts (`certified_fraction`, docs/stability.md)."]
+            "accepts (`certified_fraction`: the heading-loop test, docs/stability.md; for the whole path-following "
+            "loop see `rovtune certify --suite`)."]
     if any(r["n_pairs"] != r["n"] for r in allrows):
         out += ["", f"`{m}` is missing for some episodes: n, mean, median, IQM and the paired columns of each row "
                 f"use the episodes where both that policy's and `{ref}`'s value exist (the `{ref}` row: its own); "
