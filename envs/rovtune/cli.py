@@ -52,7 +52,7 @@ COMMANDS = {
     "tune": ("rovtune.tune", "optimise fixed gains or a gain schedule offline (CMA-ES or Optuna TPE)"),
     "train": ("rovtune.train", "train a stable-baselines3 online gain tuner (needs rovtune[agents])"),
     "bench": ("rovtune.bench", "throughput benchmarks of the engine, the vector env and the baselines"),
-    "demo": ("rovtune.demo", "the main job of `make demo`: reproduce, tune, train, compare (< 10 min)"),
+    "demo": ("rovtune.demo", "the main job of `make demo`: reproduce, tune, train, compare, certify (< 10 min)"),
     "animate": ("rovtune.animate", "an animation (.gif or .mp4) of one episode: the view follows the vehicle, gains and current shown"),
     "certify": ("rovtune.certify", "the loop certificate of fixed gains or a schedule over speeds and path radii (table, map)"),
     "suite": ("rovtune.suite_cli", "show, check and start suite files: suite show NAME|FILE, suite check FILE, suite init"),

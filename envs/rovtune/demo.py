@@ -243,7 +243,7 @@ def demo(out: str | os.PathLike = "results", *, quick: bool = False, episodes: i
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    p = sub.add_parser("demo", help="reproduce, tune, train and compare in under 10 minutes (make demo)",
+    p = sub.add_parser("demo", help="reproduce, tune, train, compare and certify in under 10 minutes (make demo)",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="results", type=output_dir, metavar="DIR", help="output folder (default results)")
     p.add_argument("--quick", action="store_true", help="tiny budgets: a smoke test of the whole pipeline")
