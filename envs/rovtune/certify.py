@@ -289,7 +289,8 @@ def radius_list(text: str) -> list[float | None]:
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
-    p = sub.add_parser("certify", help="the loop certificate of fixed gains or a schedule over speeds and path radii",
+    p = sub.add_parser("certify", help="the loop certificate of fixed gains or a schedule over speeds and path radii, "
+                       "or of sampled decisions of any policy on a suite",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("policies", nargs="?", default="paper", metavar="POLICIES",
                    help="comma-separated policy specs as for rovtune compare (default: paper)")
@@ -375,7 +376,7 @@ def certify_all(entries: Sequence[tuple[str, str]], *, vehicle, envelope: dict, 
         log(table(res) + "\n")
     dt = time.perf_counter() - t0
     log(f"{sum(len(r['points']) for r in results)} certificates in {dt:.1f} s; codes: "
-        + ", ".join(f"{c} {m}" for c, m in MEANINGS.items()))
+        + "; ".join(f"{c} {m}" for c, m in MEANINGS.items()))
     if out is not None:
         write_outputs(results, out, vehicle=vehicle, envelope=envelope, seconds=dt)
     return results

@@ -54,7 +54,7 @@ COMMANDS = {
     "bench": ("rovtune.bench", "throughput benchmarks of the engine, the vector env and the baselines"),
     "demo": ("rovtune.demo", "the main job of `make demo`: reproduce, tune, train, compare, certify (< 10 min)"),
     "animate": ("rovtune.animate", "an animation (.gif or .mp4) of one episode: the view follows the vehicle, gains and current shown"),
-    "certify": ("rovtune.certify", "the loop certificate of fixed gains or a schedule over speeds and path radii (table, map)"),
+    "certify": ("rovtune.certify", "the loop certificate of fixed gains or schedules over speeds and path radii, or of sampled decisions of any policy"),
     "suite": ("rovtune.suite_cli", "show, check and start suite files: suite show NAME|FILE, suite check FILE, suite init"),
 }
 #: Commands whose modules may be missing or need optional dependencies.
