@@ -172,5 +172,6 @@ def test_cli_suite_mode_writes_the_decisions(tmp_path):
     doc = json.loads((tmp_path / "d" / "certify.json").read_text())
     assert doc["suite"] == "test" and len(doc["decisions"][0]["points"]) == 4
     assert doc["provenance"]["suite_toml"].startswith("sha256:")
+    assert (tmp_path / "d" / "certify.png").stat().st_size > 1000
     r = _cli("paper", "--suite", "test", "--episodes", "100000", "--out", tmp_path / "e")
     assert r.returncode == 2 and "--episodes" in r.stderr.splitlines()[-1], r.stderr

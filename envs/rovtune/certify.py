@@ -35,7 +35,9 @@ commanded speed, the path curvature at the virtual target, the episode's paper-f
 and ``--decisions`` of them, drawn uniformly with ``--seed``, are certified at that frozen
 operating point. One line per policy: the share of the sampled decisions with loop-certified
 gains and, on the same decisions, with the engine's own flag (the heading-loop certificate
-behind ``info["certified"]``), each with its 95 % Wilson interval, and the verdicts. A certificate takes tens of ms;
+behind ``info["certified"]``), each with its 95 % Wilson interval, and the verdicts; with
+``--out``, ``certify.json`` (every sampled decision and its verdict, content digests of the
+suite and the policies) and ``certify.png`` (both shares per policy as bars). A certificate takes tens of ms;
 the points run on ``--threads`` threads and the verdicts do not depend on that number.
 """
 
@@ -403,7 +405,7 @@ def _run_suite(args, entries, envelope: dict, progress: bool) -> None:
     if args.out is not None:
         with output_lock(args.out, "certify") as outdir:
             remove_previous_run(outdir, MANIFEST, legacy_marker="certify.json", legacy_outputs=OUTPUTS)
-            write_json(outdir / MANIFEST, {"command": "certify", "outputs": [MANIFEST, "certify.json"]})
+            write_json(outdir / MANIFEST, {"command": "certify", "outputs": [MANIFEST, *OUTPUTS]})
             veh = suite.vehicle
             doc = {"suite": suite.name, "envelope": {**envelope, "control_period": suite.control_period},
                    "provenance": {"suite_toml": "sha256:" + hashlib.sha256(suite.resolved_toml().encode()).hexdigest(),
@@ -411,7 +413,11 @@ def _run_suite(args, entries, envelope: dict, progress: bool) -> None:
                                   "engine_build": engine_build_id()},
                    "decisions": results, "seconds": dt}
             write_json(outdir / "certify.json", jsonable(doc))
-        print(f"wrote {Path(args.out) / 'certify.json'}")
+            from rovtune import plots
+
+            plots.certified_shares(results, outdir / "certify.png",
+                                   title=f"{args.decisions} sampled decisions per policy, suite {suite.name!r}")
+        print(f"wrote {Path(args.out) / 'certify.json'} and certify.png")
 
 
 def run(args) -> int:

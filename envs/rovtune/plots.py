@@ -266,3 +266,27 @@ def certificate_maps(maps: Sequence[dict], path, *, codes: dict[str, str]) -> No
     axes[0][-1].legend(handles=[Patch(color=VERDICT_COLOURS[c], label=f"{c}: {codes[c]}") for c in used],
                        loc="upper left", bbox_to_anchor=(1.03, 1.0), fontsize=8, frameon=False)
     _save(fig, path)
+
+
+def certified_shares(rows: Sequence[dict], path, *, title: str = "") -> None:
+    """Per policy, the share of sampled decisions with loop-certified gains and with the
+    engine's heading-loop flag, with 95 % intervals (``rovtune certify --suite``; ``rows``:
+    :func:`rovtune.certify.sample_decisions` answers with a ``label``)."""
+    fig, ax = plt.subplots(figsize=(9.0, 0.7 * len(rows) + 1.6))
+    y = np.arange(len(rows))[::-1]
+    for k, (key, colour, name) in enumerate([("loop_certified", "C2", "whole-loop certificate"),
+                                             ("heading_certified", "C7", "engine flag (heading loop)")]):
+        v = np.array([100 * r[key] for r in rows])
+        lo = np.array([100 * r[f"{key}_ci95"][0] for r in rows])
+        hi = np.array([100 * r[f"{key}_ci95"][1] for r in rows])
+        ax.barh(y + (0.2 if k == 0 else -0.2), v, height=0.38, xerr=[v - lo, hi - v], color=colour, alpha=0.8,
+                capsize=3, label=name)
+    ax.set_yticks(y)
+    ax.set_yticklabels([r.get("label", r["policy"]) for r in rows])
+    ax.set_xlim(0, 102)
+    ax.set_xlabel("sampled decisions with certified gains (%)")
+    ax.grid(True, axis="x", alpha=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    if title:
+        ax.set_title(title, fontsize=10)
+    _save(fig, path)
