@@ -171,12 +171,13 @@ def sample_decisions(policy, suite, episodes: Sequence[int], *, decisions: int =
     a running env is recorded with the gains in use, the commanded speed, the path curvature
     at the virtual target where the decision was taken (the observation's ``curvature``) and
     the episode's paper-force scale (the suite's control period; ``envelope`` sets the start
-    box and the settling time and bound); ``decisions`` of them, drawn uniformly without replacement
-    with ``numpy.random.default_rng(seed)``, are certified at that frozen operating point.
+    box and the settling time and bound); ``decisions`` of them, drawn uniformly without
+    replacement with ``numpy.random.default_rng(seed)``, are certified at that frozen
+    operating point.
 
-    Returns ``{"policy", "episodes", "recorded", "sampled", "loop_certified",
-    "loop_certified_ci95", "heading_certified", "heading_certified_ci95", "verdicts",
-    "points"}``: the shares of the sampled decisions with loop-certified gains and with the
+    Returns ``{"policy", "controller", "episodes", "recorded", "sampled", "seed",
+    "loop_certified", "loop_certified_ci95", "heading_certified", "heading_certified_ci95",
+    "verdicts", "points", "provenance"}``: the shares of the sampled decisions with loop-certified gains and with the
     engine's own flag (the heading-loop certificate, the ``certified`` observation entry), each
     with its 95 % Wilson interval, so the two are compared on the same decisions. The
     certificate does not cover the suite's currents and random force (docs/stability.md)."""
