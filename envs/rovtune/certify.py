@@ -44,7 +44,6 @@ the points run on ``--threads`` threads and the verdicts do not depend on that n
 from __future__ import annotations
 
 import argparse
-import hashlib
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -182,7 +181,7 @@ def sample_decisions(policy, suite, episodes: Sequence[int], *, decisions: int =
     with its 95 % Wilson interval, so the two are compared on the same decisions. The
     certificate does not cover the suite's currents and random force (docs/stability.md)."""
     import rovtune as rt
-    from rovtune.harness import engine_kwargs, seeds_of
+    from rovtune.harness import engine_kwargs, policy_step, seeds_of
     from rovtune.stats import wilson
 
     env = {**DEFAULT_ENVELOPE, **(envelope or {}), "control_period": suite.control_period}
@@ -208,9 +207,7 @@ def sample_decisions(policy, suite, episodes: Sequence[int], *, decisions: int =
             if const is not None:
                 obs = eng.step_gains(np.ascontiguousarray(const, dtype=np.float64))[0]
             else:
-                out = pol.act(eng, obs)
-                obs = (eng.step_gains(np.ascontiguousarray(out, dtype=np.float64)) if pol.output == "gains"
-                       else eng.step(np.ascontiguousarray(out, dtype=np.float32)))[0]
+                obs = policy_step(eng, pol, obs)
             g = eng.gains()
             for j in np.flatnonzero(active):
                 rec.append((episodes[j], d, g[j].copy(), float(u[j]), float(kappa[j]), float(force[j]),
@@ -348,13 +345,13 @@ def write_outputs(results: Sequence[dict], out, *, vehicle, envelope: dict, seco
     files of the previous run's manifest are removed first)."""
     from rovtune import plots
     from rovtune.harness import engine_build_id
-    from rovtune.outputs import jsonable, output_lock, remove_previous_run, write_json
+    from rovtune.outputs import jsonable, output_lock, remove_previous_run, sha256_text, write_json
 
     with output_lock(out, "certify") as outdir:
         remove_previous_run(outdir, MANIFEST, legacy_marker="certify.json", legacy_outputs=OUTPUTS)
         write_json(outdir / MANIFEST, {"command": "certify", "outputs": [MANIFEST, *OUTPUTS]})
         doc = {"envelope": envelope, "vehicle": vehicle.name,
-               "provenance": {"vehicle_toml": "sha256:" + hashlib.sha256(vehicle.to_toml().encode()).hexdigest(),
+               "provenance": {"vehicle_toml": "sha256:" + sha256_text(vehicle.to_toml()),
                               "engine_build": engine_build_id()},
                "policies": list(results), "codes": MEANINGS, "seconds": seconds}
         write_json(outdir / "certify.json", jsonable(doc))
@@ -368,11 +365,12 @@ def certify_all(entries: Sequence[tuple[str, str]], *, vehicle, envelope: dict, 
     fails before any certificate is computed), each table sent to ``log``; with ``out`` also
     :func:`write_outputs`. ``envelope``: the keyword arguments of :func:`certify` other than
     the grid."""
-    for _, spec in entries:
-        gains_at(make_policy(spec))
+    built = [(label, make_policy(spec)) for label, spec in entries]
+    for _, pol in built:
+        gains_at(pol)
     t0, results = time.perf_counter(), []
-    for label, spec in entries:
-        res = certify(spec, vehicle=vehicle, speeds=speeds, radii=radii, threads=threads, progress=progress,
+    for label, pol in built:
+        res = certify(pol, vehicle=vehicle, speeds=speeds, radii=radii, threads=threads, progress=progress,
                       **{k: (tuple(v) if k == "start" else v) for k, v in envelope.items()})
         res["label"] = label
         results.append(res)
@@ -386,8 +384,8 @@ def certify_all(entries: Sequence[tuple[str, str]], *, vehicle, envelope: dict, 
 
 
 def _run_suite(args, entries, envelope: dict, progress: bool) -> None:
-    from rovtune.harness import engine_build_id, load_suite
-    from rovtune.outputs import jsonable, output_lock, remove_previous_run, write_json
+    from rovtune.harness import engine_build_id, load_suite, suite_hash
+    from rovtune.outputs import jsonable, output_lock, remove_previous_run, sha256_text, write_json
 
     suite = load_suite(args.suite)
     if args.episodes > suite.episodes:
@@ -409,8 +407,8 @@ def _run_suite(args, entries, envelope: dict, progress: bool) -> None:
             write_json(outdir / MANIFEST, {"command": "certify", "outputs": [MANIFEST, *OUTPUTS]})
             veh = suite.vehicle
             doc = {"suite": suite.name, "envelope": {**envelope, "control_period": suite.control_period},
-                   "provenance": {"suite_toml": "sha256:" + hashlib.sha256(suite.resolved_toml().encode()).hexdigest(),
-                                  "vehicle_toml": "sha256:" + hashlib.sha256(veh.to_toml().encode()).hexdigest(),
+                   "provenance": {"suite_toml": "sha256:" + suite_hash(suite),
+                                  "vehicle_toml": "sha256:" + sha256_text(veh.to_toml()),
                                   "engine_build": engine_build_id()},
                    "decisions": results, "seconds": dt}
             write_json(outdir / "certify.json", jsonable(doc))

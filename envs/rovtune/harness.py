@@ -256,6 +256,15 @@ def _fmt_column(values) -> list[str]:
     return [repr(v) if v == v else "" for v in np.asarray(values, dtype=np.float64).tolist()]
 
 
+def policy_step(eng, policy, obs) -> np.ndarray:
+    """One decision of an online policy: its gains (``output == "gains"``, float64) or actions
+    (float32) for ``obs`` applied to ``eng``; returns the new observation."""
+    out = policy.act(eng, obs)
+    if policy.output == "gains":
+        return eng.step_gains(np.ascontiguousarray(out, dtype=np.float64))[0]
+    return eng.step(np.ascontiguousarray(out, dtype=np.float32))[0]
+
+
 def _decision_loop(eng, policy, obs) -> np.ndarray:
     """Run an online policy to the end of every episode; mean gains per env."""
     n = eng.num_envs
@@ -266,11 +275,7 @@ def _decision_loop(eng, policy, obs) -> np.ndarray:
         active = ~eng.done()
         if not active.any():
             break
-        out = policy.act(eng, obs)
-        if policy.output == "gains":
-            obs = eng.step_gains(np.ascontiguousarray(out, dtype=np.float64))[0]
-        else:
-            obs = eng.step(np.ascontiguousarray(out, dtype=np.float32))[0]
+        obs = policy_step(eng, policy, obs)
         gsum += eng.gains() * active[:, None]
         cnt += active
     return gsum / np.maximum(cnt, 1)[:, None]
