@@ -116,6 +116,9 @@ def test_cli_envelope_arguments_reach_the_certificate(tmp_path):
     (["sb3:ppo_fuzzy_tuner"], "online"),
     (["oracle"], "oracle"),
     (["nosuchkind"], "nosuchkind"),
+    (["--suite", "test", "--speeds", "1.5"], "--speeds"),
+    (["--suite", "test", "--paper-force", "0"], "--paper-force"),
+    (["--decisions", "5"], "--decisions"),
 ])
 def test_cli_bad_input_is_one_line_exit_2(tmp_path, argv, word):
     r = _cli(*argv, "--out", tmp_path / "o")

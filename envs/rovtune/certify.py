@@ -35,7 +35,10 @@ commanded speed, the path curvature at the virtual target, the episode's paper-f
 and ``--decisions`` of them, drawn uniformly with ``--seed``, are certified at that frozen
 operating point. One line per policy: the share of the sampled decisions with loop-certified
 gains and, on the same decisions, with the engine's own flag (the heading-loop certificate
-behind ``info["certified"]``), each with its 95 % Wilson interval, and the verdicts; with
+behind ``info["certified"]``), each with its 95 % Wilson interval, and the verdicts (the
+grid's options ``--vehicle``, ``--speeds``, ``--radii``, ``--paper-force`` and
+``--control-period`` are refused there, as ``--episodes``, ``--decisions`` and ``--seed`` are
+without ``--suite``); with
 ``--out``, ``certify.json`` (every sampled decision and its verdict, content digests of the
 suite and the policies) and ``certify.png`` (both shares per policy as bars). A certificate takes tens of ms;
 the points run on ``--threads`` threads and the verdicts do not depend on that number.
@@ -294,13 +297,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("policies", nargs="?", default="paper", metavar="POLICIES",
                    help="comma-separated policy specs as for rovtune compare (default: paper)")
-    p.add_argument("--vehicle", default="remus100", metavar="NAME|FILE",
+    p.add_argument("--vehicle", default=None, metavar="NAME|FILE",
                    help="built-in vehicle name or vehicle TOML file (default remus100)")
-    p.add_argument("--speeds", type=speed_list, default=list(DEFAULT_SPEEDS), metavar="U1,U2,...",
+    p.add_argument("--speeds", type=speed_list, default=None, metavar="U1,U2,...",
                    help="commanded speeds in m/s (default 1,1.25,1.5,1.75,2)")
-    p.add_argument("--radii", type=radius_list, default=list(DEFAULT_RADII), metavar="R1,R2,...",
+    p.add_argument("--radii", type=radius_list, default=None, metavar="R1,R2,...",
                    help="path radii in m, 'line' for a straight line (default line,40,24,10)")
-    p.add_argument("--paper-force", type=non_negative_float, default=1.0, metavar="S",
+    p.add_argument("--paper-force", type=non_negative_float, default=None, metavar="S",
                    help="scale of the paper's sway force and yaw moment, 0 for none (default 1)")
     p.add_argument("--start", type=non_negative_float, nargs=2, default=[0.2, 0.02], metavar=("LATERAL", "HEADING"),
                    help="start box: largest cross-track error (m) and heading error (rad) (default 0.2 0.02)")
@@ -308,17 +311,17 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="time from which the cross-track bound must hold (s, default 70)")
     p.add_argument("--settle-bound", type=positive_float, default=0.5, metavar="M",
                    help="cross-track bound after the settling time (m, default 0.5)")
-    p.add_argument("--control-period", type=positive_float, default=0.1, metavar="T",
+    p.add_argument("--control-period", type=positive_float, default=None, metavar="T",
                    help="control period (s, default 0.1)")
     p.add_argument("--suite", default=None, metavar="NAME|FILE",
                    help="instead of the grid: certify decisions the policies take on this suite's episodes "
                         "(any policy, online ones too; the suite's control period and each episode's "
                         "paper-force scale)")
-    p.add_argument("--episodes", type=positive_int, default=16, metavar="N",
+    p.add_argument("--episodes", type=positive_int, default=None, metavar="N",
                    help="with --suite: episodes 0..N-1 of the suite (default 16)")
-    p.add_argument("--decisions", type=positive_int, default=200, metavar="K",
+    p.add_argument("--decisions", type=positive_int, default=None, metavar="K",
                    help="with --suite: decisions sampled uniformly and certified (default 200)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="with --suite: seed of the sample (default 0)")
+    p.add_argument("--seed", type=int, default=None, metavar="S", help="with --suite: seed of the sample (default 0)")
     p.add_argument("--threads", type=positive_int, default=None, metavar="N",
                    help="threads for the grid points (default: the cores, at most 8)")
     p.add_argument("--out", type=output_dir, default=None, metavar="DIR",
@@ -419,9 +422,31 @@ def _run_suite(args, entries, envelope: dict, progress: bool) -> None:
         print(f"wrote {Path(args.out) / 'certify.json'} and certify.png")
 
 
+#: Options of the grid and of ``--suite`` (the other mode's options are refused) and their
+#: defaults.
+GRID_OPTIONS = {"vehicle": "remus100", "speeds": list(DEFAULT_SPEEDS), "radii": list(DEFAULT_RADII),
+                "paper_force": DEFAULT_ENVELOPE["paper_force"], "control_period": DEFAULT_ENVELOPE["control_period"]}
+SUITE_OPTIONS = {"episodes": 16, "decisions": 200, "seed": 0}
+
+
+def _mode_defaults(args) -> None:
+    """Refuse an option of the other mode (naming it), then fill in this mode's defaults."""
+    mine, other = (SUITE_OPTIONS, GRID_OPTIONS) if args.suite is not None else (GRID_OPTIONS, SUITE_OPTIONS)
+    for name in other:
+        if getattr(args, name) is not None:
+            flag = "--" + name.replace("_", "-")
+            raise CertifyError(f"{flag}: not used with --suite (the suite's own speeds, paths, vehicle, control "
+                               "period and paper-force scales are)" if args.suite is not None
+                               else f"{flag}: only with --suite")
+    for name, default in mine.items():
+        if getattr(args, name) is None:
+            setattr(args, name, default)
+
+
 def run(args) -> int:
     from rovtune.progress import is_terminal
 
+    _mode_defaults(args)
     envelope = {"control_period": args.control_period, "paper_force": args.paper_force, "start": list(args.start),
                 "settle_time": args.settle_time, "settle_bound": args.settle_bound}
     entries = parse_policy_list(args.policies)
