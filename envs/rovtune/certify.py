@@ -92,8 +92,8 @@ def gains_at(policy) -> tuple[Callable[[float], np.ndarray], str]:
     if isinstance(policy, CallableSchedule):
         return (lambda u: policy.gains_for(np.array([u]), np.array([0.0]))[0]), "fuzzy"
     raise CertifyError(f"{policy.spec}: this policy chooses its gains online from the state, so there is no gain "
-                       "vector to certify offline (certify fixed gains or a schedule; rovtune compare reports the "
-                       "share of decisions with certified gains)")
+                       "vector to certify on a grid (certify fixed gains or a schedule, or sample its decisions "
+                       "with --suite)")
 
 
 def _parallel(fn: Callable, items: Sequence, desc: str, threads: int | None, progress: bool, unit: str) -> list:
@@ -114,9 +114,13 @@ def _parallel(fn: Callable, items: Sequence, desc: str, threads: int | None, pro
 
 
 def certify(policy, *, vehicle=None, speeds: Sequence[float] = DEFAULT_SPEEDS,
-            radii: Sequence[float | None] = DEFAULT_RADII, paper_force: float = 1.0,
-            start: tuple[float, float] = (0.2, 0.02), settle_time: float = 70.0, settle_bound: float = 0.5,
-            control_period: float = 0.1, threads: int | None = None, progress: bool = False) -> dict[str, Any]:
+            radii: Sequence[float | None] = DEFAULT_RADII,
+            paper_force: float = DEFAULT_ENVELOPE["paper_force"],
+            start: tuple[float, float] = tuple(DEFAULT_ENVELOPE["start"]),
+            settle_time: float = DEFAULT_ENVELOPE["settle_time"],
+            settle_bound: float = DEFAULT_ENVELOPE["settle_bound"],
+            control_period: float = DEFAULT_ENVELOPE["control_period"], threads: int | None = None,
+            progress: bool = False) -> dict[str, Any]:
     """The loop certificate of ``policy`` (a spec string or a policy object) at every
     ``(speed, radius)`` of the grid (``radius`` ``None``: a straight line).
 
@@ -305,11 +309,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="path radii in m, 'line' for a straight line (default line,40,24,10)")
     p.add_argument("--paper-force", type=non_negative_float, default=None, metavar="S",
                    help="scale of the paper's sway force and yaw moment, 0 for none (default 1)")
-    p.add_argument("--start", type=non_negative_float, nargs=2, default=[0.2, 0.02], metavar=("LATERAL", "HEADING"),
+    p.add_argument("--start", type=non_negative_float, nargs=2, default=list(DEFAULT_ENVELOPE["start"]),
+                   metavar=("LATERAL", "HEADING"),
                    help="start box: largest cross-track error (m) and heading error (rad) (default 0.2 0.02)")
-    p.add_argument("--settle-time", type=non_negative_float, default=70.0, metavar="S",
+    p.add_argument("--settle-time", type=non_negative_float, default=DEFAULT_ENVELOPE["settle_time"], metavar="S",
                    help="time from which the cross-track bound must hold (s, default 70)")
-    p.add_argument("--settle-bound", type=positive_float, default=0.5, metavar="M",
+    p.add_argument("--settle-bound", type=positive_float, default=DEFAULT_ENVELOPE["settle_bound"], metavar="M",
                    help="cross-track bound after the settling time (m, default 0.5)")
     p.add_argument("--control-period", type=positive_float, default=None, metavar="T",
                    help="control period (s, default 0.1)")
@@ -342,23 +347,30 @@ def _vehicle(spec: str):
     return rt.Vehicle.builtin(spec)
 
 
-def write_outputs(results: Sequence[dict], out, *, vehicle, envelope: dict, seconds: float) -> None:
-    """``certify.json`` (verdicts, envelope, provenance) and ``certify.png`` of ``results``
-    (:func:`certify` answers with a ``label``) into the output folder ``out`` (locked; the
+def _write(out, doc: dict, vehicle, plot: Callable[[Path], None]) -> None:
+    """``certify.json`` (``doc`` plus provenance: the vehicle TOML's digest and the engine
+    build) and ``certify.png`` (``plot(path)``) into the output folder ``out`` (locked; the
     files of the previous run's manifest are removed first)."""
-    from rovtune import plots
     from rovtune.harness import engine_build_id
     from rovtune.outputs import jsonable, output_lock, remove_previous_run, sha256_text, write_json
 
     with output_lock(out, "certify") as outdir:
         remove_previous_run(outdir, MANIFEST, legacy_marker="certify.json", legacy_outputs=OUTPUTS)
         write_json(outdir / MANIFEST, {"command": "certify", "outputs": [MANIFEST, *OUTPUTS]})
-        doc = {"envelope": envelope, "vehicle": vehicle.name,
-               "provenance": {"vehicle_toml": "sha256:" + sha256_text(vehicle.to_toml()),
-                              "engine_build": engine_build_id()},
-               "policies": list(results), "codes": MEANINGS, "seconds": seconds}
-        write_json(outdir / "certify.json", jsonable(doc))
-        plots.certificate_maps(results, outdir / "certify.png", codes=MEANINGS)
+        prov = {**doc.pop("provenance", {}), "vehicle_toml": "sha256:" + sha256_text(vehicle.to_toml()),
+                "engine_build": engine_build_id()}
+        write_json(outdir / "certify.json", jsonable({**doc, "provenance": prov}))
+        plot(outdir / "certify.png")
+
+
+def write_outputs(results: Sequence[dict], out, *, vehicle, envelope: dict, seconds: float) -> None:
+    """``certify.json`` (verdicts, envelope, provenance) and ``certify.png`` of ``results``
+    (:func:`certify` answers with a ``label``) into the output folder ``out``."""
+    from rovtune import plots
+
+    doc = {"envelope": envelope, "vehicle": vehicle.name, "policies": list(results), "codes": MEANINGS,
+           "seconds": seconds}
+    _write(out, doc, vehicle, lambda path: plots.certificate_maps(results, path, codes=MEANINGS))
 
 
 def certify_all(entries: Sequence[tuple[str, str]], *, vehicle, envelope: dict, speeds=DEFAULT_SPEEDS,
@@ -387,8 +399,7 @@ def certify_all(entries: Sequence[tuple[str, str]], *, vehicle, envelope: dict, 
 
 
 def _run_suite(args, entries, envelope: dict, progress: bool) -> None:
-    from rovtune.harness import engine_build_id, load_suite, suite_hash
-    from rovtune.outputs import jsonable, output_lock, remove_previous_run, sha256_text, write_json
+    from rovtune.harness import load_suite, suite_hash
 
     suite = load_suite(args.suite)
     if args.episodes > suite.episodes:
@@ -405,20 +416,12 @@ def _run_suite(args, entries, envelope: dict, progress: bool) -> None:
     print(f"\n{sum(r['sampled'] for r in results)} certificates in {dt:.1f} s (suite {suite.name!r}, "
           f"episodes 0-{args.episodes - 1}; the certificate does not cover currents and the random force)")
     if args.out is not None:
-        with output_lock(args.out, "certify") as outdir:
-            remove_previous_run(outdir, MANIFEST, legacy_marker="certify.json", legacy_outputs=OUTPUTS)
-            write_json(outdir / MANIFEST, {"command": "certify", "outputs": [MANIFEST, *OUTPUTS]})
-            veh = suite.vehicle
-            doc = {"suite": suite.name, "envelope": {**envelope, "control_period": suite.control_period},
-                   "provenance": {"suite_toml": "sha256:" + suite_hash(suite),
-                                  "vehicle_toml": "sha256:" + sha256_text(veh.to_toml()),
-                                  "engine_build": engine_build_id()},
-                   "decisions": results, "seconds": dt}
-            write_json(outdir / "certify.json", jsonable(doc))
-            from rovtune import plots
+        from rovtune import plots
 
-            plots.certified_shares(results, outdir / "certify.png",
-                                   title=f"{args.decisions} sampled decisions per policy, suite {suite.name!r}")
+        doc = {"suite": suite.name, "envelope": {**envelope, "control_period": suite.control_period},
+               "provenance": {"suite_toml": "sha256:" + suite_hash(suite)}, "decisions": results, "seconds": dt}
+        title = f"{args.decisions} sampled decisions per policy, suite {suite.name!r}"
+        _write(args.out, doc, suite.vehicle, lambda path: plots.certified_shares(results, path, title=title))
         print(f"wrote {Path(args.out) / 'certify.json'} and certify.png")
 
 
