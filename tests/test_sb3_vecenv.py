@@ -249,6 +249,26 @@ def test_default_hyperparameters_are_package_data(tmp_path, monkeypatch):
         train.load_hyperparams("ppo", "no_such_file.yml")
 
 
+def test_training_leaves_no_folder_in_the_temporary_directory(tmp_path, monkeypatch, capsys):
+    """Without tensorboard, SB3's default logger makes an empty ``SB3-<date>`` folder in the
+    system's temporary directory at every ``learn``; ``rovtune train`` gives the model a
+    console-only logger instead, which still prints SB3's table with ``--verbose 1``."""
+    import tempfile
+
+    from rovtune import train
+
+    systmp = tmp_path / "systmp"
+    systmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(systmp))
+    hyperparams = tmp_path / "ppo.yml"
+    hyperparams.write_text(SMALL_PPO)
+    args = _train_args(tmp_path / "run", hyperparams, 400)
+    args.verbose = 1
+    assert train.run(args) == 0
+    assert "total_timesteps" in capsys.readouterr().out  # SB3's progress table
+    assert not [p.name for p in systmp.iterdir() if p.name.startswith("SB3-")]
+
+
 def test_ppo_train_save_reload_resume(tmp_path, capsys):
     from rovtune import train
 

@@ -54,7 +54,7 @@ def main(argv=None) -> int:
     from rovtune.harness import engine_build_id
     from rovtune.model_io import RunningStats
     from rovtune.paired import paired_vec_env
-    from rovtune.sb3 import RovtuneVecEnv
+    from rovtune.sb3 import RovtuneVecEnv, console_logger
     from rovtune.train import actions_for_gains, init_policy_mean, load_hyperparams, prepare_hyperparams, read_gains
 
     torch.set_num_threads(1)
@@ -75,6 +75,7 @@ def main(argv=None) -> int:
         env = im.privileged_vec_env(env)
     venv = VecNormalize(env, **(norm_kwargs or {}))
     model = PPO(policy, venv, seed=args.seed, verbose=0, device="cpu", **algo_kwargs)
+    model.set_logger(console_logger(0))
     init_policy_mean(model, actions_for_gains(base.engine, init_gains))
     venv.seed(int(suite.base_seed) + args.seed * args.num_envs)
 

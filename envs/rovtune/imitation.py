@@ -391,7 +391,7 @@ def finetune_ppo(student: Learner, suite_name: str, *, timesteps: int, seed: int
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from rovtune.sb3 import RovtuneVecEnv
+    from rovtune.sb3 import RovtuneVecEnv, console_logger
 
     if student.spec.privileged:
         raise ValueError("finetune_ppo: only students without privileged inputs")
@@ -407,6 +407,7 @@ def finetune_ppo(student: Learner, suite_name: str, *, timesteps: int, seed: int
                 policy_kwargs=dict(student.policy_kwargs), seed=seed, verbose=0)
     actor = {k: v for k, v in student.policy.state_dict().items() if not k.startswith(("value_net", "mlp_extractor.value_net"))}
     model.policy.load_state_dict({**model.policy.state_dict(), **actor})
+    model.set_logger(console_logger(0))
 
     def snapshot() -> Learner:
         norm = Normalizer(np.zeros((1, venv.obs_rms.mean.shape[0])))

@@ -7,18 +7,23 @@ The only Python loop is over the environments whose episode ended in this step, 
 info dicts (``terminal_observation``, ``TimeLimit.truncated``, ``episode``, ``is_success``,
 ``metrics``, ``end_reason``).
 
+:func:`console_logger` is the logger to give a model that logs no files: SB3's default one
+makes an empty ``SB3-<date>`` folder in the system's temporary directory at every ``learn``.
+
 This is the only module of the package that imports stable-baselines3.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from stable_baselines3.common.logger import HumanOutputFormat, Logger
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
@@ -302,6 +307,17 @@ class RovtuneVecEnv(VecEnv):
         pose.append(state["x"][i], state["y"][i], state["psi"][i])
         title = f"{self.suite_name} env {i}  t = {float(state['time'][i]):.1f} s"
         return self._renderer.render(self.engine.path_points(i), pose, title)
+
+
+def console_logger(verbose: int) -> Logger:
+    """The logger SB3 would make without tensorboard, minus its side effect.
+
+    Without a ``tensorboard_log`` folder SB3 configures a logger that prints to standard
+    output when ``verbose >= 1`` and writes no files, but it still creates an empty
+    ``SB3-<date>`` folder under :func:`tempfile.gettempdir` at every ``learn`` call. This one
+    has no folder: ``model.set_logger(console_logger(model.verbose))`` before ``learn``.
+    """
+    return Logger(folder=None, output_formats=[HumanOutputFormat(sys.stdout)] if verbose >= 1 else [])
 
 
 def _valid_seed(seed: Any) -> bool:

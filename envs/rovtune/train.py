@@ -233,7 +233,7 @@ def run(args: argparse.Namespace) -> int:
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from rovtune.sb3 import RovtuneVecEnv
+    from rovtune.sb3 import RovtuneVecEnv, console_logger
 
     exact_start = bool(getattr(args, "exact_start", False))
     if exact_start and not (args.init_gains and not args.resume):
@@ -349,6 +349,8 @@ def run(args: argparse.Namespace) -> int:
                                     "action": action.tolist(), "exact": exact_start}
             with open(out / "config.yaml", "w") as f:
                 yaml.safe_dump(config, f, sort_keys=False)
+    if tb_dir is None:
+        model.set_logger(console_logger(model.verbose))  # no stray SB3-<date> folder in /tmp
     # Training episodes: streams suite.base_seed + seed * num_envs + i (disjoint from the
     # held-out suites' seeds); a resumed run moves on to fresh streams.
     offset = model.num_timesteps if args.resume else 0
