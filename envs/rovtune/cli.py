@@ -8,7 +8,10 @@ Subcommands::
     rovtune tune      --method cma|optuna --suite S --budget N --out DIR
     rovtune train     --algo ppo ...             (needs the agents extra)
     rovtune bench     --out DIR
-    rovtune demo      --out results              everything above in under 10 minutes
+    rovtune demo      --out results              reproduce, tune, train, compare, certify
+    rovtune animate   --suite S --policy P --out FILE.gif
+    rovtune certify   POLICIES [--suite S] --out DIR   the whole-loop stability certificate
+    rovtune suite     show|check|init|schema ...   suite files
 
 ``rovtune COMMAND --help`` explains each. Bad arguments exit with code 2 and a one-line
 message naming the argument (``rovtune COMMAND: error: ...``; argparse's checks, with the
