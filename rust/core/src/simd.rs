@@ -13,7 +13,7 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 
 /// Lanes per block: two AVX-512 vectors of f64. Each operation on [`V`] is two independent
 /// vector instructions, which keeps both halves of the FP pipes busy through the long
-/// dependency chains of a control period (measured on an AVX-512 Xeon: 16 lanes ran about
+/// dependency chains of a control period (measured with AVX-512: 16 lanes ran about
 /// 12 % faster than 8, 32 lanes slower again from register spills). With AVX2 only (measured
 /// on an AMD EPYC Zen 3, 2 threads, N = 4096) an operation on 16 lanes is four vector
 /// instructions, and 8 lanes run faster: batch evaluation 6-14 %, the decision step 5-7 %
