@@ -6,6 +6,7 @@ use super::observe::{after_speed_step, observe_block, observe_into};
 use super::*;
 use crate::certify;
 use crate::kernel::{Coeffs, Sample};
+use crate::suite::Scenario;
 use crate::simd::{V, V4};
 
 pub(super) struct BlockResult {
@@ -194,9 +195,15 @@ pub(super) fn project(g: &mut [Real; NUM_GAINS], veh: &Vehicle, u: Real, sh: &Sh
 /// Start episode `episode` of stream `seed` in lane `l`, with the paper gains; returns the
 /// certificates to compute ([`set_gains`]: the one in force at the start).
 pub(super) fn reset_one(b: &mut Block, l: usize, sc: &mut EnvRecord, sh: &Shared, seed: u64, episode: u64) -> u8 {
+    reset_one_edited(b, l, sc, sh, seed, episode, |_| ())
+}
+
+/// [`reset_one`] with `edit` applied to the drawn scenario before the lane starts it.
+pub(super) fn reset_one_edited(b: &mut Block, l: usize, sc: &mut EnvRecord, sh: &Shared, seed: u64, episode: u64, edit: impl FnOnce(&mut Scenario)) -> u8 {
     sc.last_metrics = kernel::last_metrics(b, l, sc, sh.ctx.t);
     let mut rng = crate::suite::episode_rng(seed, episode);
     sh.suite.sample_into(&mut rng, &mut sc.scenario);
+    edit(&mut sc.scenario);
     kernel::reset_lane(b, l, sc, sh.suite, sh.suite_vehicle, rng);
     sc.seed = seed;
     sc.episode = episode;

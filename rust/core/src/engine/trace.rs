@@ -1,6 +1,9 @@
-//! Per-period records of one env's episode with fixed gains.
+//! Per-period records of one env's episode with fixed gains, and (crate-internal, for the loop
+//! certificate's engine refutation) the cross-track peaks of several envs' episodes run
+//! together from starts of the caller's choosing.
 
-use super::step::{certify_lanes, set_gains, SIDES_BOTH};
+use super::step::{certify_lanes, reset_one_edited, set_gains, SIDES_BOTH};
+use crate::suite::Scenario;
 use super::*;
 use crate::kernel::{Coeffs, Sample};
 use crate::math;
@@ -50,6 +53,64 @@ impl Engine {
             running[l] = !b.done[l];
         }
         Ok(Some(rows))
+    }
+}
+
+impl Engine {
+    /// Start env `env` at episode 0 of stream `seed` as [`Engine::reset`] does, with `edit`
+    /// applied to the drawn scenario before the lane starts it (the engine refutation of
+    /// `loop_certificate::plant_refutation` gives each env its own start point so). The engine
+    /// must have been reset before.
+    pub(crate) fn reset_edited(&mut self, env: usize, seed: u64, edit: impl FnOnce(&mut Scenario)) -> Result<()> {
+        if env >= self.n {
+            return Err(Error::action("env", format!("must be < num_envs = {}, got {env}", self.n)));
+        }
+        let (bi, l) = (env / W, env % W);
+        let (sh, _, blocks, scen) = self.parts();
+        let mut need = [0u8; W];
+        need[l] = reset_one_edited(&mut blocks[bi], l, &mut scen[env], &sh, seed, 0, edit);
+        certify_lanes(&mut blocks[bi], &scen[bi * W..bi * W + W], &sh, &need);
+        Ok(())
+    }
+
+    /// Run every env's episode to its end with the fixed `gains` (the same for all), all lanes
+    /// of a block together, and return per env the number of periods it ran and the largest
+    /// `|l_n|` of the samples of periods `from` on (infinite for a non-finite sample; 0 if
+    /// none): the values [`Engine::trace_rows`]' rows give, without the rows.
+    pub(crate) fn lateral_peaks(&mut self, gains: &[Real], from: usize) -> Result<Vec<(usize, Real)>> {
+        check_gains(gains, 0)?;
+        let n = self.n;
+        let (sh, _, blocks, scen) = self.parts();
+        let mut out = Vec::with_capacity(n);
+        for (bi, b) in blocks.iter_mut().enumerate() {
+            let lanes = W.min(n - bi * W);
+            let mut need = [0u8; W];
+            for l in 0..lanes {
+                need[l] = set_gains(&mut scen[bi * W + l], gains, SIDES_BOTH);
+            }
+            let sc = &scen[bi * W..bi * W + W];
+            certify_lanes(b, sc, &sh, &need);
+            let c = Coeffs::gather(sh.vehicles, b, sc);
+            let mut running: [bool; W] = std::array::from_fn(|l| l < lanes && !b.done[l]);
+            let (mut periods, mut peak) = ([0usize; W], [0.0 as Real; W]);
+            let mut smp = Sample::default();
+            while running.iter().any(|r| *r) {
+                kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
+                for l in 0..lanes {
+                    if !running[l] {
+                        continue;
+                    }
+                    if periods[l] >= from {
+                        let a = smp.l_n[l].abs();
+                        peak[l] = if a.is_nan() { Real::INFINITY } else { peak[l].max(a) };
+                    }
+                    periods[l] += 1;
+                    running[l] = !b.done[l];
+                }
+            }
+            out.extend((0..lanes).map(|l| (periods[l], peak[l])));
+        }
+        Ok(out)
     }
 }
 

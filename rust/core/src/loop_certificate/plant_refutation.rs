@@ -12,7 +12,7 @@
 //! of travel (`mirrored`) that corresponds to the model's force sign.
 
 use crate::control::*;
-use crate::engine::{Autoreset, EngineConfig, OBS_DIM, TRACE_DIM, TRACE_NAMES};
+use crate::engine::{Autoreset, EngineConfig, OBS_DIM, TRACE_DIM};
 use crate::falsification::{suite, Family};
 use crate::suite::{Direction, Range};
 use crate::vehicle::Vehicle;
@@ -22,25 +22,42 @@ use super::search::{box_starts, refutation_window, REFUTE_AFTER};
 use super::{Envelope, StartRegion};
 
 /// The start `(l_n, theta)` of the box whose engine trajectory breaks the settling bound, if
-/// any. `mirrored`: the circle is travelled counter-clockwise (the model's curvature with the
-/// disturbance negated). An error if the engine cannot run the episode (memory).
+/// any (the first in [`box_starts`]' order). `mirrored`: the circle is travelled
+/// counter-clockwise (the model's curvature with the disturbance negated). An error if the
+/// engine cannot run the episode (memory).
+///
+/// The starts run as the envs of one engine, in one block (the lanes are independent, so each
+/// gets exactly the trajectory [`trace`] records for it).
 pub fn refutes(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool) -> Result<Option<[Real; 2]>> {
-    let ln = TRACE_NAMES.iter().position(|&n| n == "l_n").expect("l_n is a trace column");
     let (from, periods) = refutation_window(env);
-    for point in box_starts(env) {
-        let rows = trace(veh, g, controller, env, u0, kappa, mirrored, point)?;
-        if rows.len() + 1 < periods || rows.iter().skip(from).any(|r| !(r[ln].abs() <= env.settle_bound)) {
-            return Ok(Some(point));
-        }
+    let points: Vec<[Real; 2]> = box_starts(env).collect();
+    let mut e = engine(veh, controller, env, u0, kappa, mirrored, [0.0, 0.0], points.len())?;
+    for (i, p) in points.iter().enumerate() {
+        e.reset_edited(i, 0, |sc| {
+            sc.lateral_offset = p[0];
+            sc.heading_error = p[1];
+        })?;
     }
-    Ok(None)
+    let peaks = e.lateral_peaks(g, from)?;
+    Ok(points.into_iter().zip(peaks).find(|(_, (ran, peak))| ran + 1 < periods || !(*peak <= env.settle_bound)).map(|(p, _)| p))
 }
 
-/// The engine's per-period trace ([`TRACE_NAMES`]) of the episode of [`refutes`] from the
+/// The engine's per-period trace ([`TRACE_NAMES`](crate::engine::TRACE_NAMES)) of the episode of [`refutes`] from the
 /// start `point = (l_n, theta)` (lateral offset, heading error relative to the tangent), with
 /// fixed gains `g`, up to the settling time plus [`REFUTE_AFTER`] or an early end.
 #[allow(clippy::too_many_arguments)]
 pub fn trace(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool, point: [Real; 2]) -> Result<Vec<[Real; TRACE_DIM]>> {
+    let mut e = engine(veh, controller, env, u0, kappa, mirrored, point, 1)?;
+    // a trace that is never asked to stop runs to the end
+    e.trace_rows(0, g, &mut || false)?.ok_or_else(|| Error::State("the refutation's trace stopped early".into()))
+}
+
+/// An engine of `n` envs, reset (stream 0), on the refutation's path (a circle of radius
+/// `1 / kappa`, or a line) at speed `u0`, every env starting at `point = (l_n, theta)`, with
+/// the envelope's control period and paper-force scale, no current or random force, until
+/// the settling time plus [`REFUTE_AFTER`].
+#[allow(clippy::too_many_arguments)]
+pub(super) fn engine(veh: &Vehicle, controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool, point: [Real; 2], n: usize) -> Result<Engine> {
     let family = if kappa > 0.0 { Family::Circle } else { Family::Line };
     let zero = StartRegion { lateral: 0.0, heading: 0.0 };
     let mut s = suite(family, env.paper_force > 0.0, &zero)?;
@@ -57,9 +74,8 @@ pub fn trace(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: 
         s.direction = if mirrored { Direction::Ccw } else { Direction::Cw };
     }
     let cfg = EngineConfig { threads: Some(1), controller, autoreset: Autoreset::Disabled, ..Default::default() };
-    let mut e = Engine::new(s, 1, cfg)?;
-    let mut obs = vec![0f32; OBS_DIM];
-    e.reset(Some(&[0]), None, &mut obs)?;
-    // a trace that is never asked to stop runs to the end
-    e.trace_rows(0, g, &mut || false)?.ok_or_else(|| Error::State("the refutation's trace stopped early".into()))
+    let mut e = Engine::new(s, n, cfg)?;
+    let mut obs = vec![0f32; n * OBS_DIM];
+    e.reset(Some(&vec![0; n]), None, &mut obs)?;
+    Ok(e)
 }
