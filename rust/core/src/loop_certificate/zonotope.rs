@@ -61,7 +61,9 @@ impl Zonotope {
             return;
         }
         let crit = |g: &State| g.iter().map(|v| v.abs()).sum::<Real>() - g.iter().map(|v| v.abs()).fold(0.0, Real::max);
-        self.gens[self.pinned..].sort_by(|a, b| crit(b).total_cmp(&crit(a)));
+        // largest criterion first, ties in their current order (a stable sort on
+        // `Real::total_cmp`'s order, each criterion computed once)
+        self.gens[self.pinned..].sort_by_cached_key(|g| std::cmp::Reverse(total_order_key(crit(g))));
         for g in self.gens.drain(max..) {
             for i in 0..NX {
                 self.boxed[i] += g[i].abs();
@@ -71,9 +73,26 @@ impl Zonotope {
     }
 }
 
+/// An integer that orders like [`Real::total_cmp`] orders `x` (the same bit transformation).
+fn total_order_key(x: Real) -> i64 {
+    let b = x.to_bits() as i64;
+    b ^ ((((b >> 63) as u64) >> 1) as i64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_order_key_orders_like_total_cmp() {
+        let mut xs = vec![0.0, -0.0, 1.0, -1.0, Real::INFINITY, Real::NEG_INFINITY, Real::NAN, -Real::NAN, Real::MIN_POSITIVE, -Real::MIN_POSITIVE, 5e-324, -5e-324, Real::MAX, Real::MIN];
+        xs.extend((1..200).map(|k| ((k as Real) * 0.731).sin() * 10f64.powi(k % 40 - 20)));
+        for a in &xs {
+            for b in &xs {
+                assert_eq!(total_order_key(*a).cmp(&total_order_key(*b)), a.total_cmp(b), "{a} {b}");
+            }
+        }
+    }
 
     #[test]
     fn reduction_keeps_the_pinned_generators_in_place() {
