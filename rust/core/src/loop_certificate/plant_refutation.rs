@@ -25,11 +25,18 @@ use super::{Envelope, StartRegion};
 /// any (the first in [`box_starts`]' order). `mirrored`: the circle is travelled
 /// counter-clockwise (the model's curvature with the disturbance negated). An error if the
 /// engine cannot run the episode (memory).
-///
-/// The starts run as the envs of one engine, in one block (the lanes are independent, so each
-/// gets exactly the trajectory [`trace`] records for it).
 pub fn refutes(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool) -> Result<Option<[Real; 2]>> {
-    let (from, periods) = refutation_window(env);
+    let (_, periods) = refutation_window(env);
+    let peaks = start_peaks(veh, g, controller, env, u0, kappa, mirrored)?;
+    Ok(peaks.into_iter().find(|(_, ran, peak)| ran + 1 < periods || !(*peak <= env.settle_bound)).map(|(p, ..)| p))
+}
+
+/// Each start of the box, in [`box_starts`]' order, with the periods its engine episode ran
+/// and its largest `|l_n|` from the settling time on ([`Engine::lateral_peaks`]). The starts
+/// run as the envs of one engine, in one block (the lanes are independent, so each gets
+/// exactly the trajectory [`trace`] records for it).
+pub(super) fn start_peaks(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool) -> Result<Vec<([Real; 2], usize, Real)>> {
+    let (from, _) = refutation_window(env);
     let points: Vec<[Real; 2]> = box_starts(env).collect();
     let mut e = engine(veh, controller, env, u0, kappa, mirrored, [0.0, 0.0], points.len())?;
     for (i, p) in points.iter().enumerate() {
@@ -39,7 +46,7 @@ pub fn refutes(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env
         })?;
     }
     let peaks = e.lateral_peaks(g, from)?;
-    Ok(points.into_iter().zip(peaks).find(|(_, (ran, peak))| ran + 1 < periods || !(*peak <= env.settle_bound)).map(|(p, _)| p))
+    Ok(points.into_iter().zip(peaks).map(|(p, (ran, peak))| (p, ran, peak)).collect())
 }
 
 /// The engine's per-period trace ([`TRACE_NAMES`](crate::engine::TRACE_NAMES)) of the episode of [`refutes`] from the
@@ -57,7 +64,7 @@ pub fn trace(veh: &Vehicle, g: &[Real; NUM_GAINS], controller: Controller, env: 
 /// the envelope's control period and paper-force scale, no current or random force, until
 /// the settling time plus [`REFUTE_AFTER`].
 #[allow(clippy::too_many_arguments)]
-pub(super) fn engine(veh: &Vehicle, controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool, point: [Real; 2], n: usize) -> Result<Engine> {
+fn engine(veh: &Vehicle, controller: Controller, env: &Envelope, u0: Real, kappa: Real, mirrored: bool, point: [Real; 2], n: usize) -> Result<Engine> {
     let family = if kappa > 0.0 { Family::Circle } else { Family::Line };
     let zero = StartRegion { lateral: 0.0, heading: 0.0 };
     let mut s = suite(family, env.paper_force > 0.0, &zero)?;

@@ -320,34 +320,34 @@ fn the_models_start_matches_the_engines_first_sample() {
 
 #[test]
 fn the_refutations_batched_starts_give_each_start_its_own_trace() {
-    // `refutes` runs the five starts as the lanes of one engine (`reset_edited`,
-    // `lateral_peaks`): every start must get exactly the periods and the cross-track peak its
-    // own one-env trace has, on lines and circles, both directions, with and without the
-    // paper's force, for gains that settle, oscillate or leave the corridor.
+    // `refutes` runs the five starts as the lanes of one engine (`start_peaks`:
+    // `reset_edited`, `lateral_peaks`): every start must get exactly the periods and the
+    // cross-track peak of its own one-env trace, on lines and circles, both directions, with
+    // and without the paper's force, for random gains (some within the settling bound, some
+    // beyond it) and the paper's.
     let v = remus();
     let ln = crate::engine::TRACE_NAMES.iter().position(|&n| n == "l_n").unwrap();
     let gains = crate::falsification::random_gains(6, 11);
+    let (mut within, mut beyond) = (0, 0);
     for (gi, g) in gains.iter().chain([&PAPER_GAINS]).enumerate() {
         for (u0, kappa, force, mirrored) in [(1.2, 0.0, 0.0, false), (1.7, 1.0 / 24.0, 1.0, false), (1.4, 1.0 / 13.0, 1.0, true), (1.9, 1.0 / 40.0, 0.0, false)] {
             let env = Envelope { paper_force: force, ..Envelope::point(0.1, u0, kappa) };
             let (from, _) = search::refutation_window(&env);
-            let points: Vec<[Real; 2]> = search::box_starts(&env).collect();
-            let mut e = plant_refutation::engine(&v, Controller::Fuzzy, &env, u0, kappa, mirrored, [0.0, 0.0], points.len()).unwrap();
-            for (i, p) in points.iter().enumerate() {
-                e.reset_edited(i, 0, |sc| {
-                    sc.lateral_offset = p[0];
-                    sc.heading_error = p[1];
-                })
-                .unwrap();
-            }
-            let peaks = e.lateral_peaks(g, from).unwrap();
-            for (p, (ran, peak)) in points.iter().zip(peaks) {
-                let rows = plant_refutation::trace(&v, g, Controller::Fuzzy, &env, u0, kappa, mirrored, *p).unwrap();
+            let peaks = plant_refutation::start_peaks(&v, g, Controller::Fuzzy, &env, u0, kappa, mirrored).unwrap();
+            assert_eq!(peaks.iter().map(|x| x.0).collect::<Vec<_>>(), search::box_starts(&env).collect::<Vec<_>>());
+            for (p, ran, peak) in peaks {
+                let rows = plant_refutation::trace(&v, g, Controller::Fuzzy, &env, u0, kappa, mirrored, p).unwrap();
                 let want = rows.iter().skip(from).fold(0.0 as Real, |m, r| if r[ln].is_nan() { Real::INFINITY } else { m.max(r[ln].abs()) });
                 assert_eq!((ran, peak.to_bits()), (rows.len(), want.to_bits()), "gains {gi}, u0 {u0}, kappa {kappa}, start {p:?}");
+                if peak <= env.settle_bound {
+                    within += 1;
+                } else {
+                    beyond += 1;
+                }
             }
         }
     }
+    assert!(within > 0 && beyond > 0, "{within} {beyond}");
 }
 
 #[test]
