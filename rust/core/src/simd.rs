@@ -16,7 +16,7 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 /// dependency chains of a control period (measured with AVX-512: 16 lanes ran about
 /// 12 % faster than 8, 32 lanes slower again from register spills). With AVX2 only (measured
 /// on an AMD EPYC Zen 3, 2 threads, N = 4096) an operation on 16 lanes is four vector
-/// instructions, and 8 lanes run faster: batch evaluation 6-14 %, the decision step 5-7 %
+/// instructions, and 8 lanes run faster: batch evaluation 7-16 %, the decision step 5-9 %
 /// (simulated caches: 54 instruction-cache misses per control step of batch evaluation at
 /// 16 lanes, 0.3 at 8). Results are the same at any lane count, but the count is one
 /// constant for every instruction set the engine dispatches to.

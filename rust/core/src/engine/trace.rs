@@ -3,10 +3,10 @@
 //! together from starts of the caller's choosing.
 
 use super::step::{certify_lanes, reset_one_edited, set_gains, SIDES_BOTH};
-use crate::suite::Scenario;
 use super::*;
 use crate::kernel::{Coeffs, Sample};
 use crate::math;
+use crate::suite::Scenario;
 
 /// Names of the per-sample values of [`Engine::trace_rows`] (one row per control period).
 pub const TRACE_NAMES: [&str; 25] = [
