@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use super::observe::observe_block;
-use super::step::{certify_lanes, periods_since, reset_one, run_block, set_gains, step_block, BlockResult, SIDES_BOTH};
+use super::step::{certify_lanes, hold_gains, periods_since, reset_one, run_block, step_block, BlockResult};
 use super::*;
 use crate::kernel::Coeffs;
 
@@ -246,22 +246,12 @@ impl Engine {
             for (bi, b) in blocks.iter_mut().enumerate() {
                 let base = (ci * CHUNK_BLOCKS + bi) * W;
                 let sc = &mut scen[bi * W..bi * W + W];
-                let mut running = [false; W];
-                let mut need = [0u8; W];
-                for l in 0..W {
-                    let i = base + l;
-                    if i < sh.n && !b.done[l] {
-                        // to the end of the episode: both speeds may come
-                        need[l] = set_gains(&mut sc[l], &gains[i * NUM_GAINS..(i + 1) * NUM_GAINS], SIDES_BOTH);
-                        running[l] = true;
-                    }
-                }
-                certify_lanes(b, sc, &sh, &need);
+                let mut running: [bool; W] = std::array::from_fn(|l| base + l < sh.n && !b.done[l]);
                 if !running.iter().any(|r| *r) {
                     continue;
                 }
                 let k0 = b.k;
-                let c = Coeffs::gather(sh.vehicles, b, sc);
+                let c = hold_gains(b, sc, &sh, &running, |l| &gains[(base + l) * NUM_GAINS..(base + l + 1) * NUM_GAINS]);
                 run_block(b, sc, &c, &sh.ctx, &mut running, slice);
                 done += periods_since(b, &k0);
                 if running.iter().any(|r| *r) {

@@ -86,6 +86,20 @@ pub(super) fn set_gains(sc: &mut EnvRecord, g: &[Real], sides: u8) -> u8 {
     missing
 }
 
+/// Hold fixed gains on the lanes of `lanes` of block `b` (records `sc`) to the end of their
+/// episodes: set `gains(l)` on each of them for both speeds (either may come), compute the
+/// certificates that are missing ([`certify_lanes`]) and return the block's coefficients
+/// ([`Coeffs::gather`]). Batch evaluation, traces and the loop certificate's refutation run
+/// their periods on what this returns.
+pub(super) fn hold_gains<'g>(b: &mut Block, sc: &mut [EnvRecord], sh: &Shared, lanes: &[bool; W], gains: impl Fn(usize) -> &'g [Real]) -> Coeffs {
+    let mut need = [0u8; W];
+    for l in (0..W).filter(|l| lanes[*l]) {
+        need[l] = set_gains(&mut sc[l], gains(l), SIDES_BOTH);
+    }
+    certify_lanes(b, sc, sh, &need);
+    Coeffs::gather(sh.vehicles, b, sc)
+}
+
 dispatch!(
     /// [`certify_lanes_impl`], compiled for the best instruction set and called, not inlined,
     /// from the decision step (compiled on its own it runs fewer instructions).

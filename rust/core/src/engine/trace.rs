@@ -2,9 +2,9 @@
 //! certificate's engine refutation) the cross-track peaks of several envs' episodes run
 //! together from starts of the caller's choosing.
 
-use super::step::{certify_lanes, reset_one_edited, set_gains, SIDES_BOTH};
+use super::step::{certify_lanes, hold_gains, reset_one_edited};
 use super::*;
-use crate::kernel::{Coeffs, Sample};
+use crate::kernel::Sample;
 use crate::math;
 use crate::suite::Scenario;
 
@@ -34,12 +34,10 @@ impl Engine {
         rows.try_reserve_exact(left as usize).map_err(|e| Error::Memory { needed: left * (TRACE_DIM * 8) as u64, msg: format!("the trace: {e}") })?;
         let (sh, _, blocks, scen) = self.parts();
         let b = &mut blocks[bi];
-        let mut need = [0u8; W];
-        need[l] = set_gains(&mut scen[bi * W + l], gains, SIDES_BOTH);
-        let sc = &scen[bi * W..bi * W + W];
-        certify_lanes(b, sc, &sh, &need);
-        let c = Coeffs::gather(sh.vehicles, b, sc);
         let mut running = [false; W];
+        running[l] = true;
+        let c = hold_gains(b, &mut scen[bi * W..bi * W + W], &sh, &running, |_| gains);
+        let sc = &scen[bi * W..bi * W + W];
         running[l] = !b.done[l];
         let mut smp = Sample::default();
         let t = sh.ctx.t;
@@ -84,14 +82,9 @@ impl Engine {
         let mut out = Vec::with_capacity(n);
         for (bi, b) in blocks.iter_mut().enumerate() {
             let lanes = W.min(n - bi * W);
-            let mut need = [0u8; W];
-            for l in 0..lanes {
-                need[l] = set_gains(&mut scen[bi * W + l], gains, SIDES_BOTH);
-            }
-            let sc = &scen[bi * W..bi * W + W];
-            certify_lanes(b, sc, &sh, &need);
-            let c = Coeffs::gather(sh.vehicles, b, sc);
             let mut running: [bool; W] = std::array::from_fn(|l| l < lanes && !b.done[l]);
+            let c = hold_gains(b, &mut scen[bi * W..bi * W + W], &sh, &running, |_| gains);
+            let sc = &scen[bi * W..bi * W + W];
             let (mut periods, mut peak) = ([0usize; W], [0.0 as Real; W]);
             let mut smp = Sample::default();
             while running.iter().any(|r| *r) {
