@@ -260,6 +260,7 @@ def test_training_leaves_no_folder_in_the_temporary_directory(tmp_path, monkeypa
     systmp = tmp_path / "systmp"
     systmp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(systmp))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)  # tests/conftest.py's redirection off
     hyperparams = tmp_path / "ppo.yml"
     hyperparams.write_text(SMALL_PPO)
     args = _train_args(tmp_path / "run", hyperparams, 400)
