@@ -12,6 +12,7 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from rovtune import bench
@@ -27,7 +28,7 @@ def report(tmp_path_factory):
 
 def test_schema_top_level(report):
     assert report["schema"] == bench.SCHEMA
-    for key in ("rovtune_version", "config", "machine", "results", "ratios", "targets", "targets_met", "skipped",
+    for key in ("rovtune_version", "config", "machine", "results", "ratios", "rounds", "targets", "targets_met", "skipped",
                 "notes"):
         assert key in report, key
     assert report["config"]["quick"] is True
@@ -138,6 +139,39 @@ def test_targets(report):
             assert met[key] is (None if value is None else value >= bench.TARGETS[base]), key
         else:
             assert key not in met, key
+
+
+def test_step_ratios_are_medians_of_the_interleaved_rounds(report):
+    """The two step ratios are the medians of their per-round values (one value per batch pass):
+    one disturbed round on a shared machine moves them by at most one rank."""
+    for n in report["config"]["sizes"]:
+        for key in (f"engine_step_over_batch@{n}", f"vector_env_over_engine_step@{n}"):
+            if key not in report["ratios"]:
+                continue
+            per_round = report["rounds"][key]
+            passes = next(r for r in report["results"] if r["name"] == "engine.batch" and r["num_envs"] == n)["calls"]
+            assert len(per_round) == passes >= 1, key
+            # None: a round in which a part simulated nothing (quick mode's 2 s episodes)
+            assert all(x is None or (x > 0 and math.isfinite(x)) for x in per_round), key
+            measured = [x for x in per_round if x is not None]
+            if measured:
+                assert report["ratios"][key] == pytest.approx(float(np.median(measured)), rel=1e-12), key
+
+
+def test_step_pair_runs_at_least_the_rounds_asked_for():
+    import gymnasium
+
+    import rovtune
+
+    suite = rovtune.Suite.builtin("train").with_overrides({"duration": 2.0})
+    rounds = {}
+    records = bench.bench_step_pair(rovtune, gymnasium, suite, 4, 1, 1, 0.0, rounds, min_rounds=3)
+    batch = next(r for r in records if r["name"] == "engine.batch")
+    assert batch["calls"] >= 3
+    assert len(rounds["engine_step_over_batch@4"]) == batch["calls"]
+    assert len(rounds["vector_env_over_engine_step@4"]) == batch["calls"]
+    # with 2 s episodes and 10-period decisions one call in three only resets: its round has no ratio
+    assert any(x is not None and x > 0 for x in rounds["engine_step_over_batch@4"])
 
 
 def test_report_prints_the_new_rows(report, capsys):

@@ -45,8 +45,10 @@ Ratios and targets (``ratios`` / ``targets`` in ``bench.json``, one table):
 
 * ``engine_step_over_batch@N`` (N >= 256), target >= 0.75: ``engine.step`` at the default
   10-period decisions (random actions) against batch evaluation (``engine.batch``, timed in the
-  same interleaved rounds).
-* ``vector_env_over_engine_step@N`` (N >= 256), target >= 0.9: the Python layer costs < 10 %.
+  same interleaved rounds): the median of the per-round ratios over at least seven rounds (one
+  with ``--quick``), kept in ``rounds``.
+* ``vector_env_over_engine_step@N`` (N >= 256), target >= 0.9: the Python layer costs < 10 %
+  (the median of the same rounds' ratios).
 * ``engine_per_core_over_numpy@4096`` and ``vector_env_per_core_over_numpy@4096``, target
   >= 1000. The issue asks for the VectorEnv to be "at least 1000x faster per core than a
   straightforward pure-numpy implementation of the same loop". We read "straightforward" as a
@@ -74,8 +76,8 @@ loaded machine every measured figure is a lower bound.
 
 The engine runs the ``train`` suite restricted to circle paths (``--suite`` to change it) so that
 it simulates the same kind of episodes as the NumPy baseline. For ``step`` measurements the
-control steps are counted as N x decision_periods x calls, including the calls in which
-``next_step`` autoreset resets an environment instead of simulating it (about 1 %), for the
+control steps are the periods the engine counts as simulated (``Engine.control_steps``; the
+calls in which ``next_step`` autoreset resets an environment simulate none for it), for the
 engine and the vector environment alike.
 
 Usage::
@@ -84,13 +86,15 @@ Usage::
     rovtune bench --quick --out DIR     # tiny sizes (tests); writes DIR/bench.json
     python -m rovtune.bench --threads 2
 
-``bench.json`` schema (``"schema": "rovtune-bench/2"``): ``results`` is a list of records
+``bench.json`` schema (``"schema": "rovtune-bench/3"``): ``results`` is a list of records
 ``{name, num_envs, threads, calls, control_steps, seconds, control_steps_per_s, episodes,
 episodes_per_s}`` (``episodes*`` null where not applicable; for ``harness.*`` records
 ``num_envs`` is the batch size and ``calls`` the number of ``run_batch`` calls), ``ratios`` a
 dict of floats (null when a measurement is missing), ``targets`` (ratio name without the
 ``@N`` suffix -> minimum), ``targets_met``, ``skipped`` (measurement name -> reason), ``notes``
-(list of strings, printed under the tables), ``config`` and ``machine``. Version 2 changed the
+(list of strings, printed under the tables), ``rounds`` (ratio name -> its per-round values,
+whose median is the ratio), ``config`` and ``machine``. Version 3 added ``rounds`` and took the
+two step ratios as medians of rounds instead of pooled over them. Version 2 changed the
 meaning of ``engine_per_core_over_numpy@N`` (version 1: against vectorised NumPy at the same
 N, now ``engine_per_core_over_vectorised_numpy@N``) and added the ``harness.*`` records.
 """
@@ -118,7 +122,7 @@ from rovtune.argtypes import non_negative_float, output_dir, positive_int
 # Imported where used, on purpose: rich (the table) and tqdm (a progress bar); the baselines
 # of benchmarks/ are loaded by file path (load_baseline).
 
-SCHEMA = "rovtune-bench/2"
+SCHEMA = "rovtune-bench/3"
 TARGETS = {
     "engine_step_over_batch": 0.75,
     "vector_env_over_engine_step": 0.9,
@@ -127,6 +131,9 @@ TARGETS = {
     "harness_fixed_episodes_per_s": 5000.0,
     "harness_fixed_control_steps_per_s": 5e6,
 }
+# Interleaved rounds of batch evaluation, engine.step and the VectorEnv at least (the ratios of
+# the two are their per-round medians; bench_step_pair).
+PAIR_ROUNDS = 7
 RESULT_KEYS = (
     "name", "num_envs", "threads", "calls", "control_steps", "seconds", "control_steps_per_s",
     "episodes", "episodes_per_s",
@@ -241,6 +248,12 @@ def _ratio(a, b):
     return a["control_steps_per_s"] / b["control_steps_per_s"]
 
 
+def _median(xs):
+    """The median of the finite values of ``xs`` (None if there are none)."""
+    xs = [x for x in (xs or ()) if x is not None and math.isfinite(x)]
+    return float(np.median(xs)) if xs else None
+
+
 def _per_core(r):
     """A record's control steps/s divided by its thread count (None if unknown)."""
     if r is None or not r["threads"]:
@@ -296,7 +309,7 @@ def bench_step_gains(rovtune, suite, n, threads, n_calls):
     return _record("engine.step_gains", n, actual_threads, n_calls, steps, secs)
 
 
-def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
+def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time, rounds_out=None, min_rounds=1):
     """Batch evaluation (``engine.batch``: reset and ``run_gains`` with the paper gains to the end
     of every episode), ``engine.step`` and the ``VectorEnv``'s ``step`` (the same random actions),
     timed in alternating rounds until both steps did ``n_calls`` and ``min_time`` s passed. A round
@@ -306,7 +319,12 @@ def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
     calls a round at N = 4096 they pulled ``engine.step`` from 0.70-0.76 to 0.61-0.62 of batch
     evaluation on a 2-core AMD EPYC VM). Interleaving keeps the ratios of the three honest when the machine's speed
     drifts between measurements (it does on shared 2-core VMs: separate runs of a fraction of a
-    second each gave ratios from 0.7 to 1.5)."""
+    second each gave ratios from 0.7 to 1.5). At least ``min_rounds`` rounds run; when
+    ``rounds_out`` is a dict, the per-round ratios go into it under
+    ``engine_step_over_batch@N`` and ``vector_env_over_engine_step@N`` (None for a round in
+    which a part simulated nothing; the report's ratios are the medians of the others, pooled
+    over all rounds if there are none: a burst of another job on a shared machine spoils one
+    round, not the figure)."""
     eng = rovtune.Engine(suite, n, threads=threads)
     bat = rovtune.Engine(suite, n, threads=threads, autoreset="disabled")
     envs = gymnasium.make_vec(ENV_ID, num_envs=n, suite=suite, threads=threads)
@@ -339,7 +357,9 @@ def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
 
         calls, t_eng, t_vec = 0, 0.0, 0.0
         s_eng0, s_vec0 = eng.control_steps, simulated(inner, 0, dp_v)
-        while calls < n_calls or t_eng + t_vec < min_time:
+        over_batch, over_step = [], []
+        while calls < n_calls or t_eng + t_vec < min_time or passes < min_rounds:
+            b0, e0, v0 = bat.control_steps, eng.control_steps, simulated(inner, calls, dp_v)
             tb = time.perf_counter()
             bat.reset(seeds=seeds + np.uint64(passes * n))
             bat.run_gains(gains)
@@ -353,6 +373,15 @@ def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time):
                 envs.step(pool[(calls + i) % len(pool)])
             t2 = time.perf_counter()
             t_eng, t_vec, calls = t_eng + (t1 - t0), t_vec + (t2 - t1), calls + chunk
+            # per-round rates; none for a part that simulated nothing (a round of calls that
+            # only reset, possible with very short episodes), so its ratios are None
+            done = [bat.control_steps - b0, eng.control_steps - e0, simulated(inner, calls, dp_v) - v0]
+            rates = [d / max(t, 1e-12) if d > 0 else None for d, t in zip(done, (t0 - tb, t1 - t0, t2 - t1))]
+            over_batch.append(None if None in rates[:2] else rates[1] / rates[0])
+            over_step.append(None if None in rates[1:] else rates[2] / rates[1])
+        if rounds_out is not None:
+            rounds_out[f"engine_step_over_batch@{n}"] = over_batch
+            rounds_out[f"vector_env_over_engine_step@{n}"] = over_step
         s_eng = eng.control_steps - s_eng0
         s_vec = simulated(inner, calls, dp_v) - s_vec0
         actual_e = eng.threads
@@ -619,6 +648,7 @@ def run(args: argparse.Namespace) -> int:
         h_suite = h_suite.with_overrides({"episodes": 4, "duration": 2.0})
     notes: list[str] = []
     skipped: dict[str, str] = {}
+    rounds: dict[str, list[float | None]] = {}
 
     cases: list[tuple[str, Callable[[], Any]]] = []
     for n in sizes:
@@ -629,7 +659,8 @@ def run(args: argparse.Namespace) -> int:
         c = step_calls[n]
         cases.append((f"engine.step_gains N={n}", lambda n=n, c=c: bench_step_gains(rovtune, suite, n, threads, c)))
         cases.append((f"engine.batch + engine.step + vector_env N={n} (interleaved)",
-                      lambda n=n, c=c: bench_step_pair(rovtune, gymnasium, suite, n, threads, c, min_time)))  # fmt: skip
+                      lambda n=n, c=c: bench_step_pair(rovtune, gymnasium, suite, n, threads, c, min_time, rounds,
+                                                       1 if quick else PAIR_ROUNDS)))  # fmt: skip
     if numpy_sim is not None:
         for n in sizes:
             d = np_durations[n]
@@ -680,8 +711,9 @@ def run(args: argparse.Namespace) -> int:
     ratios: dict[str, float | None] = {}
     for n in sizes:
         if n >= 256 or (quick and n == big):
-            ratios[f"engine_step_over_batch@{n}"] = _ratio(_find(results, "engine.step", n), _find(results, "engine.batch", n))
-            ratios[f"vector_env_over_engine_step@{n}"] = _ratio(_find(results, "vector_env", n), _find(results, "engine.step", n))
+            for key, a, b in ((f"engine_step_over_batch@{n}", "engine.step", "engine.batch"),
+                              (f"vector_env_over_engine_step@{n}", "vector_env", "engine.step")):
+                ratios[key] = _median(rounds.get(key)) or _ratio(_find(results, a, n), _find(results, b, n))
     per_core = _find(results, "engine.run_gains", big, threads=1)
     venv_per_core = _per_core(_find(results, "vector_env", big))
     numpy_n1 = _find(results, "numpy", 1)
@@ -747,6 +779,7 @@ def run(args: argparse.Namespace) -> int:
         ),
         results=results,
         ratios=ratios,
+        rounds=rounds,
         targets=dict(TARGETS),
         targets_met=targets_met,
         skipped=skipped,
