@@ -20,7 +20,7 @@
 
 mod batch;
 mod config;
-mod dispatch;
+pub(crate) mod dispatch;
 mod memory;
 mod observe;
 mod snapshot;

@@ -82,6 +82,50 @@ fn abs_dot<const N: usize>(a: &[Real; N], x: &[Real; N]) -> Real {
     a.iter().zip(x).map(|(p, q)| (p * q).abs()).sum()
 }
 
+crate::engine::dispatch::dispatch!(
+    /// [`map_generators_impl`], compiled for the best instruction set.
+    fn map_generators / map_generators_impl(a: &[[Real; NX]; NX], b: &[[Real; NW]; NX], e: &[[Real; 2]; NX], gens: &[State], w: &[[Real; NW]]) -> Vec<State>
+);
+
+/// `A g + B w + E 0` for every generator `g` and its channel weights `w` (the generators'
+/// images under one step, the force being the centre's): row `i` is
+/// `dot(a_i, g) + dot(b_i, w) + dot(e_i, 0)`, every sum a left fold from `Sum`'s own initial
+/// value in `dot`'s order, so each entry has exactly the bits of the one-generator form;
+/// four generators at a time in independent lanes, which the compiler maps onto vector
+/// registers.
+#[inline(always)]
+fn map_generators_impl(a: &[[Real; NX]; NX], b: &[[Real; NW]; NX], e: &[[Real; 2]; NX], gens: &[State], w: &[[Real; NW]]) -> Vec<State> {
+    const K: usize = 4;
+    let init: Real = std::iter::empty::<Real>().sum();
+    let ez: State = std::array::from_fn(|i| dot(&e[i], &[0.0; 2]));
+    let mut out = Vec::with_capacity(gens.len() + NW);
+    let (g4, w4) = (gens.chunks_exact(K), w.chunks_exact(K));
+    let (g_rest, w_rest) = (g4.remainder(), w4.remainder());
+    for (g, w) in g4.zip(w4) {
+        let mut o = [[0.0; K]; NX];
+        for i in 0..NX {
+            let mut sa = [init; K];
+            for j in 0..NX {
+                for k in 0..K {
+                    sa[k] += a[i][j] * g[k][j];
+                }
+            }
+            let mut sb = [init; K];
+            for j in 0..NW {
+                for k in 0..K {
+                    sb[k] += b[i][j] * w[k][j];
+                }
+            }
+            for k in 0..K {
+                o[i][k] = sa[k] + sb[k] + ez[i];
+            }
+        }
+        out.extend((0..K).map(|k| std::array::from_fn(|i| o[i][k])));
+    }
+    out.extend(g_rest.iter().zip(w_rest).map(|(g, w)| std::array::from_fn(|i| dot(&a[i], g) + dot(&b[i], w) + ez[i])));
+    out
+}
+
 /// The sampled disturbance at step `k` (scale `force`, period `t`).
 pub fn paper_force_at(k: usize, t: Real, force: Real) -> [Real; 2] {
     let mut f = [0.0; 2];
@@ -181,7 +225,7 @@ impl Reach {
         let f = if self.unknown_phase { [0.0; 2] } else { paper_force_at(self.k, self.period, self.force) };
         let lin = |x: &State, w: &[Real; NW], f: &[Real; 2]| -> State { std::array::from_fn(|i| dot(&self.a[i], x) + dot(&self.b[i], w) + dot(&self.e[i], f)) };
         let centre = lin(&z.centre, &wc, &f);
-        let mut next: Vec<State> = gens.iter().zip(&wg).map(|(g, w)| lin(g, w, &[0.0; 2])).collect();
+        let mut next = map_generators(&self.a, &self.b, &self.e, &gens, &wg);
         next.extend(wn.iter().filter(|w| w.iter().any(|v| *v != 0.0)).map(|w| lin(&[0.0; NX], w, &[0.0; 2])));
         // the unknown-phase sinusoids' forces at this step, on their pinned generators
         let mut f_mag = f.map(Real::abs);
@@ -328,5 +372,44 @@ impl Reach {
             x = std::array::from_fn(|i| dot(&self.a[i], &x) + dot(&self.b[i], &w) + dot(&self.e[i], &f));
         }
         tail
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic spread of values over many magnitudes and both signs, zeros of both
+    /// signs included.
+    fn value(k: usize) -> Real {
+        match k % 11 {
+            0 => 0.0,
+            5 => -0.0,
+            _ => ((k as Real) * 0.618).sin() * 10f64.powi((k % 13) as i32 - 6),
+        }
+    }
+
+    #[test]
+    fn mapped_generators_have_the_bits_of_the_one_generator_form() {
+        let a: [[Real; NX]; NX] = std::array::from_fn(|i| std::array::from_fn(|j| value(7 * i + j + 1)));
+        let b: [[Real; NW]; NX] = std::array::from_fn(|i| std::array::from_fn(|j| value(3 * i + j + 60)));
+        let e: [[Real; 2]; NX] = std::array::from_fn(|i| std::array::from_fn(|j| value(2 * i + j + 90)));
+        // counts that are and are not multiples of the four lanes, and every ISA
+        for n in [0, 1, 3, 4, 5, 8, 11, 213] {
+            let gens: Vec<State> = (0..n).map(|g| std::array::from_fn(|i| value(g * NX + i + 200))).collect();
+            let w: Vec<[Real; NW]> = (0..n).map(|g| std::array::from_fn(|i| value(g * NW + i + 5000))).collect();
+            let scalar: Vec<State> = gens.iter().zip(&w).map(|(g, w)| std::array::from_fn(|i| dot(&a[i], g) + dot(&b[i], w) + dot(&e[i], &[0.0; 2]))).collect();
+            for isa in [crate::engine::Isa::Portable, crate::engine::Isa::Avx2, crate::engine::Isa::Avx512] {
+                crate::engine::cap_isa(Some(isa));
+                let mapped = map_generators(&a, &b, &e, &gens, &w);
+                crate::engine::cap_isa(None);
+                assert_eq!(mapped.len(), n);
+                for (m, s) in mapped.iter().zip(&scalar) {
+                    for i in 0..NX {
+                        assert_eq!(m[i].to_bits(), s[i].to_bits(), "n {n} row {i} {isa:?}");
+                    }
+                }
+            }
+        }
     }
 }

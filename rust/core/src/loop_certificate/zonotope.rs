@@ -62,9 +62,16 @@ impl Zonotope {
         }
         let crit = |g: &State| g.iter().map(|v| v.abs()).sum::<Real>() - g.iter().map(|v| v.abs()).fold(0.0, Real::max);
         // largest criterion first, ties in their current order (a stable sort on
-        // `Real::total_cmp`'s order, each criterion computed once)
-        self.gens[self.pinned..].sort_by_cached_key(|g| std::cmp::Reverse(total_order_key(crit(g))));
-        for g in self.gens.drain(max..) {
+        // `Real::total_cmp`'s order, each criterion computed once): one integer per
+        // generator, its criterion's order key reversed above its index, sorted
+        let tail = &self.gens[self.pinned..];
+        let mut order: Vec<u128> = tail.iter().enumerate().map(|(j, g)| (descending_key(crit(g)) as u128) << 64 | j as u128).collect();
+        order.sort_unstable();
+        let sorted: Vec<State> = order.iter().map(|k| tail[*k as u64 as usize]).collect();
+        self.gens.truncate(self.pinned);
+        let kept = max - self.pinned;
+        self.gens.extend_from_slice(&sorted[..kept]);
+        for g in &sorted[kept..] {
             for i in 0..NX {
                 self.boxed[i] += g[i].abs();
             }
@@ -79,6 +86,11 @@ fn total_order_key(x: Real) -> i64 {
     b ^ ((((b >> 63) as u64) >> 1) as i64)
 }
 
+/// An unsigned integer that orders the reverse of [`total_order_key`].
+fn descending_key(x: Real) -> u64 {
+    !((total_order_key(x) as u64) ^ (1 << 63))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -90,6 +102,43 @@ mod tests {
         for a in &xs {
             for b in &xs {
                 assert_eq!(total_order_key(*a).cmp(&total_order_key(*b)), a.total_cmp(b), "{a} {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_descending_key_orders_like_reversed_total_cmp() {
+        let xs = [0.0, -0.0, 1.0, -1.0, 3.5, Real::INFINITY, Real::NEG_INFINITY, Real::NAN, -Real::NAN, 5e-324, -5e-324, Real::MAX, Real::MIN];
+        for a in &xs {
+            for b in &xs {
+                assert_eq!(descending_key(*a).cmp(&descending_key(*b)), b.total_cmp(a), "{a} {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn reduction_keeps_the_generators_of_a_stable_sort_by_criterion() {
+        // criteria with ties (repeated generators, signs flipped) and zeros
+        let base = |k: usize| -> State { std::array::from_fn(|i| ((k * 7 + i) as Real * 0.37).sin() * if k.is_multiple_of(5) { 0.0 } else { 1.0 }) };
+        let gens: Vec<State> = (0..60usize).map(|k| if k.is_multiple_of(3) { base(k / 3).map(|v| -v) } else { base(k / 2) }).collect();
+        for pinned in [0, 4] {
+            for max in [1, 10, 30, 55] {
+                let mut z = Zonotope::new([0.0; NX], gens.clone());
+                z.pinned = pinned;
+                z.reduce(max);
+                // the reference: a stable sort on the criterion, descending
+                let crit = |g: &State| g.iter().map(|v| v.abs()).sum::<Real>() - g.iter().map(|v| v.abs()).fold(0.0, Real::max);
+                let mut tail = gens[pinned..].to_vec();
+                tail.sort_by(|p, q| crit(q).total_cmp(&crit(p)));
+                let mut boxed = [0.0; NX];
+                for g in &tail[max..] {
+                    for i in 0..NX {
+                        boxed[i] += g[i].abs();
+                    }
+                }
+                assert_eq!(z.gens[..pinned], gens[..pinned]);
+                assert_eq!(z.gens[pinned..], tail[..max], "pinned {pinned} max {max}");
+                assert_eq!(z.boxed, boxed.map(|v| v * (1.0 + 1e-14)));
             }
         }
     }
