@@ -7,7 +7,11 @@
 //!
 //! `cargo run --release -p rovtune-core --example falsify -- [--n 8192] [--seed 2]
 //!  [--start LATERAL HEADING] [--bound METRES] [--families line,line+force,circle,circle+force]
-//!  [--refute-grid N] [--quadratic]`
+//!  [--refute-grid N] [--quadratic] [--threads 1]`
+//!
+//! `--threads N` computes the loop certificates of `N` cases at once (rayon; the verdicts are
+//! those of one thread, case by case, and are printed in the same order); the rate printed
+//! is then per wall-clock second over `N` threads.
 //!
 //! `--refute-grid N` also counts the settling cases the model refutes from an `N x N` grid of
 //! starts over the box (`search::refuted_on_grid`): the refutation's five starts give a lower
@@ -24,6 +28,8 @@
 //! `FALSIFY_DUMP=1` lists the false-safe cases, `FALSIFY_TAIL=1` prints a histogram of the
 //! tail peaks split by local linear stability.
 use std::time::Instant;
+
+use rayon::prelude::*;
 
 use rovtune_core::certify;
 use rovtune_core::control::{Controller, PAPER_GAINS};
@@ -48,6 +54,7 @@ fn main() -> Result<(), rovtune_core::Error> {
     let mut families = "line,line+force,circle,circle+force".to_string();
     let mut grid = 0usize;
     let mut quadratic = false;
+    let mut threads = 1usize;
     let mut i = 1;
     let num = |s: &str| -> f64 { s.parse().unwrap_or_else(|_| panic!("not a number: {s}")) };
     while i < args.len() {
@@ -61,6 +68,7 @@ fn main() -> Result<(), rovtune_core::Error> {
             "--bound" => bound = num(&args[i + 1]),
             "--families" => families = args[i + 1].clone(),
             "--refute-grid" => grid = num(&args[i + 1]) as usize,
+            "--threads" => threads = (num(&args[i + 1]) as usize).max(1),
             "--quadratic" => {
                 quadratic = true;
                 i -= 1;
@@ -70,6 +78,7 @@ fn main() -> Result<(), rovtune_core::Error> {
         i += 2;
     }
     let veh = Vehicle::builtin("remus100")?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| rovtune_core::Error::State(format!("cannot start the thread pool: {e}")))?;
     let env_of = |u0: f64, kappa: f64, force: bool| Envelope { start, settle_bound: bound, paper_force: if force { 1.0 } else { 0.0 }, ..Envelope::point(0.1, u0, kappa) };
     println!("start box: lateral {} m, heading {} rad; settle bound {bound} m; n = {n} per family, seed {seed}", start.lateral, start.heading);
     for u in [1.0, 1.5, 2.0] {
@@ -92,7 +101,7 @@ fn main() -> Result<(), rovtune_core::Error> {
         let t_sim = t0.elapsed().as_secs_f64();
         let old = Confusion::of(&cases, |c| certify::certified(&veh, c.u0, &c.gains, Controller::Fuzzy));
         let t1 = Instant::now();
-        let verdicts: Vec<Verdict> = cases.iter().map(|c| loop_verdict(&veh, &c.gains, Controller::Fuzzy, &env_of(c.u0, c.kappa, force))).collect();
+        let verdicts: Vec<Verdict> = pool.install(|| cases.par_iter().map(|c| loop_verdict(&veh, &c.gains, Controller::Fuzzy, &env_of(c.u0, c.kappa, force))).collect());
         t_cert += t1.elapsed().as_secs_f64();
         let flags: Vec<bool> = verdicts.iter().map(Verdict::is_certified).collect();
         let settling: Vec<(&Case, &Verdict)> = cases.iter().zip(&verdicts).filter(|(c, _)| c.outcome == Outcome::Settles).collect();
@@ -145,6 +154,7 @@ fn main() -> Result<(), rovtune_core::Error> {
     if quadratic {
         println!("with the quadratic damping added: {n_quad}/{n_settles}");
     }
-    println!("\nloop certificates per second (one core): {:.0}", n_cert as f64 / t_cert);
+    let on = if threads == 1 { "one core".to_string() } else { format!("{threads} threads, wall clock") };
+    println!("\nloop certificates per second ({on}): {:.0}", n_cert as f64 / t_cert);
     Ok(())
 }

@@ -9,6 +9,7 @@ use rovtune_core::control::Controller;
 use rovtune_core::falsification::{run, Confusion, Family};
 use rovtune_core::loop_certificate::{loop_certified, Envelope, DEFAULT_START};
 use rovtune_core::Vehicle;
+use rayon::prelude::*;
 
 #[test]
 fn small_falsification_sample() {
@@ -18,7 +19,10 @@ fn small_falsification_sample() {
         for force in [false, true] {
             let cases = run(family, force, &DEFAULT_START, 512, 7, None).unwrap();
             let env = |u0: f64, kappa: f64| Envelope { paper_force: if force { 1.0 } else { 0.0 }, ..Envelope::point(0.1, u0, kappa) };
-            new.add(&Confusion::of(&cases, |c| loop_certified(&v, &c.gains, Controller::Fuzzy, &env(c.u0, c.kappa))));
+            // the certificates on every core (rayon's pool), in the cases' order
+            let flags: Vec<bool> = cases.par_iter().map(|c| loop_certified(&v, &c.gains, Controller::Fuzzy, &env(c.u0, c.kappa))).collect();
+            let mut flag = flags.iter();
+            new.add(&Confusion::of(&cases, |_| *flag.next().unwrap()));
             old.add(&Confusion::of(&cases, |c| certify::certified(&v, c.u0, &c.gains, Controller::Fuzzy)));
         }
     }
