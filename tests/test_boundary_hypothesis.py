@@ -294,18 +294,23 @@ def valid_overrides():
 
 # --------------------------------------------------------------------------- Engine arrays
 @SETTINGS
-@given(arr=arrays_for([(N, ACT), (N, ACT), (ACT,), (1, ACT)]))
-def test_step_arbitrary_arrays(arr):
+@given(arr=arrays_for([(N, ACT), (N, ACT), (ACT,), (1, ACT)]), zero_copy=st.booleans())
+def test_step_arbitrary_arrays(arr, zero_copy):
     e, bufs = engine("step")
     before, bufs_before, ref = state_bytes(e), [b.copy() for b in bufs], clone(e)
-    ok, res = outcome(lambda: e.step(arr), rt.ActionError)
+    ok, res = outcome(lambda: e.step(arr, copy=not zero_copy), rt.ActionError)
     if not ok:
         assert state_bytes(e) == before
         assert all(same_bits(a, b) for a, b in zip(bufs, bufs_before)), "outputs written despite the error"
         return
-    want = ref.step(c_float64(arr))
+    # the other output mode on an identical engine: the same bits
+    want = ref.step(c_float64(arr), copy=zero_copy)
     assert all(same_bits(a, b) for a, b in zip(res, want))
-    assert all(same_bits(a, b) for a, b in zip(res, bufs)), "copy=True result differs from the buffers"
+    if zero_copy:
+        assert all(a is b for a, b in zip(res, bufs)), "copy=False did not return the engine's buffers"
+    else:
+        assert all(same_bits(a, b) for a, b in zip(bufs, bufs_before)), "a copy=True step wrote the engine's buffers"
+        assert not any(np.shares_memory(a, b) for a, b in zip(res, bufs))
     assert state_bytes(e) == state_bytes(ref)
     obs, reward = res[0], res[1]
     assert np.isfinite(obs).all() and np.isfinite(reward).all()

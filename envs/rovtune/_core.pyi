@@ -187,8 +187,11 @@ class Engine:
     * ``project_certified``: move mapped actions towards the paper gains (bisection in
       normalised coordinates) until the stability certificate holds (``docs/stability.md``).
 
-    ``reset`` and ``step`` return fresh copies by default; with ``copy=False`` they return the
-    engine's own buffers, allocated once and overwritten by the next call (zero-copy).
+    ``reset`` and ``step`` return arrays of their own by default (``step`` writes its outputs
+    straight into arrays allocated for the call, ``reset`` copies); with ``copy=False`` they
+    return the engine's own buffers, allocated once and overwritten by the next ``reset`` and
+    the next ``step`` with ``copy=False`` (zero-copy; a ``step`` with ``copy=True`` leaves them
+    alone).
 
     Memory is checked before anything is allocated: a batch that does not fit (state, scenario
     records, path buffers for the suite's longest path, output buffers; see
@@ -253,7 +256,9 @@ class Engine:
 
         ``seeds[i]`` (shape ``(num_envs,)``) restarts env ``i``'s stream at episode 0 with
         that seed; without seeds each env goes on to the next episode of its stream.
-        Returns the observations, shape ``(num_envs, obs_dim)``."""
+        Returns the observations of every env, shape ``(num_envs, obs_dim)``: the first of
+        its new episode for the envs selected, the one at its current state (as
+        :meth:`observe`) for the others."""
     @overload
     def step(
         self, actions: NDArray[np.float32] | NDArray[np.float64], *, copy: bool = True, episodes: Literal[False] = False

@@ -45,7 +45,7 @@ Ratios and targets (``ratios`` / ``targets`` in ``bench.json``, one table):
 
 * ``engine_step_over_batch@N`` (N >= 256), target >= 0.75: ``engine.step`` at the default
   10-period decisions (random actions) against batch evaluation (``engine.batch``, timed in the
-  same interleaved rounds): the median of the per-round ratios over at least seven rounds (one
+  same interleaved rounds): the median of the per-round ratios over at least fifteen rounds (one
   with ``--quick``), kept in ``rounds``.
 * ``vector_env_over_engine_step@N`` (N >= 256), target >= 0.9: the Python layer costs < 10 %
   (the median of the same rounds' ratios).
@@ -133,7 +133,7 @@ TARGETS = {
 }
 # Interleaved rounds of batch evaluation, engine.step and the VectorEnv at least (the ratios of
 # the two are their per-round medians; bench_step_pair).
-PAIR_ROUNDS = 7
+PAIR_ROUNDS = 15
 RESULT_KEYS = (
     "name", "num_envs", "threads", "calls", "control_steps", "seconds", "control_steps_per_s",
     "episodes", "episodes_per_s",

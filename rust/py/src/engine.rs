@@ -213,6 +213,32 @@ fn np_zeros<'py, T: numpy::Element, D: numpy::ndarray::Dimension>(py: Python<'py
     Ok(a.cast_into::<numpy::PyArray<T, D>>()?.unbind())
 }
 
+/// The per-env outputs of one step: the engine's own buffers (`copy=False`), or arrays
+/// allocated for this call that the step writes into directly (`copy=True`: the caller owns
+/// them, and no copy of the engine's buffers is made after the step).
+struct StepArrays<'py> {
+    obs: Bound<'py, PyArray2<f32>>,
+    reward: Bound<'py, PyArray1<f32>>,
+    term: Bound<'py, PyArray1<bool>>,
+    trunc: Bound<'py, PyArray1<bool>>,
+}
+
+impl<'py> StepArrays<'py> {
+    /// Arrays for a step of `n` envs. The step writes every entry of all four; the float
+    /// arrays start uninitialised (`numpy.empty`: any bit pattern is a valid `f32`), the flags
+    /// as `False` (`numpy.zeros`: a `bool` must hold 0 or 1 even before it is written).
+    fn new(py: Python<'py>, n: usize) -> PyResult<StepArrays<'py>> {
+        let np = py.import("numpy")?;
+        let empty = |shape: Vec<usize>| np.call_method1("empty", (PyTuple::new(py, shape)?, "float32"));
+        Ok(StepArrays {
+            obs: empty(vec![n, OBS_DIM])?.cast_into()?,
+            reward: empty(vec![n])?.cast_into()?,
+            term: np_zeros(py, vec![n], "bool")?.into_bound(py),
+            trunc: np_zeros(py, vec![n], "bool")?.into_bound(py),
+        })
+    }
+}
+
 fn dict_f64(d: &Bound<'_, PyDict>, key: &str, vals: Vec<f64>, n: usize, cols: usize) -> PyResult<()> {
     let py = d.py();
     let a = PyArray1::from_vec(py, vals);
@@ -312,18 +338,10 @@ impl Inner {
         })
     }
 
-    /// `(obs, reward, terminated, truncated)`, plus the tuple of the [`EpisodeBuffers`]
-    /// (never copied) with `episodes`.
-    fn outputs<'py>(&self, py: Python<'py>, copy: bool, episodes: bool) -> PyResult<Bound<'py, PyTuple>> {
-        let o = self.obs.bind(py);
-        let r = self.reward.bind(py);
-        let t = self.term.bind(py);
-        let u = self.trunc.bind(py);
-        let mut items = if copy {
-            vec![o.call_method0("copy")?, r.call_method0("copy")?, t.call_method0("copy")?, u.call_method0("copy")?]
-        } else {
-            vec![o.clone().into_any(), r.clone().into_any(), t.clone().into_any(), u.clone().into_any()]
-        };
+    /// `(obs, reward, terminated, truncated)` (the arrays the step wrote: [`Inner::run_step`]),
+    /// plus the tuple of the [`EpisodeBuffers`] (never copied) with `episodes`.
+    fn outputs<'py>(&self, py: Python<'py>, arrays: StepArrays<'py>, episodes: bool) -> PyResult<Bound<'py, PyTuple>> {
+        let mut items = vec![arrays.obs.into_any(), arrays.reward.into_any(), arrays.term.into_any(), arrays.trunc.into_any()];
         if episodes {
             items.push(self.episodes.tuple(py, self.final_obs.bind(py))?.into_any());
         }
@@ -367,7 +385,7 @@ impl Inner {
         Ok(())
     }
 
-    fn run_step(&mut self, py: Python<'_>, gains: bool, episodes: bool) -> PyResult<()> {
+    fn run_step<'py>(&mut self, py: Python<'py>, gains: bool, fresh: bool, episodes: bool) -> PyResult<StepArrays<'py>> {
         self.warn_if_forked(py)?;
         self.ensure_writable(py)?;
         let n = self.inner.num_envs();
@@ -394,11 +412,9 @@ impl Inner {
             }),
             None => None,
         };
-        let obs = self.obs.bind(py).clone();
+        let arrays = if fresh { StepArrays::new(py, n)? } else { StepArrays { obs: self.obs.bind(py).clone(), reward: self.reward.bind(py).clone(), term: self.term.bind(py).clone(), trunc: self.trunc.bind(py).clone() } };
+        let (obs, rew, term, trunc) = (&arrays.obs, &arrays.reward, &arrays.term, &arrays.trunc);
         let fin = self.final_obs.bind(py).clone();
-        let rew = self.reward.bind(py).clone();
-        let term = self.term.bind(py).clone();
-        let trunc = self.trunc.bind(py).clone();
         let mut obs_rw = obs.readwrite();
         let mut fin_rw = fin.readwrite();
         let mut rew_rw = rew.readwrite();
@@ -423,7 +439,9 @@ impl Inner {
             })
             .py_err()?
         };
-        interrupted(complete, err)
+        interrupted(complete, err)?;
+        drop((obs_rw, fin_rw, rew_rw, term_rw, trunc_rw));
+        Ok(arrays)
     }
 }
 
@@ -517,14 +535,14 @@ impl Inner {
     fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>, copy: bool, episodes: bool) -> PyResult<Bound<'py, PyTuple>> {
         let (n, d) = (self.inner.num_envs(), self.inner.act_dim());
         read_matrix(actions, "actions", n, d, &mut self.input)?;
-        self.run_step(py, false, episodes)?;
-        self.outputs(py, copy, episodes)
+        let arrays = self.run_step(py, false, copy, episodes)?;
+        self.outputs(py, arrays, episodes)
     }
     fn step_gains<'py>(&mut self, py: Python<'py>, gains: &Bound<'py, PyAny>, copy: bool, episodes: bool) -> PyResult<Bound<'py, PyTuple>> {
         let n = self.inner.num_envs();
         read_matrix(gains, "gains", n, NUM_GAINS, &mut self.input)?;
-        self.run_step(py, true, episodes)?;
-        self.outputs(py, copy, episodes)
+        let arrays = self.run_step(py, true, copy, episodes)?;
+        self.outputs(py, arrays, episodes)
     }
     fn run_gains(&mut self, py: Python<'_>, gains: &Bound<'_, PyAny>) -> PyResult<()> {
         let n = self.inner.num_envs();

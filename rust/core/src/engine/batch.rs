@@ -12,6 +12,8 @@ use crate::kernel::Coeffs;
 impl Engine {
     /// Start new episodes in the envs selected by `mask` (all if `None`). With `seeds`, env i
     /// restarts its stream at episode 0 with `seeds[i]`; without, it goes on to its next episode.
+    /// `obs` receives every env's observation: the first of its new episode for the envs
+    /// selected, the one at its current state for the others (what [`Engine::observe`] gives).
     pub fn reset(&mut self, seeds: Option<&[u64]>, mask: Option<&[bool]>, obs: &mut [f32]) -> Result<()> {
         self.reset_polled(seeds, None, mask, obs, &mut || false, usize::MAX).map(|_| ())
     }
@@ -86,7 +88,7 @@ impl Engine {
                 let rows = observe_block(b, &scen[bi * W..bi * W + W], &sh, None);
                 for l in 0..W {
                     let i = base + l;
-                    if i < sh.n && mask.is_none_or(|m| m[i]) {
+                    if i < sh.n {
                         // Safety: each env index i is written by exactly one chunk.
                         unsafe { std::ptr::copy_nonoverlapping(rows[l].as_ptr(), obs.0.add(i * OBS_DIM), OBS_DIM) };
                     }
