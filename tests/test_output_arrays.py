@@ -1,11 +1,11 @@
 """The arrays ``Engine.step`` and ``Engine.reset`` return, in both output modes.
 
-``copy=True`` (the default): a step writes straight into arrays allocated for the call, which
-the caller owns (later steps never touch them) and which hold exactly the bits a
-``copy=False`` step of an identical engine writes into the engine's own buffers; those
-buffers are left alone by ``copy=True`` steps. ``reset(mask=...)`` returns every env's
+``copy=True`` (the default): a step or reset writes straight into arrays allocated for the
+call, which the caller owns (later calls never touch them) and which hold exactly the bits a
+``copy=False`` call of an identical engine writes into the engine's own buffers; those
+buffers are left alone by ``copy=True`` calls. ``reset(mask=...)`` returns every env's
 observation: the first of the new episode for the envs selected, the current one (as
-``observe``) for the others, whichever mode the steps before it used.
+``observe``) for the others, whichever mode the calls before it used.
 """
 
 from __future__ import annotations
@@ -81,3 +81,20 @@ def test_masked_reset_returns_the_current_observation_of_the_others(autoreset, z
     fresh = twin.reset(mask=mask)
     assert _bits(obs) == _bits(fresh)
     assert not np.array_equal(obs[mask], last[mask])
+
+
+def test_copied_resets_leave_the_zero_copy_buffers_alone():
+    eng, twin = _engines("next_step")
+    seeds = np.arange(N, dtype=np.uint64) + 11
+    bufs = eng.reset(seeds=seeds, copy=False)
+    frozen = bufs.copy()
+    assert eng.reset(seeds=seeds, copy=False) is bufs
+    act = np.random.default_rng(2).uniform(-1, 1, (N, eng.act_dim))
+    eng.step(act)
+    twin.step(act)
+    mask = np.arange(N) % 2 == 1
+    obs = eng.reset(mask=mask)
+    assert _bits(bufs) == _bits(frozen), "a copy=True reset wrote the engine's buffer"
+    assert not np.shares_memory(obs, bufs)
+    want = twin.reset(mask=mask, copy=False)
+    assert _bits(obs) == _bits(want)

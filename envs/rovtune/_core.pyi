@@ -187,11 +187,10 @@ class Engine:
     * ``project_certified``: move mapped actions towards the paper gains (bisection in
       normalised coordinates) until the stability certificate holds (``docs/stability.md``).
 
-    ``reset`` and ``step`` return arrays of their own by default (``step`` writes its outputs
-    straight into arrays allocated for the call, ``reset`` copies); with ``copy=False`` they
-    return the engine's own buffers, allocated once and overwritten by the next ``reset`` and
-    the next ``step`` with ``copy=False`` (zero-copy; a ``step`` with ``copy=True`` leaves them
-    alone).
+    ``reset`` and ``step`` return arrays of their own by default: they write their outputs
+    straight into arrays allocated for the call (no copy is made). With ``copy=False`` they
+    return the engine's own buffers instead, allocated once and overwritten by the next call
+    with ``copy=False`` (zero-copy; calls with ``copy=True`` leave them alone).
 
     Memory is checked before anything is allocated: a batch that does not fit (state, scenario
     records, path buffers for the suite's longest path, output buffers; see

@@ -119,13 +119,13 @@ struct EpisodeBuffers {
 impl EpisodeBuffers {
     fn new(py: Python<'_>, n: usize) -> PyResult<EpisodeBuffers> {
         Ok(EpisodeBuffers {
-            ended: np_zeros(py, vec![n], "bool")?,
-            metrics: np_zeros(py, vec![NUM_METRICS, n], "float64")?,
-            end_reason: np_zeros(py, vec![n], "uint8")?,
-            started: np_zeros(py, vec![n], "bool")?,
-            scenario: np_zeros(py, vec![NUM_SCENARIO, n], "float64")?,
-            seed: np_zeros(py, vec![n], "uint64")?,
-            episode: np_zeros(py, vec![n], "uint64")?,
+            ended: np_zeros(py, vec![n])?,
+            metrics: np_zeros(py, vec![NUM_METRICS, n])?,
+            end_reason: np_zeros(py, vec![n])?,
+            started: np_zeros(py, vec![n])?,
+            scenario: np_zeros(py, vec![NUM_SCENARIO, n])?,
+            seed: np_zeros(py, vec![n])?,
+            episode: np_zeros(py, vec![n])?,
         })
     }
 
@@ -207,10 +207,19 @@ fn read_matrix(obj: &Bound<'_, PyAny>, name: &str, rows: usize, cols: usize, out
     Ok(())
 }
 
-/// `numpy.zeros(shape, dtype)`: a failed allocation is numpy's `MemoryError` (never a panic).
-fn np_zeros<'py, T: numpy::Element, D: numpy::ndarray::Dimension>(py: Python<'py>, shape: Vec<usize>, dtype: &str) -> PyResult<Py<numpy::PyArray<T, D>>> {
-    let a = py.import("numpy")?.call_method1("zeros", (PyTuple::new(py, shape)?, dtype))?;
-    Ok(a.cast_into::<numpy::PyArray<T, D>>()?.unbind())
+/// `numpy.zeros(shape)` of `T`'s dtype, through NumPy's C API (`PyArray_Zeros`: no Python-level
+/// call, so cheap enough for the arrays of every step): a failed allocation is numpy's
+/// `MemoryError` (never a panic).
+fn np_zeros<'py, T: numpy::Element, D: numpy::ndarray::Dimension>(py: Python<'py>, shape: Vec<usize>) -> PyResult<Py<numpy::PyArray<T, D>>> {
+    use numpy::PyArrayDescrMethods;
+    let mut dims: Vec<numpy::npyffi::npy_intp> = shape.iter().map(|d| *d as numpy::npyffi::npy_intp).collect();
+    // Safety: `dims` holds `shape.len()` extents; PyArray_Zeros takes the dtype reference
+    // `into_dtype_ptr` gives it, and returns a new reference, or NULL with an exception set.
+    let any = unsafe {
+        let ptr = numpy::PY_ARRAY_API.PyArray_Zeros(py, dims.len() as std::os::raw::c_int, dims.as_mut_ptr(), T::get_dtype(py).into_dtype_ptr(), 0);
+        Bound::from_owned_ptr_or_err(py, ptr)?
+    };
+    Ok(any.cast_into::<numpy::PyArray<T, D>>()?.unbind())
 }
 
 /// The per-env outputs of one step: the engine's own buffers (`copy=False`), or arrays
@@ -224,17 +233,14 @@ struct StepArrays<'py> {
 }
 
 impl<'py> StepArrays<'py> {
-    /// Arrays for a step of `n` envs. The step writes every entry of all four; the float
-    /// arrays start uninitialised (`numpy.empty`: any bit pattern is a valid `f32`), the flags
-    /// as `False` (`numpy.zeros`: a `bool` must hold 0 or 1 even before it is written).
+    /// Zero-filled arrays for a step of `n` envs (the step writes every entry of all four;
+    /// Rust may only write through references to initialised memory).
     fn new(py: Python<'py>, n: usize) -> PyResult<StepArrays<'py>> {
-        let np = py.import("numpy")?;
-        let empty = |shape: Vec<usize>| np.call_method1("empty", (PyTuple::new(py, shape)?, "float32"));
         Ok(StepArrays {
-            obs: empty(vec![n, OBS_DIM])?.cast_into()?,
-            reward: empty(vec![n])?.cast_into()?,
-            term: np_zeros(py, vec![n], "bool")?.into_bound(py),
-            trunc: np_zeros(py, vec![n], "bool")?.into_bound(py),
+            obs: np_zeros(py, vec![n, OBS_DIM])?.into_bound(py),
+            reward: np_zeros(py, vec![n])?.into_bound(py),
+            term: np_zeros(py, vec![n])?.into_bound(py),
+            trunc: np_zeros(py, vec![n])?.into_bound(py),
         })
     }
 }
@@ -327,11 +333,11 @@ impl Inner {
         Ok(Inner {
             inner,
             kwargs: kwargs.unbind(),
-            obs: np_zeros(py, vec![n, OBS_DIM], "float32")?,
-            final_obs: np_zeros(py, vec![n, OBS_DIM], "float32")?,
-            reward: np_zeros(py, vec![n], "float32")?,
-            term: np_zeros(py, vec![n], "bool")?,
-            trunc: np_zeros(py, vec![n], "bool")?,
+            obs: np_zeros(py, vec![n, OBS_DIM])?,
+            final_obs: np_zeros(py, vec![n, OBS_DIM])?,
+            reward: np_zeros(py, vec![n])?,
+            term: np_zeros(py, vec![n])?,
+            trunc: np_zeros(py, vec![n])?,
             episodes: EpisodeBuffers::new(py, n)?,
             input,
             warned_fork: false,
@@ -368,19 +374,19 @@ impl Inner {
     fn ensure_writable(&mut self, py: Python<'_>) -> PyResult<()> {
         let n = self.inner.num_envs();
         if self.obs.bind(py).try_readwrite().is_err() {
-            self.obs = np_zeros(py, vec![n, OBS_DIM], "float32")?;
+            self.obs = np_zeros(py, vec![n, OBS_DIM])?;
         }
         if self.final_obs.bind(py).try_readwrite().is_err() {
-            self.final_obs = np_zeros(py, vec![n, OBS_DIM], "float32")?;
+            self.final_obs = np_zeros(py, vec![n, OBS_DIM])?;
         }
         if self.reward.bind(py).try_readwrite().is_err() {
-            self.reward = np_zeros(py, vec![n], "float32")?;
+            self.reward = np_zeros(py, vec![n])?;
         }
         if self.term.bind(py).try_readwrite().is_err() {
-            self.term = np_zeros(py, vec![n], "bool")?;
+            self.term = np_zeros(py, vec![n])?;
         }
         if self.trunc.bind(py).try_readwrite().is_err() {
-            self.trunc = np_zeros(py, vec![n], "bool")?;
+            self.trunc = np_zeros(py, vec![n])?;
         }
         Ok(())
     }
@@ -513,7 +519,8 @@ impl Inner {
         };
         self.warn_if_forked(py)?;
         self.ensure_writable(py)?;
-        let obs = self.obs.bind(py).clone();
+        // every row is written (masked or not), so copy=True needs no buffer of the engine's
+        let obs = if copy { np_zeros(py, vec![n, OBS_DIM])?.into_bound(py) } else { self.obs.bind(py).clone() };
         {
             let mut rw = obs.readwrite();
             let o = rw.as_slice_mut()?;
@@ -526,11 +533,7 @@ impl Inner {
             };
             interrupted(complete, err)?;
         }
-        if copy {
-            obs.call_method0("copy")
-        } else {
-            Ok(obs.into_any())
-        }
+        Ok(obs.into_any())
     }
     fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>, copy: bool, episodes: bool) -> PyResult<Bound<'py, PyTuple>> {
         let (n, d) = (self.inner.num_envs(), self.inner.act_dim());
