@@ -52,6 +52,8 @@ def test_every_measurement_present(report):
     assert any(r["name"] == "engine.run_gains" and r["threads"] == 1 for r in report["results"])
     assert any(r["name"] == "sync_vector_env" for r in report["results"])
     assert ("numpy.per_vehicle", report["config"]["per_vehicle_loop_n"]) in names
+    big = max(sizes)
+    assert ("engine.step.copy", big) in names and ("engine.step.zero_copy", big) in names
     assert any(r["name"] == "harness.fixed" for r in report["results"])
     # the learned policy is measured, or skipped with a reason (never silently absent)
     learned = [r for r in report["results"] if r["name"] == "harness.learned"]
@@ -93,7 +95,7 @@ def test_ratios(report):
         f"engine_step_over_batch@{big}", f"vector_env_over_engine_step@{big}", f"engine_per_core_over_numpy@{big}",
         f"vector_env_per_core_over_numpy@{big}", f"engine_per_core_over_vectorised_numpy@{big}",
         f"vector_env_per_core_over_vectorised_numpy@{big}", f"vectorised_numpy_over_per_vehicle_numpy@{big}",
-        f"numpy_per_vehicle_loop_over_n1@{loop_n}", "harness_fixed_episodes_per_s",
+        f"numpy_per_vehicle_loop_over_n1@{loop_n}", f"engine_step_copy_over_zero_copy@{big}", "harness_fixed_episodes_per_s",
         "harness_fixed_control_steps_per_s",
     ):  # fmt: skip
         assert key in ratios, key
@@ -172,6 +174,25 @@ def test_step_pair_runs_at_least_the_rounds_asked_for():
     assert len(rounds["vector_env_over_engine_step@4"]) == batch["calls"]
     # with 2 s episodes and 10-period decisions one call in three only resets: its round has no ratio
     assert any(x is not None and x > 0 for x in rounds["engine_step_over_batch@4"])
+
+
+def test_output_modes_alternate_rounds_on_one_engine(report):
+    """``engine_step_copy_over_zero_copy@N``: the median of per-round rate ratios of the two
+    output modes, each round ``group`` calls of each; the records count what each mode ran."""
+    import rovtune
+
+    suite = rovtune.Suite.builtin("train").with_overrides({"duration": 20.0})
+    rounds = {}
+    copy, zero = bench.bench_output_modes(rovtune, suite, 6, 1, 3, 2, rounds)
+    assert (copy["name"], zero["name"]) == ("engine.step.copy", "engine.step.zero_copy")
+    assert copy["calls"] == zero["calls"] == 6
+    # 20 s episodes, 1 s decisions: every call simulates all six envs for its ten periods
+    assert copy["control_steps"] == zero["control_steps"] == 6 * 6 * 10
+    per_round = rounds["engine_step_copy_over_zero_copy@6"]
+    assert len(per_round) == 3 and all(x > 0 and math.isfinite(x) for x in per_round)
+    big = max(report["config"]["sizes"])
+    measured = [x for x in report["rounds"][f"engine_step_copy_over_zero_copy@{big}"] if x is not None]
+    assert report["ratios"][f"engine_step_copy_over_zero_copy@{big}"] == pytest.approx(float(np.median(measured)), rel=1e-12)
 
 
 def test_report_prints_the_new_rows(report, capsys):

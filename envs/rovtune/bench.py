@@ -49,6 +49,10 @@ Ratios and targets (``ratios`` / ``targets`` in ``bench.json``, one table):
   with ``--quick``), kept in ``rounds``.
 * ``vector_env_over_engine_step@N`` (N >= 256), target >= 0.9: the Python layer costs < 10 %
   (the median of the same rounds' ratios).
+* ``engine_step_copy_over_zero_copy@N`` (largest N, no target): ``engine.step`` with
+  ``copy=True`` (outputs written into arrays allocated for the call) over ``copy=False`` (the
+  engine's own buffers), the median of 30 alternating rounds of 6 calls on one engine
+  (records ``engine.step.copy`` and ``engine.step.zero_copy``): what owning the outputs costs.
 * ``engine_per_core_over_numpy@4096`` and ``vector_env_per_core_over_numpy@4096``, target
   >= 1000. The issue asks for the VectorEnv to be "at least 1000x faster per core than a
   straightforward pure-numpy implementation of the same loop". We read "straightforward" as a
@@ -134,6 +138,8 @@ TARGETS = {
 # Interleaved rounds of batch evaluation, engine.step and the VectorEnv at least (the ratios of
 # the two are their per-round medians; bench_step_pair).
 PAIR_ROUNDS = 15
+# Alternating rounds of engine.step with copy=True and copy=False (bench_output_modes).
+OUTPUT_MODE_ROUNDS = 30
 RESULT_KEYS = (
     "name", "num_envs", "threads", "calls", "control_steps", "seconds", "control_steps_per_s",
     "episodes", "episodes_per_s",
@@ -395,6 +401,44 @@ def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time, ro
         _record("engine.batch", n, actual_b, passes, s_bat, t_bat, episodes=passes * n),
         _record("engine.step", n, actual_e, calls, s_eng, t_eng),
         _record("vector_env", n, actual_v, calls, s_vec, t_vec),
+    ]
+
+
+def bench_output_modes(rovtune, suite, n, threads, rounds_n, group, rounds_out=None):
+    """``engine.step`` with ``copy=True`` (the default: outputs written into arrays allocated
+    for the call) against ``copy=False`` (the engine's own buffers), on one engine, the same
+    random actions, in ``rounds_n`` alternating rounds of ``group`` calls each. Returns the two
+    records (``engine.step.copy``, ``engine.step.zero_copy``); the per-round ratios go into
+    ``rounds_out`` under ``engine_step_copy_over_zero_copy@N`` (the report's ratio is their
+    median)."""
+    eng = rovtune.Engine(suite, n, threads=threads)
+    try:
+        eng.reset(seeds=np.arange(n, dtype=np.uint64))
+        rng = np.random.default_rng(1)
+        pool = [rng.uniform(-1.0, 1.0, (n, eng.act_dim)).astype(np.float32) for _ in range(8)]
+        eng.step(pool[0])  # warm-up
+        eng.step(pool[1], copy=False)
+        steps, secs, ratios, calls = [0, 0], [0.0, 0.0], [], 0
+        for _ in range(rounds_n):
+            rates = []
+            for m, copy in enumerate((True, False)):
+                s0, t0 = eng.control_steps, time.perf_counter()
+                for i in range(group):
+                    eng.step(pool[(calls + i) % len(pool)], copy=copy)
+                dt, ds = time.perf_counter() - t0, eng.control_steps - s0
+                steps[m], secs[m] = steps[m] + ds, secs[m] + dt
+                rates.append(ds / max(dt, 1e-12) if ds > 0 else None)
+            calls += group
+            ratios.append(None if None in rates else rates[0] / rates[1])
+        if rounds_out is not None:
+            rounds_out[f"engine_step_copy_over_zero_copy@{n}"] = ratios
+        actual = eng.threads
+    finally:
+        eng.close()
+    calls_each = rounds_n * group
+    return [
+        _record("engine.step.copy", n, actual, calls_each, steps[0], secs[0]),
+        _record("engine.step.zero_copy", n, actual, calls_each, steps[1], secs[1]),
     ]
 
 
@@ -661,6 +705,8 @@ def run(args: argparse.Namespace) -> int:
         cases.append((f"engine.batch + engine.step + vector_env N={n} (interleaved)",
                       lambda n=n, c=c: bench_step_pair(rovtune, gymnasium, suite, n, threads, c, min_time, rounds,
                                                        1 if quick else PAIR_ROUNDS)))  # fmt: skip
+    cases.append((f"engine.step copy=True / copy=False N={big} (interleaved)",
+                  lambda: bench_output_modes(rovtune, suite, big, threads, 1 if quick else OUTPUT_MODE_ROUNDS, 2 if quick else 6, rounds)))  # fmt: skip
     if numpy_sim is not None:
         for n in sizes:
             d = np_durations[n]
@@ -714,6 +760,8 @@ def run(args: argparse.Namespace) -> int:
             for key, a, b in ((f"engine_step_over_batch@{n}", "engine.step", "engine.batch"),
                               (f"vector_env_over_engine_step@{n}", "vector_env", "engine.step")):
                 ratios[key] = _median(rounds.get(key)) or _ratio(_find(results, a, n), _find(results, b, n))
+    key = f"engine_step_copy_over_zero_copy@{big}"
+    ratios[key] = _median(rounds.get(key)) or _ratio(_find(results, "engine.step.copy", big), _find(results, "engine.step.zero_copy", big))
     per_core = _find(results, "engine.run_gains", big, threads=1)
     venv_per_core = _per_core(_find(results, "vector_env", big))
     numpy_n1 = _find(results, "numpy", 1)
