@@ -117,8 +117,7 @@ fn main() -> Result<(), rovtune_core::Error> {
         n_refuted += refuted;
         n_settles += settles;
         n_cert += cases.len();
-        let mut it = flags.iter();
-        let new = Confusion::of(&cases, |_| *it.next().unwrap());
+        let new = Confusion::of_flags(&cases, &flags);
         println!("\n## {fam} (simulated in {t_sim:.1} s)\nheading-loop certificate:\n{old}\nloop certificate:\n{new}\nsettling cases refuted by the model: {refuted}/{settles}\nverdicts of the settling cases: {why:?}");
         if grid > 0 {
             let on_grid = settling.iter().filter(|(c, _)| refuted_on_grid(&veh, &c.gains, Controller::Fuzzy, &env_of(c.u0, c.kappa, force), c.u0, c.kappa.abs(), grid)).count();

@@ -139,15 +139,22 @@ pub struct Confusion {
 
 impl Confusion {
     /// Score `certified(case)` on `cases`.
-    pub fn of(cases: &[Case], mut certified: impl FnMut(&Case) -> bool) -> Confusion {
+    pub fn of(cases: &[Case], certified: impl FnMut(&Case) -> bool) -> Confusion {
+        let flags: Vec<bool> = cases.iter().map(certified).collect();
+        Confusion::of_flags(cases, &flags)
+    }
+    /// Score verdicts computed beforehand (for example on several threads): `certified[i]`
+    /// is case `i`'s. Panics unless there is one verdict per case.
+    pub fn of_flags(cases: &[Case], certified: &[bool]) -> Confusion {
+        assert_eq!(cases.len(), certified.len(), "one verdict per case");
         let mut c = Confusion::default();
-        for k in cases {
+        for (k, flag) in cases.iter().zip(certified) {
             let o = match k.outcome {
                 Outcome::Settles => 0,
                 Outcome::Oscillates => 1,
                 Outcome::Diverges => 2,
             };
-            c.counts[certified(k) as usize][o] += 1;
+            c.counts[*flag as usize][o] += 1;
         }
         c
     }
@@ -194,5 +201,31 @@ impl std::fmt::Display for Confusion {
         writeln!(f, "| certified | {} | {} | {} |", c[1][0], c[1][1], c[1][2])?;
         writeln!(f, "| not certified | {} | {} | {} |", c[0][0], c[0][1], c[0][2])?;
         write!(f, "false-safe {}/{} = {:.2} %, coverage of settling {:.1} %", self.false_safe(), self.certified(), 100.0 * self.false_safe_rate(), 100.0 * self.coverage())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn case(outcome: Outcome) -> Case {
+        Case { gains: crate::control::PAPER_GAINS, u0: 1.5, kappa: 0.0, tail_max: 0.0, outcome }
+    }
+
+    #[test]
+    fn verdicts_computed_beforehand_score_like_the_closure() {
+        let cases: Vec<Case> = [Outcome::Settles, Outcome::Oscillates, Outcome::Settles, Outcome::Diverges, Outcome::Oscillates].map(case).to_vec();
+        let flags = [true, true, false, false, false];
+        let c = Confusion::of_flags(&cases, &flags);
+        // each verdict is paired with its own case
+        assert_eq!(c.counts, [[1, 1, 1], [1, 1, 0]]);
+        let mut k = 0;
+        assert_eq!(Confusion::of(&cases, |_| { k += 1; flags[k - 1] }), c);
+    }
+
+    #[test]
+    #[should_panic(expected = "one verdict per case")]
+    fn a_verdict_missing_is_refused() {
+        Confusion::of_flags(&[case(Outcome::Settles)], &[]);
     }
 }

@@ -21,8 +21,7 @@ fn small_falsification_sample() {
             let env = |u0: f64, kappa: f64| Envelope { paper_force: if force { 1.0 } else { 0.0 }, ..Envelope::point(0.1, u0, kappa) };
             // the certificates on every core (rayon's pool), in the cases' order
             let flags: Vec<bool> = cases.par_iter().map(|c| loop_certified(&v, &c.gains, Controller::Fuzzy, &env(c.u0, c.kappa))).collect();
-            let mut flag = flags.iter();
-            new.add(&Confusion::of(&cases, |_| *flag.next().unwrap()));
+            new.add(&Confusion::of_flags(&cases, &flags));
             old.add(&Confusion::of(&cases, |c| certify::certified(&v, c.u0, &c.gains, Controller::Fuzzy)));
         }
     }
