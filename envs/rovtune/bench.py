@@ -315,6 +315,13 @@ def bench_step_gains(rovtune, suite, n, threads, n_calls):
     return _record("engine.step_gains", n, actual_threads, n_calls, steps, secs)
 
 
+def _action_pool(n, act_dim, seed):
+    """Eight batches of random actions (float32, uniform in [-1, 1]) that step calls cycle
+    through, drawn before any timing."""
+    rng = np.random.default_rng(seed)
+    return [rng.uniform(-1.0, 1.0, (n, act_dim)).astype(np.float32) for _ in range(8)]
+
+
 def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time, rounds_out=None, min_rounds=1):
     """Batch evaluation (``engine.batch``: reset and ``run_gains`` with the paper gains to the end
     of every episode), ``engine.step`` and the ``VectorEnv``'s ``step`` (the same random actions),
@@ -346,8 +353,7 @@ def bench_step_pair(rovtune, gymnasium, suite, n, threads, n_calls, min_time, ro
         t_bat, s_bat0, passes = 0.0, bat.control_steps, 0
         eng.reset(seeds=np.arange(n, dtype=np.uint64))
         envs.reset(seed=0)
-        rng = np.random.default_rng(0)
-        pool = [rng.uniform(-1.0, 1.0, (n, eng.act_dim)).astype(np.float32) for _ in range(8)]
+        pool = _action_pool(n, eng.act_dim, seed=0)
         eng.step(pool[0])  # warm-up
         envs.step(pool[0])
         ts = time.perf_counter()
@@ -414,8 +420,7 @@ def bench_output_modes(rovtune, suite, n, threads, rounds_n, group, rounds_out=N
     eng = rovtune.Engine(suite, n, threads=threads)
     try:
         eng.reset(seeds=np.arange(n, dtype=np.uint64))
-        rng = np.random.default_rng(1)
-        pool = [rng.uniform(-1.0, 1.0, (n, eng.act_dim)).astype(np.float32) for _ in range(8)]
+        pool = _action_pool(n, eng.act_dim, seed=1)
         eng.step(pool[0])  # warm-up
         eng.step(pool[1], copy=False)
         steps, secs, ratios, calls = [0, 0], [0.0, 0.0], [], 0
