@@ -7,7 +7,7 @@
 //!
 //! `cargo run --release -p rovtune-core --example falsify -- [--n 8192] [--seed 2]
 //!  [--start LATERAL HEADING] [--bound METRES] [--families line,line+force,circle,circle+force]
-//!  [--refute-grid N] [--quadratic] [--threads 1]`
+//!  [--refute-grid N] [--quadratic] [--threads 1]` (`--help` explains each).
 //!
 //! `--threads N` computes the loop certificates of `N` cases at once (rayon; the verdicts are
 //! those of one thread, case by case, and are printed in the same order); the rate printed
@@ -29,6 +29,7 @@
 //! tail peaks split by local linear stability.
 use std::time::Instant;
 
+use clap::{value_parser, Arg, ArgAction, Command};
 use rayon::prelude::*;
 
 use rovtune_core::certify;
@@ -45,38 +46,41 @@ fn locally_stable(veh: &Vehicle, c: &Case) -> bool {
     transform(&m.a, &m.b, &m.c, &m.d, &k).and_then(|(a1, ..)| spectral_radius(&a1)).is_some_and(|r| r < 1.0)
 }
 
-fn main() -> Result<(), rovtune_core::Error> {
-    let args: Vec<String> = std::env::args().collect();
-    let mut n = 8192;
-    let mut seed = 2u64;
-    let mut start = DEFAULT_START;
-    let mut bound = DEFAULT_SETTLE_BOUND;
-    let mut families = "line,line+force,circle,circle+force".to_string();
-    let mut grid = 0usize;
-    let mut quadratic = false;
-    let mut threads = 1usize;
-    let mut i = 1;
-    let num = |s: &str| -> f64 { s.parse().unwrap_or_else(|_| panic!("not a number: {s}")) };
-    while i < args.len() {
-        match args[i].as_str() {
-            "--n" => n = num(&args[i + 1]) as usize,
-            "--seed" => seed = num(&args[i + 1]) as u64,
-            "--start" => {
-                start = StartRegion { lateral: num(&args[i + 1]), heading: num(&args[i + 2]) };
-                i += 1;
-            }
-            "--bound" => bound = num(&args[i + 1]),
-            "--families" => families = args[i + 1].clone(),
-            "--refute-grid" => grid = num(&args[i + 1]) as usize,
-            "--threads" => threads = (num(&args[i + 1]) as usize).max(1),
-            "--quadratic" => {
-                quadratic = true;
-                i -= 1;
-            }
-            other => panic!("unknown argument {other}"),
-        }
-        i += 2;
+/// A finite number above 0 (the start box's half-widths, the settling bound).
+fn positive(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        Ok(x) => Err(format!("expected a finite number above 0, got {x}")),
+        Err(e) => Err(e.to_string()),
     }
+}
+
+/// The command line (`--help` prints it).
+fn command() -> Command {
+    let number = |name: &'static str, default: &'static str, help: &'static str| Arg::new(name).long(name).value_name("N").default_value(default).help(help);
+    Command::new("falsify")
+        .about("Falsification benchmark of the stability certificates (docs/stability.md, \"Falsification benchmark\"): random extended gain vectors on lines and circles, with and without the paper force, starts in the certified start box; prints the confusion matrices, the verdicts of the settling cases and loop certificates per second.")
+        .arg(number("n", "8192", "cases per family").value_parser(value_parser!(usize)))
+        .arg(number("seed", "2", "stream of the gains and scenarios (design seeds 1 and 7; held-out results in docs/stability.md)").value_parser(value_parser!(u64)))
+        .arg(Arg::new("start").long("start").num_args(2).value_names(["LATERAL", "HEADING"]).allow_negative_numbers(true).value_parser(positive).help("half-widths of the start box (m, rad) [default: the certified box]"))
+        .arg(Arg::new("bound").long("bound").value_name("METRES").allow_negative_numbers(true).value_parser(positive).help("settling bound of the certificate [default: 0.5]"))
+        .arg(Arg::new("families").long("families").value_name("LIST").default_value("line,line+force,circle,circle+force").value_delimiter(',').value_parser(["line", "line+force", "circle", "circle+force"]).help("comma-separated families"))
+        .arg(number("refute-grid", "0", "also count the settling cases the model refutes from an N x N grid of starts (0: off)").value_parser(value_parser!(usize)))
+        .arg(Arg::new("quadratic").long("quadratic").action(ArgAction::SetTrue).help("also count the settling cases the model refutes with the plant's quadratic damping added"))
+        .arg(number("threads", "1", "certificates computed at once (the verdicts do not depend on it)").value_parser(value_parser!(u64).range(1..)))
+        .after_help("FALSIFY_DUMP=1 lists the false-safe cases, FALSIFY_TAIL=1 prints a histogram of the tail peaks split by local linear stability.")
+}
+
+fn main() -> Result<(), rovtune_core::Error> {
+    let m = command().get_matches();
+    let n = *m.get_one::<usize>("n").expect("defaulted");
+    let seed = *m.get_one::<u64>("seed").expect("defaulted");
+    let start = m.get_many::<f64>("start").map_or(DEFAULT_START, |mut v| StartRegion { lateral: *v.next().expect("two values"), heading: *v.next().expect("two values") });
+    let bound = m.get_one::<f64>("bound").copied().unwrap_or(DEFAULT_SETTLE_BOUND);
+    let families: Vec<String> = m.get_many::<String>("families").expect("defaulted").cloned().collect();
+    let grid = *m.get_one::<usize>("refute-grid").expect("defaulted");
+    let quadratic = m.get_flag("quadratic");
+    let threads = *m.get_one::<u64>("threads").expect("defaulted") as usize;
     let veh = Vehicle::builtin("remus100")?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| rovtune_core::Error::State(format!("cannot start the thread pool: {e}")))?;
     let env_of = |u0: f64, kappa: f64, force: bool| Envelope { start, settle_bound: bound, paper_force: if force { 1.0 } else { 0.0 }, ..Envelope::point(0.1, u0, kappa) };
@@ -88,13 +92,13 @@ fn main() -> Result<(), rovtune_core::Error> {
     }
     let (mut all_old, mut all_new) = (Confusion::default(), Confusion::default());
     let (mut n_cert, mut t_cert, mut n_refuted, mut n_settles, mut n_grid, mut n_quad) = (0usize, 0.0f64, 0usize, 0usize, 0usize, 0usize);
-    for fam in families.split(',') {
-        let (family, force) = match fam {
+    for fam in &families {
+        let (family, force) = match fam.as_str() {
             "line" => (Family::Line, false),
             "line+force" => (Family::Line, true),
             "circle" => (Family::Circle, false),
             "circle+force" => (Family::Circle, true),
-            other => panic!("unknown family {other}"),
+            _ => unreachable!("checked by the parser"),
         };
         let t0 = Instant::now();
         let cases = run(family, force, &start, n, seed, None)?;

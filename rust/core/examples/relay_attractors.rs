@@ -12,7 +12,8 @@
 //! - the largest `|l_n|` of the last 200 s.
 //!
 //! `cargo run --release -p rovtune-core --example relay_attractors -- [--n 512] [--seed 1]
-//!  [--families line,circle]`
+//!  [--families line,circle]` (`--help` explains each).
+use clap::{value_parser, Arg, Command};
 use rovtune_core::control::Controller;
 use rovtune_core::falsification::{run, Family, Outcome};
 use rovtune_core::loop_certificate::plant::{NW, NX, X_DTHETA, X_EPREV, X_LN};
@@ -110,18 +111,18 @@ pub fn attractor(m: &LoopModel, ch: &[Channel; NW]) -> Option<Attractor> {
 
 #[allow(dead_code)]
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let arg = |name: &str| args.iter().position(|a| a == name).map(|i| args[i + 1].clone());
-    let n: usize = arg("--n").map_or(512, |s| s.parse().expect("--n: a positive integer"));
-    let seed: u64 = arg("--seed").map_or(1, |s| s.parse().expect("--seed: an integer"));
-    let families = arg("--families").unwrap_or("line,circle".into());
+    let m = Command::new("relay_attractors")
+        .about("What the loop certificate's model does in the locally unstable, not_settled settling cases of the falsification set (docs/stability.md): the largest Lyapunov exponent, a periodic tail and its monodromy, the tail's largest |l_n|.")
+        .arg(Arg::new("n").long("n").value_name("N").default_value("512").value_parser(value_parser!(usize)).help("cases per family"))
+        .arg(Arg::new("seed").long("seed").value_name("N").default_value("1").value_parser(value_parser!(u64)).help("stream of the falsification cases"))
+        .arg(Arg::new("families").long("families").value_name("LIST").default_value("line,circle").value_delimiter(',').value_parser(["line", "circle"]).help("comma-separated families (no force)"))
+        .get_matches();
+    let n = *m.get_one::<usize>("n").expect("defaulted");
+    let seed = *m.get_one::<u64>("seed").expect("defaulted");
+    let families: Vec<String> = m.get_many::<String>("families").expect("defaulted").cloned().collect();
     let veh = Vehicle::builtin("remus100").unwrap();
-    for fam in families.split(',') {
-        let family = match fam {
-            "line" => Family::Line,
-            "circle" => Family::Circle,
-            _ => panic!("--families: line and/or circle, got {fam}"),
-        };
+    for fam in &families {
+        let family = if fam == "line" { Family::Line } else { Family::Circle };
         let cases = run(family, false, &DEFAULT_START, n, seed, None).unwrap();
         let (mut count, mut chaotic, mut neutral, mut contracting, mut periodic, mut unbounded) = (0, 0, 0, 0, 0, 0);
         let (mut amps, mut radii) = (Vec::new(), Vec::new());

@@ -1,7 +1,8 @@
 //! Soak benchmark: at least 1e9 control steps across a batch with random gains (inside the
 //! tuning ranges, redrawn every decision step) and strong currents (the `stress` suite),
 //! checking that no observation or reward is ever non-finite, and that resident memory stays
-//! flat. `cargo run --release -p rovtune-core --example soak -- [STEPS] [N] [THREADS]`
+//! flat. `cargo run --release -p rovtune-core --example soak -- [STEPS] [N] [THREADS]` (`--help` explains each)
+use clap::{value_parser, Arg, Command};
 use rovtune_core::control::{ActionMode, NUM_GAINS};
 use rovtune_core::engine::{Autoreset, Input, Outputs, OBS_DIM};
 use rovtune_core::{Engine, EngineConfig, Suite};
@@ -13,11 +14,25 @@ fn rss_kib() -> u64 {
         .unwrap_or(0)
 }
 
+/// A finite number of at least 1 (`1e9` is accepted).
+fn at_least_one(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 1.0 => Ok(x),
+        Ok(x) => Err(format!("expected a finite number of at least 1, got {x}")),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
 fn main() {
-    let args: Vec<f64> = std::env::args().skip(1).map(|a| a.parse().unwrap()).collect();
-    let total = args.first().copied().unwrap_or(1e9);
-    let n = args.get(1).copied().unwrap_or(16384.0) as usize;
-    let threads = args.get(2).copied().unwrap_or(2.0) as usize;
+    let m = Command::new("soak")
+        .about("Soak benchmark: random gains redrawn every decision, strong currents (`stress`); fails if an observation or reward is ever non-finite, and reports resident memory after warm-up and at the end.")
+        .arg(Arg::new("steps").value_name("STEPS").default_value("1e9").value_parser(at_least_one).help("control steps to simulate at least"))
+        .arg(Arg::new("n").value_name("N").default_value("16384").value_parser(value_parser!(u64).range(1..)).help("environments"))
+        .arg(Arg::new("threads").value_name("THREADS").default_value("2").value_parser(value_parser!(u64).range(1..)).help("engine threads"))
+        .get_matches();
+    let total = *m.get_one::<f64>("steps").expect("defaulted");
+    let n = *m.get_one::<u64>("n").expect("defaulted") as usize;
+    let threads = *m.get_one::<u64>("threads").expect("defaulted") as usize;
     let periods = 10u32;
     let suite = Suite::builtin("stress").unwrap();
     let cfg = EngineConfig { threads: Some(threads), decision_periods: periods, autoreset: Autoreset::SameStep, action_mode: ActionMode::Extended, ..Default::default() };

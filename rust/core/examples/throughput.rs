@@ -4,15 +4,35 @@
 //! `MODE=run`: batch evaluation instead (`run_gains` to the end of every episode, then a new
 //! reset; STEPS is the number of episodes per env). `INPUT=actions`: decision steps with
 //! random actions (a pool of 8 pre-drawn batches, as `rovtune bench`) instead of fixed gains.
+//! Each variable is also an option (`--suite`, `--periods`, `--mode run`, `--input actions`;
+//! `--help` explains them).
+use clap::{value_parser, Arg, Command};
 use rovtune_core::control::PAPER_GAINS;
 use rovtune_core::engine::{Autoreset, Input, Outputs, OBS_DIM};
 use rovtune_core::{Engine, EngineConfig, Suite};
 
 fn main() {
-    let args: Vec<usize> = std::env::args().skip(1).map(|a| a.parse().unwrap()).collect();
-    let (n, threads, steps) = (args.first().copied().unwrap_or(4096), args.get(1).copied().unwrap_or(1), args.get(2).copied().unwrap_or(20));
-    let suite = Suite::builtin(&std::env::var("SUITE").unwrap_or("train".into())).unwrap();
-    let periods: u32 = std::env::var("PERIODS").ok().and_then(|p| p.parse().ok()).unwrap_or(50);
+    let m = Command::new("throughput")
+        .about("Quick throughput probe (for profiling): control steps per second of decision steps, or of batch evaluation with MODE=run.")
+        .arg(Arg::new("n").value_name("N").default_value("4096").value_parser(value_parser!(u64).range(1..)).help("environments"))
+        .arg(Arg::new("threads").value_name("THREADS").default_value("1").value_parser(value_parser!(u64).range(1..)).help("engine threads"))
+        .arg(Arg::new("steps").value_name("STEPS").default_value("20").value_parser(value_parser!(u64)).help("decision steps (MODE=run: episodes per env)"))
+        .arg(Arg::new("suite").long("suite").env("SUITE").default_value("train").help("built-in suite"))
+        .arg(Arg::new("periods").long("periods").env("PERIODS").default_value("50").value_parser(value_parser!(u32).range(1..)).help("control periods per decision"))
+        .arg(Arg::new("mode").long("mode").env("MODE").default_value("step").value_parser(["step", "run"]).help("step: decision steps; run: run_gains to the end of every episode, then a new reset"))
+        .arg(Arg::new("input").long("input").env("INPUT").default_value("gains").value_parser(["gains", "actions"]).help("decision steps with the paper's gains, or with random actions (a pool of 8 pre-drawn batches, as `rovtune bench`)"))
+        .get_matches();
+    let n = *m.get_one::<u64>("n").expect("defaulted") as usize;
+    let threads = *m.get_one::<u64>("threads").expect("defaulted") as usize;
+    let steps = *m.get_one::<u64>("steps").expect("defaulted") as usize;
+    let name = m.get_one::<String>("suite").expect("defaulted");
+    let suite = Suite::builtin(name).unwrap_or_else(|e| {
+        eprintln!("error: --suite: {e}");
+        std::process::exit(2)
+    });
+    let periods = *m.get_one::<u32>("periods").expect("defaulted");
+    let run = m.get_one::<String>("mode").expect("defaulted") == "run";
+    let actions = m.get_one::<String>("input").expect("defaulted") == "actions";
     let cfg = EngineConfig { threads: Some(threads), decision_periods: periods, autoreset: Autoreset::SameStep, ..Default::default() };
     let mut e = Engine::new(suite, n, cfg).unwrap();
     let (mut obs, mut fin) = (vec![0f32; n * OBS_DIM], vec![0f32; n * OBS_DIM]);
@@ -22,8 +42,6 @@ fn main() {
     e.reset(Some(&seeds), None, &mut obs).unwrap();
     let gains: Vec<f64> = (0..n).flat_map(|_| PAPER_GAINS).collect();
     let (t0, s0) = (std::time::Instant::now(), e.control_steps());
-    let run = std::env::var("MODE").is_ok_and(|m| m == "run");
-    let actions = std::env::var("INPUT").is_ok_and(|m| m == "actions");
     let d = e.act_dim();
     let pool: Vec<Vec<f64>> = (0..8u64)
         .map(|p| (0..(n * d) as u64).map(|j| (rovtune_core::suite::stream_seed(p, j) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0).collect())
