@@ -334,7 +334,10 @@ class Engine:
     def path_points(self, env: int, n: int = 256) -> NDArray[np.float64]:
         """``n`` points ``(x, y)`` along env ``env``'s current path, shape ``(n, 2)``."""
     def close(self) -> None:
-        """Release the thread pool; later calls raise StateError. Safe to call twice."""
+        """Release the thread pool; later state-changing calls (``reset``, ``step``,
+        ``step_gains``, ``run_gains``, ``set_suite``) raise StateError, reads of the final state
+        (``observe``, ``state``, ``info``, ``episode_metrics``, ...) still work, and pickling a
+        closed engine gives an open copy. Safe to call twice."""
     def __getstate__(self) -> bytes: ...
     def __setstate__(self, state: bytes) -> None: ...
 
