@@ -12,7 +12,7 @@ reference (``tests/test_numpy_sim.py``).
 vehicles, each simulated on its own with the same NumPy code (``simulate(1, ...)``), i.e. one
 vehicle stepped at a time. Its cost per vehicle does not shrink with ``N`` (NumPy's per-call
 overhead is paid per vehicle and step), which is why ``rovtune bench`` uses it as the baseline of
-the issue's "1000x faster per core than a straightforward pure-numpy implementation of the same
+its target "1000x faster per core than a straightforward pure-numpy implementation of the same
 loop"; the vectorised :func:`simulate` at the same ``N`` is reported separately (it amortises
 that overhead over the batch and is hundreds of times faster per vehicle at ``N = 4096``).
 

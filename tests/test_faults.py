@@ -1,4 +1,4 @@
-"""Fault handling of rovtune (issue 6, "Faults" and "Bad input everywhere", Python side).
+"""Fault handling of rovtune and bad input everywhere, Python side.
 
 (a) A vehicle that leaves its corridor or whose state turns non-finite is terminated with the
     reason in ``Engine.info()["end_reason"]`` (a name of :data:`rovtune.END_REASONS`; the

@@ -1,4 +1,4 @@
-"""Inputs in unusual but valid forms are accepted, and invalid ones are named (issue: bad input).
+"""Inputs in unusual but valid forms are accepted, and invalid ones are named.
 
 * an unaligned but C-contiguous float64 array (a view at an odd byte offset) is read like
   its aligned copy, not refused as "not C-contiguous";

@@ -1,4 +1,4 @@
-"""Model and configuration files are data, never code (issue 12 section 2).
+"""Model and configuration files are data, never code.
 
 Crafted files whose unpickling or evaluation would create a marker file: a
 ``vecnormalize.pkl``, an SB3 ``model.zip`` (a cloudpickled entry in its ``data``), a

@@ -1,4 +1,4 @@
-"""Allowed inputs never crash, hang or report garbage (issue 12, section 3): native module.
+"""Allowed inputs never crash, hang or report garbage: native module.
 
 - A batch too large for memory raises ``MemoryError`` naming the bytes needed, before
   allocating (``Engine(suite, 2**26)`` aborted the interpreter). Run in a subprocess with

@@ -1,4 +1,4 @@
-"""Suite file schema (issue 14, point 2): defaults for every field, unknown fields reported at
+"""Suite file schema: defaults for every field, unknown fields reported at
 once, docs/suites.md generated from the Rust table, and the ``rovtune suite`` command."""
 
 from __future__ import annotations

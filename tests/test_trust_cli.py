@@ -1,4 +1,4 @@
-"""Issue 12 section 4: every bad input to the command line is one line on stderr and exit
+"""Every bad input to the command line is one line on stderr and exit
 code 2: no traceback, no ANSI codes, no ``*.tmp`` left behind, the file named but its
 content never echoed. Plus the smaller items: negative episode indices, ``gym.make_vec``
 with a bad argument."""

@@ -1,4 +1,4 @@
-"""Issue 12 section 1: resume checks content (suite with its vehicle, policy inputs, package
+"""Resume checks content (suite with its vehicle, policy inputs, package
 version, engine build), refuses folders it cannot trust, repairs a cut episodes.csv,
 one writer per output folder, and a rerun leaves no stale outputs."""
 

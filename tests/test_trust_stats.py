@@ -1,5 +1,5 @@
-"""Issue 12 section 5 (statistics that agree with themselves) and issue 14 (scipy.stats
-instead of hand-written quantiles): the paired comparison of a metric with missing values
+"""Statistics that agree with themselves, computed with scipy.stats rather than
+hand-written quantiles: the paired comparison of a metric with missing values
 uses the same episodes for every column, and the intervals equal scipy's."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-//! Allowed inputs never crash, hang or report garbage (issue 12, section 3), core side:
+//! Allowed inputs never crash, hang or report garbage, core side:
 //! memory checked before allocating, polled (interruptible) long calls that give the same
 //! results as the plain ones, direct access to any episode of a stream, the RK4 step bound,
 //! exploding states ending as `non_finite`, and suites that keep the vehicle they resolved.
