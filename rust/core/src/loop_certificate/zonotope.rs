@@ -62,12 +62,10 @@ impl Zonotope {
         }
         let crit = |g: &State| g.iter().map(|v| v.abs()).sum::<Real>() - g.iter().map(|v| v.abs()).fold(0.0, Real::max);
         // largest criterion first, ties in their current order (a stable sort on
-        // `Real::total_cmp`'s order, each criterion computed once): one integer per
-        // generator, its criterion's order key reversed above its index, sorted
+        // `Real::total_cmp`'s order, each criterion computed once)
         let tail = &self.gens[self.pinned..];
-        let mut order: Vec<u128> = tail.iter().enumerate().map(|(j, g)| (descending_key(crit(g)) as u128) << 64 | j as u128).collect();
-        order.sort_unstable();
-        let sorted: Vec<State> = order.iter().map(|k| tail[*k as u64 as usize]).collect();
+        let keys: Vec<u64> = tail.iter().map(|g| descending_key(crit(g))).collect();
+        let sorted: Vec<State> = stable_order(&keys).into_iter().map(|j| tail[j]).collect();
         self.gens.truncate(self.pinned);
         let kept = max - self.pinned;
         self.gens.extend_from_slice(&sorted[..kept]);
@@ -78,6 +76,32 @@ impl Zonotope {
         }
         self.boxed = self.boxed.map(|v| v * (1.0 + 1e-14));
     }
+}
+
+/// The indices `0..keys.len()` in ascending order of their keys, ties in index order (the order
+/// of sorting the pairs `(key, index)`), sorting one word per index: the key's high bits above
+/// the index, then each run of equal high bits put in order by the whole key.
+fn stable_order(keys: &[u64]) -> Vec<usize> {
+    let shift = usize::BITS - keys.len().leading_zeros();
+    if shift > 32 {
+        let mut pairs: Vec<(u64, usize)> = keys.iter().copied().zip(0..).collect();
+        pairs.sort_unstable();
+        return pairs.into_iter().map(|(_, j)| j).collect();
+    }
+    let mut packed: Vec<u64> = keys.iter().zip(0u64..).map(|(k, j)| (k >> shift << shift) | j).collect();
+    packed.sort_unstable();
+    let mut order: Vec<usize> = packed.iter().map(|p| (p & ((1 << shift) - 1)) as usize).collect();
+    let mut i = 0;
+    while i < order.len() {
+        let high = packed[i] >> shift;
+        let run = packed[i..].iter().take_while(|p| *p >> shift == high).count();
+        if run > 1 {
+            // ascending indices within the run; a stable sort by the whole key keeps them so on ties
+            order[i..i + run].sort_by_key(|j| keys[*j]);
+        }
+        i += run;
+    }
+    order
 }
 
 /// An integer that orders like [`Real::total_cmp`] orders `x` (the same bit transformation).
@@ -102,6 +126,28 @@ mod tests {
         for a in &xs {
             for b in &xs {
                 assert_eq!(total_order_key(*a).cmp(&total_order_key(*b)), a.total_cmp(b), "{a} {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn stable_order_is_the_order_of_the_pairs() {
+        // keys that tie in full, tie only in their high bits, or differ, for lengths across
+        // the packing's index widths
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        for n in [0usize, 1, 2, 3, 7, 64, 200, 213, 300, 1000] {
+            for spread in [1u64, 3, 1 << 12, u64::MAX] {
+                let keys: Vec<u64> = (0..n)
+                    .map(|_| {
+                        x ^= x << 13;
+                        x ^= x >> 7;
+                        x ^= x << 17;
+                        (0xdead_beef_0000_0000 | (x % spread)).rotate_left((x % 3) as u32 * 8)
+                    })
+                    .collect();
+                let mut pairs: Vec<(u64, usize)> = keys.iter().copied().zip(0..).collect();
+                pairs.sort();
+                assert_eq!(stable_order(&keys), pairs.into_iter().map(|(_, j)| j).collect::<Vec<_>>(), "n {n} spread {spread}");
             }
         }
     }
