@@ -4,7 +4,8 @@
 
 use super::step::{certify_lanes, hold_gains, reset_one_edited};
 use super::*;
-use crate::kernel::Sample;
+use super::dispatch::dispatch;
+use crate::kernel::{Coeffs, Sample};
 use crate::math;
 use crate::suite::Scenario;
 
@@ -84,23 +85,7 @@ impl Engine {
             let lanes = W.min(n - bi * W);
             let mut running: [bool; W] = std::array::from_fn(|l| l < lanes && !b.done[l]);
             let c = hold_gains(b, &mut scen[bi * W..bi * W + W], &sh, &running, |_| gains);
-            let sc = &scen[bi * W..bi * W + W];
-            let (mut periods, mut peak) = ([0usize; W], [0.0 as Real; W]);
-            let mut smp = Sample::default();
-            while running.iter().any(|r| *r) {
-                kernel::period(b, sc, &c, &sh.ctx, &running, &mut smp);
-                for l in 0..lanes {
-                    if !running[l] {
-                        continue;
-                    }
-                    if periods[l] >= from {
-                        let a = smp.l_n[l].abs();
-                        peak[l] = if a.is_nan() { Real::INFINITY } else { peak[l].max(a) };
-                    }
-                    periods[l] += 1;
-                    running[l] = !b.done[l];
-                }
-            }
+            let (periods, peak) = peaks_block(b, &scen[bi * W..bi * W + W], &c, &sh.ctx, &mut running, from);
             out.extend((0..lanes).map(|l| (periods[l], peak[l])));
         }
         Ok(out)
@@ -133,4 +118,33 @@ fn trace_row(before: [Real; 8], m: &Sample, l: usize, integ: Real) -> [Real; TRA
         m.u_cmd[l],
     ]);
     row
+}
+
+dispatch!(
+    /// [`peaks_block_impl`], compiled for the best instruction set (the period loop of
+    /// [`Engine::lateral_peaks`], as fast as batch evaluation's).
+    fn peaks_block / peaks_block_impl(b: &mut Block, sc: &[EnvRecord], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W], from: usize) -> ([usize; W], [Real; W])
+);
+
+/// Run the running lanes of a block to the end of their episodes: each lane's periods, and its
+/// largest `|l_n|` over the periods from `from` on (infinite if one was NaN).
+#[inline(always)]
+fn peaks_block_impl(b: &mut Block, sc: &[EnvRecord], c: &Coeffs, ctx: &Ctx, running: &mut [bool; W], from: usize) -> ([usize; W], [Real; W]) {
+    let (mut periods, mut peak) = ([0usize; W], [0.0 as Real; W]);
+    let mut smp = Sample::default();
+    while running.iter().any(|r| *r) {
+        kernel::period(b, sc, c, ctx, running, &mut smp);
+        for l in 0..W {
+            if !running[l] {
+                continue;
+            }
+            if periods[l] >= from {
+                let a = smp.l_n[l].abs();
+                peak[l] = if a.is_nan() { Real::INFINITY } else { peak[l].max(a) };
+            }
+            periods[l] += 1;
+            running[l] = !b.done[l];
+        }
+    }
+    (periods, peak)
 }
