@@ -60,7 +60,7 @@ fn command() -> Command {
     let number = |name: &'static str, default: &'static str, help: &'static str| Arg::new(name).long(name).value_name("N").default_value(default).help(help);
     Command::new("falsify")
         .about("Falsification benchmark of the stability certificates (docs/stability.md, \"Falsification benchmark\"): random extended gain vectors on lines and circles, with and without the paper force, starts in the certified start box; prints the confusion matrices, the verdicts of the settling cases and loop certificates per second.")
-        .arg(number("n", "8192", "cases per family").value_parser(value_parser!(usize)))
+        .arg(number("n", "8192", "cases per family").value_parser(value_parser!(u64).range(1..)))
         .arg(number("seed", "2", "stream of the gains and scenarios (design seeds 1 and 7; held-out results in docs/stability.md)").value_parser(value_parser!(u64)))
         .arg(Arg::new("start").long("start").num_args(2).value_names(["LATERAL", "HEADING"]).allow_negative_numbers(true).value_parser(positive).help("half-widths of the start box (m, rad) [default: the certified box]"))
         .arg(Arg::new("bound").long("bound").value_name("METRES").allow_negative_numbers(true).value_parser(positive).help("settling bound of the certificate [default: 0.5]"))
@@ -73,7 +73,7 @@ fn command() -> Command {
 
 fn main() -> Result<(), rovtune_core::Error> {
     let m = command().get_matches();
-    let n = *m.get_one::<usize>("n").expect("defaulted");
+    let n = *m.get_one::<u64>("n").expect("defaulted") as usize;
     let seed = *m.get_one::<u64>("seed").expect("defaulted");
     let start = m.get_many::<f64>("start").map_or(DEFAULT_START, |mut v| StartRegion { lateral: *v.next().expect("two values"), heading: *v.next().expect("two values") });
     let bound = m.get_one::<f64>("bound").copied().unwrap_or(DEFAULT_SETTLE_BOUND);

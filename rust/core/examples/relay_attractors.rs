@@ -113,11 +113,11 @@ pub fn attractor(m: &LoopModel, ch: &[Channel; NW]) -> Option<Attractor> {
 fn main() {
     let m = Command::new("relay_attractors")
         .about("What the loop certificate's model does in the locally unstable, not_settled settling cases of the falsification set (docs/stability.md): the largest Lyapunov exponent, a periodic tail and its monodromy, the tail's largest |l_n|.")
-        .arg(Arg::new("n").long("n").value_name("N").default_value("512").value_parser(value_parser!(usize)).help("cases per family"))
+        .arg(Arg::new("n").long("n").value_name("N").default_value("512").value_parser(value_parser!(u64).range(1..)).help("cases per family"))
         .arg(Arg::new("seed").long("seed").value_name("N").default_value("1").value_parser(value_parser!(u64)).help("stream of the falsification cases"))
         .arg(Arg::new("families").long("families").value_name("LIST").default_value("line,circle").value_delimiter(',').value_parser(["line", "circle"]).help("comma-separated families (no force)"))
         .get_matches();
-    let n = *m.get_one::<usize>("n").expect("defaulted");
+    let n = *m.get_one::<u64>("n").expect("defaulted") as usize;
     let seed = *m.get_one::<u64>("seed").expect("defaulted");
     let families: Vec<String> = m.get_many::<String>("families").expect("defaulted").cloned().collect();
     let veh = Vehicle::builtin("remus100").unwrap();
