@@ -11,11 +11,16 @@
 //! an episode leaves the corridor and idles for the rest of its decision; printed, 1.0000 of
 //! it on `train` at N = 4096), and criterion's element count is that. Also prints the bytes of state per environment.
 //!
-//! Before the criterion groups, `step_over_batch` times, in 7 alternating rounds of one run,
+//! Before the criterion groups, `step_over_batch` times, in alternating rounds of one run,
 //! batch evaluation (`reset` + `run_gains`) and the one-call step the vector environment makes
 //! (`step_episodes_polled`: random actions, 10-period decisions, next-step autoreset, the
 //! per-episode outputs written in the same call) on `train`, N = 4096, 2 threads, and prints
-//! both throughputs and their ratio per round, the medians and the ratio's target (>= 0.75).
+//! both throughputs and their ratio per round, the medians, the ratio's quartiles and its
+//! target (>= 0.75). A round gives both the same work (one episode of every env: 100 calls of
+//! 10 periods against `run_gains` to the end), and every other round times the step first, so
+//! a drift of the machine's speed within a round favours neither; an untimed round first
+//! warms both engines (their paths are allocated at the first reset). 15 rounds (3 with
+//! `ROVTUNE_BENCH_QUICK`).
 //! The Python `VectorEnv` over that step is measured by `rovtune bench`
 //! (`vector_env_over_engine_step`, target >= 0.9).
 //!
@@ -43,6 +48,13 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// The first and third quartiles of `v` (nearest rank).
+fn quartiles(v: &[f64]) -> (f64, f64) {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    (v[v.len() / 4], v[(3 * v.len()) / 4])
+}
+
 /// Batch evaluation against 10-period decision steps with random actions, alternated in one
 /// run (the machine's speed drifts between runs; the ratio within a round is what counts).
 fn step_over_batch(quick: bool) {
@@ -61,44 +73,64 @@ fn step_over_batch(quick: bool) {
         .map(|p| (0..(n * d) as u64).map(|j| (rovtune_core::suite::stream_seed(p, j) >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0).collect())
         .collect();
     let (mut fin, mut rew) = (vec![0f32; n * OBS_DIM], vec![0f32; n]);
+    let mut step_obs = vec![0f32; n * OBS_DIM];
     let (mut term, mut trunc) = (vec![false; n], vec![false; n]);
     let (mut ended, mut started, mut reason) = (vec![false; n], vec![false; n], vec![0u8; n]);
     let (mut metrics, mut scenario) = (vec![0.0; n * NUM_METRICS], vec![0.0; n * NUM_SCENARIO]);
     let (mut ep_seed, mut ep_index) = (vec![0u64; n], vec![0u64; n]);
-    let calls = if quick { 20 } else { 200 };
+    // one episode of every env (1000 periods on `train`) in decisions of 10 periods: the same
+    // work as one batch round
+    let calls = 100;
+    let rounds = if quick { 3 } else { 15 };
     let (mut rb, mut rs, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
-    for round in 0..7 {
-        let b = rate(|| {
-            let s0 = batch.control_steps();
-            batch.reset(Some(&seeds), None, &mut obs).unwrap();
-            batch.run_gains(&gains).unwrap();
-            batch.control_steps() - s0
-        });
-        let s = rate(|| {
-            let s0 = step.control_steps();
-            for k in 0..calls {
-                let out = Outputs { obs: &mut obs, reward: &mut rew, terminated: &mut term, truncated: &mut trunc, final_obs: &mut fin };
-                let ep = EpisodeOut {
-                    ended: &mut ended,
-                    metrics: &mut metrics,
-                    end_reason: &mut reason,
-                    started: &mut started,
-                    scenario: &mut scenario,
-                    seed: &mut ep_seed,
-                    episode: &mut ep_index,
-                };
-                step.step_episodes_polled(Input::Actions(&pool[k % pool.len()]), out, Some(ep), &mut || false, usize::MAX).unwrap();
-            }
-            step.control_steps() - s0
-        });
+    for round in 0..=rounds {
+        let mut time_batch = || {
+            rate(|| {
+                let s0 = batch.control_steps();
+                batch.reset(Some(&seeds), None, &mut obs).unwrap();
+                batch.run_gains(&gains).unwrap();
+                batch.control_steps() - s0
+            })
+        };
+        let mut time_step = || {
+            rate(|| {
+                let s0 = step.control_steps();
+                for k in 0..calls {
+                    let out = Outputs { obs: &mut step_obs, reward: &mut rew, terminated: &mut term, truncated: &mut trunc, final_obs: &mut fin };
+                    let ep = EpisodeOut {
+                        ended: &mut ended,
+                        metrics: &mut metrics,
+                        end_reason: &mut reason,
+                        started: &mut started,
+                        scenario: &mut scenario,
+                        seed: &mut ep_seed,
+                        episode: &mut ep_index,
+                    };
+                    step.step_episodes_polled(Input::Actions(&pool[k % pool.len()]), out, Some(ep), &mut || false, usize::MAX).unwrap();
+                }
+                step.control_steps() - s0
+            })
+        };
+        let (b, s) = if round % 2 == 1 {
+            let s = time_step();
+            (time_batch(), s)
+        } else {
+            let b = time_batch();
+            (b, time_step())
+        };
+        if round == 0 {
+            println!("step_over_batch warm-up round (not counted): batch {:.2} M/s, step {:.2} M/s", b / 1e6, s / 1e6);
+            continue;
+        }
         println!("step_over_batch round {round}: batch {:.2} M/s, step {:.2} M/s, step/batch {:.3}", b / 1e6, s / 1e6, s / b);
         rb.push(b);
         rs.push(s);
         ratio.push(s / b);
     }
+    let (q1, q3) = quartiles(&ratio);
     let r = median(ratio);
     println!(
-        "step_over_batch (train, N {n}, {threads} threads, 10-period decisions) medians: batch {:.2} M/s, step {:.2} M/s, step/batch {r:.3} (target >= {STEP_OVER_BATCH_TARGET}: {})",
+        "step_over_batch (train, N {n}, {threads} threads, 10-period decisions, {rounds} rounds) medians: batch {:.2} M/s, step {:.2} M/s, step/batch {r:.3}, quartiles {q1:.3}-{q3:.3} (target >= {STEP_OVER_BATCH_TARGET}: {})",
         median(rb) / 1e6,
         median(rs) / 1e6,
         if r >= STEP_OVER_BATCH_TARGET { "met" } else { "not met" }
