@@ -19,7 +19,9 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 /// instructions, and 8 lanes run faster: batch evaluation 7-16 %, the decision step 5-9 %
 /// (simulated caches: 54 instruction-cache misses per control step of batch evaluation at
 /// 16 lanes, 0.3 at 8). Results are the same at any lane count, but the count is one
-/// constant for every instruction set the engine dispatches to.
+/// constant for every instruction set the engine dispatches to. (8 lanes help batch
+/// evaluation more than the decision step, so they would not bring the step closer to batch
+/// speed: docs/CONVENTIONS.md, "State layout".)
 pub const W: usize = 16;
 
 /// A floating-point value with one or more lanes.
