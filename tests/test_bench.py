@@ -203,6 +203,18 @@ def test_report_prints_the_new_rows(report, capsys):
         assert word in out, word
 
 
+def test_report_prints_the_spread_of_each_ratio_measured_in_rounds(report, capsys):
+    """Beside each median, the quartiles of its rounds (a synthetic report, so the figures are
+    known), and no line for a ratio without rounds."""
+    fake = dict(report, ratios={"engine_step_over_batch@64": 0.7, "engine_per_core_over_numpy@64": 3.0},
+                rounds={"engine_step_over_batch@64": [0.6, None, 0.7, 0.8, float("nan"), 0.9, 0.5]})
+    assert bench.spread_notes(fake) == ["engine_step_over_batch@64: the median of 5 rounds, quartiles 0.600-0.800"]
+    bench.print_report(fake)
+    out = capsys.readouterr().out
+    assert "quartiles 0.600-0.800" in out
+    assert "engine_per_core_over_numpy@64: the median" not in out
+
+
 @pytest.mark.parametrize(
     "argv, name",
     [

@@ -96,8 +96,9 @@ episodes_per_s}`` (``episodes*`` null where not applicable; for ``harness.*`` re
 ``num_envs`` is the batch size and ``calls`` the number of ``run_batch`` calls), ``ratios`` a
 dict of floats (null when a measurement is missing), ``targets`` (ratio name without the
 ``@N`` suffix -> minimum), ``targets_met``, ``skipped`` (measurement name -> reason), ``notes``
-(list of strings, printed under the tables), ``rounds`` (ratio name -> its per-round values,
-whose median is the ratio), ``config`` and ``machine``. Version 3 added ``rounds`` and took the
+(list of strings, printed under the tables, after a line per ratio measured in rounds with the
+quartiles of its rounds), ``rounds`` (ratio name -> its per-round values, whose median is the
+ratio), ``config`` and ``machine``. Version 3 added ``rounds`` and took the
 two step ratios as medians of rounds instead of pooled over them. Version 2 changed the
 meaning of ``engine_per_core_over_numpy@N`` (version 1: against vectorised NumPy at the same
 N, now ``engine_per_core_over_vectorised_numpy@N``) and added the ``harness.*`` records.
@@ -254,10 +255,33 @@ def _ratio(a, b):
     return a["control_steps_per_s"] / b["control_steps_per_s"]
 
 
+def _finite(xs):
+    """The values of ``xs`` that are neither None nor NaN/inf (``xs`` may be None)."""
+    return [x for x in (xs or ()) if x is not None and math.isfinite(x)]
+
+
 def _median(xs):
     """The median of the finite values of ``xs`` (None if there are none)."""
-    xs = [x for x in (xs or ()) if x is not None and math.isfinite(x)]
+    xs = _finite(xs)
     return float(np.median(xs)) if xs else None
+
+
+def _quartiles(xs):
+    """The first and third quartiles of the finite values of ``xs`` and their count (None if
+    there are none)."""
+    xs = _finite(xs)
+    return (float(np.percentile(xs, 25)), float(np.percentile(xs, 75)), len(xs)) if xs else None
+
+
+def spread_notes(report: dict[str, Any]) -> list[str]:
+    """One line per ratio measured in rounds: the quartiles of its per-round values beside the
+    median the ratios table shows (how far one run's figure can be trusted on this machine)."""
+    lines = []
+    for k in report["ratios"]:
+        q = _quartiles(report.get("rounds", {}).get(k))
+        if q is not None:
+            lines.append(f"{k}: the median of {q[2]} round{'s' if q[2] != 1 else ''}, quartiles {q[0]:.3f}-{q[1]:.3f}")
+    return lines
 
 
 def _per_core(r):
@@ -624,7 +648,7 @@ def print_report(report: dict[str, Any], file=None) -> None:
         m = met.get(k)
         ratio_rows.append((k, _fmt_value(v), "" if t is None else _fmt_value(t), "" if t is None else
                            {True: "yes", False: "NO", None: "-"}[m]))  # fmt: skip
-    notes = list(report.get("notes", []))
+    notes = spread_notes(report) + list(report.get("notes", []))
     caption = "control steps = vehicles x control periods simulated" + (
         "; quick run: tiny sizes, not figures" if report["config"]["quick"] else ""
     )
