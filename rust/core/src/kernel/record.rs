@@ -69,19 +69,17 @@ impl Default for EpisodeConsts {
 }
 
 /// One environment's record: its sampled scenario and its runtime fields.
+///
+/// Laid out in declaration order on its own cache lines (`repr(C, align(64))`, 768 bytes): a
+/// decision step reads the episode constants, the gains, the certificate key and the path's
+/// header (the first fields of [`Scenario`] in memory), which are the record's first 344 bytes
+/// (six lines), and the rest (the scenario's other draws, the last metrics, the stream ids)
+/// only when an episode starts or ends.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[repr(C, align(64))]
 pub struct EnvRecord {
-    /// What the suite drew for the current episode (its path included).
-    pub scenario: Scenario,
     /// What the kernel reads of this episode, set when a lane starts it.
     pub consts: EpisodeConsts,
-    /// Metrics of the environment's last ended episode, saved when a new episode replaced it
-    /// (see [`super::last_metrics`]).
-    pub last_metrics: [Real; NUM_METRICS],
-    /// Stream ids of the episode: `(seed, episode)` chose its draws (docs/model.md section 9).
-    pub seed: u64,
-    /// Episode number within the environment's stream.
-    pub episode: u64,
     /// The gains in use (set between decision steps, read once per block call; see
     /// [`crate::control::PAPER_GAINS`] for the order).
     pub gains: [Real; NUM_GAINS],
@@ -89,6 +87,15 @@ pub struct EnvRecord {
     /// [`EnvRecord::gains`] in this episode, so unchanged gains are not certified again (0 for
     /// none yet; higher bits are ignored).
     pub cert_key: u64,
+    /// What the suite drew for the current episode (its path included).
+    pub scenario: Scenario,
+    /// Metrics of the environment's last ended episode, saved when a new episode replaced it
+    /// (see [`super::last_metrics`]).
+    pub last_metrics: [Real; NUM_METRICS],
+    /// Stream ids of the episode: `(seed, episode)` chose its draws (docs/model.md section 9).
+    pub seed: u64,
+    /// Episode number within the environment's stream.
+    pub episode: u64,
 }
 
 impl Default for EnvRecord {
@@ -103,5 +110,18 @@ impl Default for EnvRecord {
             gains: crate::control::PAPER_GAINS,
             cert_key: 0,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn what_a_decision_reads_fills_the_records_first_six_lines() {
+        let path_end = std::mem::offset_of!(EnvRecord, scenario) + std::mem::offset_of!(Scenario, path) + std::mem::size_of::<crate::path::Path>();
+        assert_eq!(std::mem::align_of::<EnvRecord>(), 64);
+        assert!(std::mem::offset_of!(EnvRecord, cert_key) < std::mem::offset_of!(EnvRecord, scenario));
+        assert!(path_end <= 6 * 64, "the path header ends at byte {path_end}");
     }
 }
