@@ -72,7 +72,7 @@ impl Default for EpisodeConsts {
 ///
 /// Laid out in declaration order on its own cache lines (`repr(C, align(64))`, 768 bytes): a
 /// decision step reads the episode constants, the gains, the certificate key and the path's
-/// header (the first fields of [`Scenario`] in memory), which are the record's first 344 bytes
+/// header (the first fields of [`Scenario`] in memory), which are the record's first 352 bytes
 /// (six lines), and the rest (the scenario's other draws, the last metrics, the stream ids)
 /// only when an episode starts or ends.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
